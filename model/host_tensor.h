@@ -1,0 +1,55 @@
+#pragma once
+// A tensor in host memory: dtype, PyTorch-order shape (batch first), contiguous
+// row-major bytes. The bytes are shared (a memory map, a vector, a storage of a
+// .pth) through `owner`, so views and copies of the struct are cheap.
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <memory>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "model/error.h"
+
+namespace r3 {
+
+enum class DType : uint8_t { F32, F16, BF16, F64, I64, I32, I16, I8, U8, Bool };
+
+size_t dtype_size(DType t);
+const char* dtype_name(DType t);               // safetensors spelling: "F32", "I64", ...
+bool dtype_from_name(std::string_view name, DType* out);
+
+float half_to_float(uint16_t h);
+uint16_t float_to_half(float f);               // round to nearest even
+float bfloat16_to_float(uint16_t b);
+
+struct HostTensor {
+  DType dtype = DType::F32;
+  std::vector<int64_t> shape;
+  std::shared_ptr<const void> owner;           // keeps `data` alive
+  const std::byte* data = nullptr;
+  size_t nbytes = 0;
+
+  int64_t numel() const;
+  std::string shape_str() const;               // "[1, 3, 64, 80]"
+
+  template <class T>
+  std::span<const T> view() const {
+    return {reinterpret_cast<const T*>(data), nbytes / sizeof(T)};
+  }
+  // Values converted to float32 (F16, BF16, F64, integers); F32 is copied.
+  std::vector<float> to_float() const;
+
+  static HostTensor from_floats(std::vector<int64_t> shape, std::vector<float> values);
+  static HostTensor from_bytes(DType dtype, std::vector<int64_t> shape, std::vector<std::byte> bytes);
+  template <class T>
+  static HostTensor from_vector(DType dtype, std::vector<int64_t> shape, const std::vector<T>& v) {
+    std::vector<std::byte> b(v.size() * sizeof(T));
+    if (!v.empty()) std::memcpy(b.data(), v.data(), b.size());
+    return from_bytes(dtype, std::move(shape), std::move(b));
+  }
+};
+
+}  // namespace r3

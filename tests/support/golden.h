@@ -1,0 +1,41 @@
+#pragma once
+// Golden-case access and the comparison measures of ../shared/golden/README.md.
+// Golden tests read REGIST3R_GOLDEN_DIR (default ../shared/golden beside the
+// checkout); when the data are missing they skip with a message, except under
+// CI=true, where they fail.
+#include <gtest/gtest.h>
+
+#include <span>
+#include <string>
+
+namespace r3::test {
+
+std::string golden_dir();
+bool in_ci();
+// Path of a file or folder under the golden dir; empty if it does not exist.
+std::string golden_path(const std::string& rel);
+
+struct Comparison {
+  double rel = 0;           // ||out - exp|| / ||exp||
+  double rel_centered = 0;  // ||out - exp|| / ||exp - mean(exp)||
+  double max_abs = 0;
+  bool finite = true;       // no NaN/Inf in out
+  size_t count = 0;
+  std::string str() const;
+  bool within(double tol) const { return finite && rel <= tol && rel_centered <= tol; }
+};
+Comparison compare(std::span<const float> out, std::span<const float> expected);
+
+}  // namespace r3::test
+
+// Resolves `var` to the golden path `rel`, or skips (outside CI) / fails (CI=true).
+#define R3_REQUIRE_GOLDEN(var, rel)                                                          \
+  std::string var = ::r3::test::golden_path(rel);                                            \
+  if (var.empty()) {                                                                         \
+    if (::r3::test::in_ci()) {                                                               \
+      FAIL() << "golden data missing under CI: " << ::r3::test::golden_dir() << "/" << (rel); \
+    } else {                                                                                 \
+      GTEST_SKIP() << "golden data not found: " << ::r3::test::golden_dir() << "/" << (rel)  \
+                   << " (set REGIST3R_GOLDEN_DIR)";                                          \
+    }                                                                                        \
+  }

@@ -1,14 +1,2 @@
 #pragma once
-// One exception type for every user-facing failure: the message names the file,
-// key or value at fault, so the CLI can print it as a one-line reason.
-#include <stdexcept>
-#include <string>
-
-namespace r3 {
-
-class Error : public std::runtime_error {
- public:
-  explicit Error(const std::string& what) : std::runtime_error(what) {}
-};
-
-}  // namespace r3
+#include "runtime/error.h"

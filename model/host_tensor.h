@@ -11,19 +11,10 @@
 #include <string_view>
 #include <vector>
 
-#include "model/error.h"
+#include "runtime/error.h"
+#include "runtime/dtype.h"
 
 namespace r3 {
-
-enum class DType : uint8_t { F32, F16, BF16, F64, I64, I32, I16, I8, U8, Bool };
-
-size_t dtype_size(DType t);
-const char* dtype_name(DType t);               // safetensors spelling: "F32", "I64", ...
-bool dtype_from_name(std::string_view name, DType* out);
-
-float half_to_float(uint16_t h);
-uint16_t float_to_half(float f);               // round to nearest even
-float bfloat16_to_float(uint16_t b);
 
 struct HostTensor {
   DType dtype = DType::F32;

@@ -1,0 +1,137 @@
+#pragma once
+// Vulkan instance + logical device for compute: device selection (index or name
+// substring, CPU devices allowed), capability report, the validation layer with
+// a message counter, the pipeline cache, memory accounting.
+#include <vulkan/vulkan.h>
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+namespace r3 {
+
+struct MemoryHeapInfo {
+  VkDeviceSize size = 0;
+  bool device_local = false;
+};
+
+struct DeviceInfo {
+  uint32_t index = 0;
+  std::string name;
+  VkPhysicalDeviceType type = VK_PHYSICAL_DEVICE_TYPE_OTHER;
+  std::string driver_name, driver_info;
+  VkDriverId driver_id = VkDriverId(0);
+  uint32_t api_version = 0, driver_version = 0, vendor_id = 0, device_id = 0;
+  uint32_t subgroup_size = 0;
+  bool subgroup_arithmetic = false, subgroup_shuffle = false;
+  uint32_t max_workgroup_invocations = 0;
+  uint32_t max_workgroup_size[3] = {0, 0, 0};
+  uint32_t max_workgroup_count[3] = {0, 0, 0};
+  uint32_t max_shared_memory = 0;
+  uint32_t max_push_constants = 0;
+  VkDeviceSize max_storage_buffer_range = 0;
+  uint32_t max_texel_buffer_elements = 0;
+  VkDeviceSize min_storage_offset_alignment = 0, min_texel_offset_alignment = 0;
+  VkDeviceSize max_allocation_size = 0;
+  bool shader_float16 = false, storage_16bit = false, shader_int16 = false;
+  bool cooperative_matrix = false;  // VK_KHR_cooperative_matrix
+  bool timestamps = false;
+  float timestamp_period_ns = 0;
+  std::vector<MemoryHeapInfo> heaps;
+  bool unified_memory = false;  // a host-visible device-local memory type exists
+
+  bool is_cpu() const { return type == VK_PHYSICAL_DEVICE_TYPE_CPU; }
+  bool is_llvmpipe() const { return driver_id == VK_DRIVER_ID_MESA_LLVMPIPE; }
+  std::string type_name() const;
+  std::string api_version_str() const;
+  std::string summary() const;  // multi-line capability report
+};
+
+struct ContextOptions {
+  // Device index ("0") or case-insensitive name substring ("llvmpipe"); empty:
+  // $REGIST3R_DEVICE, else the first discrete GPU, then integrated, virtual, CPU.
+  std::string device;
+  // Khronos validation layer (also enabled by REGIST3R_VALIDATION=1).
+  bool validation = false;
+  // On-disk VkPipelineCache; empty: $REGIST3R_PIPELINE_CACHE, else
+  // $XDG_CACHE_HOME/regist3r (or ~/.cache/regist3r); "off" disables it.
+  std::string pipeline_cache_path;
+};
+
+class KernelCache;
+class Buffer;
+
+class Context {
+ public:
+  static std::vector<DeviceInfo> list_devices();
+  explicit Context(const ContextOptions& options = {});
+  ~Context();
+  Context(const Context&) = delete;
+  Context& operator=(const Context&) = delete;
+
+  const DeviceInfo& info() const { return info_; }
+  VkInstance instance() const { return instance_; }
+  VkPhysicalDevice physical_device() const { return physical_; }
+  VkDevice device() const { return device_; }
+  VkQueue queue() const { return queue_; }
+  uint32_t queue_family() const { return queue_family_; }
+  VkPipelineCache pipeline_cache() const { return pipeline_cache_; }
+  KernelCache& kernels() { return *kernels_; }
+
+  // Memory type for new buffers: device-local (and host-visible where unified).
+  uint32_t device_memory_type() const { return device_memory_type_; }
+  bool device_memory_host_visible() const { return device_memory_host_visible_; }
+  uint32_t staging_memory_type() const { return staging_memory_type_; }
+
+  // Device memory accounting (bytes currently allocated by this context, and the peak).
+  void note_alloc(VkDeviceSize bytes);
+  void note_free(VkDeviceSize bytes);
+  VkDeviceSize allocated_bytes() const { return allocated_; }
+  VkDeviceSize peak_allocated_bytes() const { return peak_; }
+  void reset_peak() { peak_ = allocated_.load(); }
+  VkDeviceSize heap_budget() const;  // size of the heap new buffers come from
+
+  // Validation messages (warnings and errors) seen since creation.
+  size_t validation_message_count() const;
+  std::vector<std::string> validation_messages() const;
+  bool validation_enabled() const { return messenger_ != VK_NULL_HANDLE; }
+
+  // A small zero-filled buffer bound where a kernel's optional input is absent.
+  const std::shared_ptr<Buffer>& dummy_buffer();
+
+  // Runs `record` in a one-off command buffer and waits for it (uploads/copies).
+  void run_one_shot(const std::function<void(VkCommandBuffer)>& record);
+
+ private:
+  static VKAPI_ATTR VkBool32 VKAPI_CALL debug_callback(VkDebugUtilsMessageSeverityFlagBitsEXT severity,
+                                                       VkDebugUtilsMessageTypeFlagsEXT types,
+                                                       const VkDebugUtilsMessengerCallbackDataEXT* data, void* user);
+  void release();  // destroys every Vulkan object (destructor, and a constructor that throws)
+  void load_pipeline_cache();
+  void save_pipeline_cache();
+
+  VkInstance instance_ = VK_NULL_HANDLE;
+  VkDebugUtilsMessengerEXT messenger_ = VK_NULL_HANDLE;
+  VkPhysicalDevice physical_ = VK_NULL_HANDLE;
+  VkDevice device_ = VK_NULL_HANDLE;
+  VkQueue queue_ = VK_NULL_HANDLE;
+  uint32_t queue_family_ = 0;
+  VkCommandPool one_shot_pool_ = VK_NULL_HANDLE;
+  VkPipelineCache pipeline_cache_ = VK_NULL_HANDLE;
+  std::string pipeline_cache_file_;
+  DeviceInfo info_;
+  uint32_t device_memory_type_ = 0, staging_memory_type_ = 0;
+  bool device_memory_host_visible_ = false;
+  std::atomic<VkDeviceSize> allocated_{0}, peak_{0};
+  mutable std::mutex messages_mutex_;
+  std::vector<std::string> messages_;
+  std::unique_ptr<KernelCache> kernels_;
+  std::shared_ptr<Buffer> dummy_;
+};
+
+}  // namespace r3

@@ -1,0 +1,209 @@
+// The Vulkan runtime: reflection, binding validation, barriers, timestamps,
+// memory errors, device selection, pipeline cache.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "runtime/ops/linear.h"
+#include "runtime/runtime.h"
+#include "tests/support/vulkan_env.h"
+
+using namespace r3;
+
+namespace {
+
+class RuntimeTest : public r3::test::VulkanTest {};
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST_F(RuntimeTest, ReflectsGemmInterface) {
+  auto iface = reflect_spirv(embedded_shader("gemm"), "gemm");
+  ASSERT_EQ(iface.bindings.size(), 5u);
+  for (uint32_t b = 0; b < 4; ++b) {
+    EXPECT_EQ(iface.bindings[b].kind, BindingKind::UniformTexelBuffer) << b;
+    EXPECT_FALSE(iface.bindings[b].writable) << b;
+  }
+  EXPECT_EQ(iface.bindings[4].kind, BindingKind::StorageBuffer);
+  EXPECT_TRUE(iface.bindings[4].writable);
+  EXPECT_EQ(iface.push_constant_bytes, 16u);
+  EXPECT_EQ(iface.spec_ids, (std::set<uint32_t>{0, 1, 2, 3, 4, 5, 6}));
+  EXPECT_THROW(reflect_spirv(std::vector<uint32_t>{1, 2, 3}, "junk"), Error);
+}
+
+TEST_F(RuntimeTest, RejectsBadDispatches) {
+  const Kernel& k = ctx().kernels().get("gemm", SpecConstants().set(0, 64));
+  auto t = r3::test::upload({16}, std::vector<float>(16, 1.f));
+  CommandStream cs(ctx());
+  int32_t push[4] = {1, 1, 1, 1};
+  EXPECT_NE(error_of([&] { cs.dispatch(k, {bind(t)}, push, 16, {1, 1, 1}); }).find("declares 5 bindings"),
+            std::string::npos);
+  auto b = bind(t, VK_FORMAT_R32_SFLOAT);
+  EXPECT_NE(error_of([&] { cs.dispatch(k, {b, b, b, b, bind(t)}, push, 8, {1, 1, 1}); }).find("push constants"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { cs.dispatch(k, {b, b, b, b, bind(t)}, push, 16, {0, 1, 1}); }).find("workgroup count"),
+            std::string::npos);
+  Binding over = bind(t);
+  over.range = t.buffer->size() + 4;
+  EXPECT_NE(error_of([&] { cs.dispatch(k, {b, b, b, b, over}, push, 16, {1, 1, 1}); }).find("outside buffer"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { ctx().kernels().get("gemm", SpecConstants().set(42, 1)); }).find("id 42"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { ctx().kernels().get("no_such_shader"); }).find("no_such_shader"), std::string::npos);
+  EXPECT_EQ(cs.pending(), 0u);
+}
+
+TEST_F(RuntimeTest, StorageBindingLimitIsEnforced) {
+  const auto limit = ctx().info().max_storage_buffer_range;
+  if (limit >= (VkDeviceSize(1) << 30)) GTEST_SKIP() << "device storage range too large to exceed cheaply";
+  auto big = DeviceTensor::create(ctx(), {int64_t(limit / 4 + 4)}, DType::F32, "big");
+  auto x = r3::test::upload({1, 4}, {1, 2, 3, 4});
+  auto w = r3::test::upload({1, 4}, {1, 2, 3, 4});
+  CommandStream cs(ctx());
+  auto msg = error_of([&] { ops::record_linear(cs, ctx(), x, w, big.view(0, {1, 1})); });
+  EXPECT_EQ(msg, "");  // a small view of a big buffer is fine
+  cs.submit_and_wait();
+  const Kernel& k = ctx().kernels().get("gemm", SpecConstants().set(0, 64));
+  int32_t push[4] = {1, 1, 4, 1};
+  auto b = bind(x, VK_FORMAT_R32_SFLOAT);
+  msg = error_of([&] { cs.dispatch(k, {b, b, b, b, bind(big)}, push, 16, {1, 1, 1}); });
+  EXPECT_NE(msg.find("storage binding limit"), std::string::npos) << msg;
+}
+
+TEST_F(RuntimeTest, BarriersOnlyWhereBuffersOverlap) {
+  auto x = r3::test::upload({8, 16}, r3::test::random_floats(128, 1));
+  auto w = r3::test::upload({16, 16}, r3::test::random_floats(256, 2));
+  auto y1 = r3::test::poisoned({8, 16}), y2 = r3::test::poisoned({8, 16}), y3 = r3::test::poisoned({8, 16});
+  CommandStream cs(ctx());
+  ops::record_linear(cs, ctx(), x, w, y1);
+  ops::record_linear(cs, ctx(), x, w, y2);  // independent: reads x, w; writes y2
+  cs.submit_and_wait();
+  EXPECT_EQ(cs.last_barrier_count(), 0u);
+  ops::record_linear(cs, ctx(), x, w, y1);
+  ops::record_linear(cs, ctx(), y1, w, y2);  // reads y1 written just before
+  ops::record_linear(cs, ctx(), x, w, y3);   // independent of both: no new barrier needed...
+  ops::record_linear(cs, ctx(), x, w, y1);   // ...but this overwrites y1, read by the second: barrier
+  cs.submit_and_wait();
+  EXPECT_EQ(cs.last_barrier_count(), 2u);
+  // Two views of one buffer that do not overlap need no barrier.
+  auto whole = r3::test::poisoned({16, 16});
+  ops::record_linear(cs, ctx(), x, w, whole.view(0, {8, 16}));
+  ops::record_linear(cs, ctx(), x, w, whole.view(128, {8, 16}));
+  cs.submit_and_wait();
+  EXPECT_EQ(cs.last_barrier_count(), 0u);
+  auto a = whole.download(), b = y3.download();
+  for (size_t i = 0; i < 128; ++i) {
+    EXPECT_EQ(a[i], b[i]);
+    EXPECT_EQ(a[128 + i], b[i]);
+  }
+}
+
+TEST_F(RuntimeTest, ChainedDispatchesSeeEachOthersResults) {
+  // y2 = (x W^T) W^T computed in one batch must equal two separate batches.
+  auto x = r3::test::upload({17, 16}, r3::test::random_floats(17 * 16, 3));
+  auto w = r3::test::upload({16, 16}, r3::test::random_floats(256, 4));
+  auto y1 = r3::test::poisoned({17, 16}), y2 = r3::test::poisoned({17, 16});
+  CommandStream cs(ctx());
+  ops::record_linear(cs, ctx(), x, w, y1);
+  ops::record_linear(cs, ctx(), y1, w, y2);
+  cs.submit_and_wait();
+  auto fused = y2.download();
+  y1.poison();
+  y2.poison();
+  ops::record_linear(cs, ctx(), x, w, y1);
+  cs.submit_and_wait();
+  ops::record_linear(cs, ctx(), y1, w, y2);
+  cs.submit_and_wait();
+  EXPECT_EQ(fused, y2.download());
+}
+
+TEST_F(RuntimeTest, TimestampsPerDispatch) {
+  if (!ctx().info().timestamps) GTEST_SKIP() << "device has no timestamps";
+  auto x = r3::test::upload({8, 16}, r3::test::random_floats(128, 1));
+  auto w = r3::test::upload({16, 16}, r3::test::random_floats(256, 2));
+  auto y = r3::test::poisoned({8, 16});
+  CommandStream cs(ctx(), /*profile=*/true);
+  ops::record_linear(cs, ctx(), x, w, y);
+  auto y_copy = r3::test::poisoned({8, 16});
+  cs.copy(y, y_copy);
+  cs.submit_and_wait();
+  ASSERT_EQ(cs.timings().size(), 2u);
+  EXPECT_NE(cs.timings()[0].label.find("linear"), std::string::npos);
+  EXPECT_EQ(cs.timings()[1].label, "copy");
+  EXPECT_GE(cs.timings()[0].ms, 0.0);
+  EXPECT_EQ(y_copy.download(), y.download());
+}
+
+TEST_F(RuntimeTest, OutOfMemoryIsAnError) {
+  auto msg = error_of([&] { Buffer::create(ctx(), ctx().heap_budget() + (VkDeviceSize(1) << 20), "huge weights"); });
+  EXPECT_NE(msg.find("out of device memory"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("huge weights"), std::string::npos) << msg;
+  // The context still works afterwards.
+  auto t = r3::test::upload({4}, {1, 2, 3, 4});
+  EXPECT_EQ(t.download(), (std::vector<float>{1, 2, 3, 4}));
+}
+
+TEST_F(RuntimeTest, MemoryAccounting) {
+  auto before = ctx().allocated_bytes();
+  {
+    auto t = DeviceTensor::create(ctx(), {1 << 20}, DType::F32, "accounted");
+    EXPECT_GE(ctx().allocated_bytes(), before + (4u << 20));
+    EXPECT_GE(ctx().peak_allocated_bytes(), ctx().allocated_bytes());
+  }
+  EXPECT_EQ(ctx().allocated_bytes(), before);
+}
+
+TEST_F(RuntimeTest, TensorUploadDownloadAndViews) {
+  auto t = r3::test::upload({2, 3}, {1, 2, 3, 4, 5, 6});
+  EXPECT_EQ(t.view(3, {3}).download(), (std::vector<float>{4, 5, 6}));
+  EXPECT_THROW(t.view(7, {3}), Error);  // past the (16-byte rounded) buffer
+  EXPECT_THROW(t.upload(std::vector<float>{1, 2}), Error);
+  auto h = DeviceTensor::create(ctx(), {3}, DType::F16, "half");
+  h.upload(std::vector<float>{1.5f, -2.f, 0.25f});
+  EXPECT_EQ(h.download(), (std::vector<float>{1.5f, -2.f, 0.25f}));
+}
+
+TEST(DeviceSelection, ByIndexNameAndErrors) {
+  auto devices = Context::list_devices();
+  ASSERT_FALSE(devices.empty());
+  EXPECT_NE(error_of([] { ContextOptions o; o.device = "no-such-device-xyz"; Context c(o); }).find("no-such-device-xyz"),
+            std::string::npos);
+  EXPECT_NE(error_of([] { ContextOptions o; o.device = "99"; Context c(o); }).find("out of range"), std::string::npos);
+  ContextOptions o;
+  o.device = devices[0].name.substr(0, 4);
+  o.pipeline_cache_path = "off";
+  Context c(o);
+  EXPECT_EQ(c.info().name, devices[0].name);
+  EXPECT_NE(devices[0].summary().find("subgroup size"), std::string::npos);
+}
+
+TEST(PipelineCache, WrittenAndReused) {
+  auto dir = std::filesystem::temp_directory_path() / ("r3_pcache_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  ContextOptions o;
+  o.pipeline_cache_path = (dir / "cache.bin").string();
+  {
+    Context c(o);
+    c.kernels().get("gemm", SpecConstants().set(0, 64));
+  }
+  ASSERT_TRUE(std::filesystem::exists(dir / "cache.bin"));
+  EXPECT_GE(std::filesystem::file_size(dir / "cache.bin"), 32u);  // at least the header (lavapipe stores no pipelines)
+  // A corrupt cache file is ignored, not fatal.
+  { std::ofstream(dir / "cache.bin", std::ios::trunc) << "garbage"; }
+  {
+    Context c(o);
+    EXPECT_NO_THROW(c.kernels().get("gemm", SpecConstants().set(0, 64)));
+  }
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace

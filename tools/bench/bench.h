@@ -1,0 +1,8 @@
+#pragma once
+#include <string>
+#include <vector>
+
+namespace r3::bench {
+// `regist3r bench kernels ...` (arguments after "kernels").
+int run_kernel_bench(const std::vector<std::string>& argv);
+}  // namespace r3::bench

@@ -1,0 +1,65 @@
+#include <algorithm>
+#include <cstdio>
+#include <regex>
+
+#include "tools/args.h"
+#include "tools/bench/bench.h"
+#include "tools/bench/kernel_bench.h"
+
+namespace r3::bench {
+
+int run_kernel_bench(const std::vector<std::string>& argv) {
+  tools::Args args(argv, {"help"}, {"filter", "device", "reps"});
+  if (args.flag("help")) {
+    std::printf(
+        "usage: regist3r bench kernels [--filter REGEX] [--device D] [--reps N]\n"
+        "  Times each kernel at the real model's shapes (GPU timestamps, median of N runs, default 5)\n"
+        "  and prints GFLOP/s (compute-bound ops) or GB/s (memory-bound ops).\n");
+    return 0;
+  }
+  std::regex filter(args.get_or("filter", ".*"));
+  const int reps = std::max(1, args.get_int("reps", 5));
+  ContextOptions opt;
+  opt.device = args.get_or("device", "");
+  Context ctx(opt);
+  const auto& info = ctx.info();
+  std::printf("device: %s (%s), driver %s %s, Vulkan %s; fp32 storage, fp32 accumulation; median of %d runs\n",
+              info.name.c_str(), info.type_name().c_str(), info.driver_name.c_str(), info.driver_info.c_str(),
+              info.api_version_str().c_str(), reps);
+  if (!info.timestamps) std::printf("note: no timestamp support; times are submit-to-fence wall times\n");
+  std::printf("%-14s %-18s %10s %10s %10s\n", "kernel", "shape", "median ms", "GFLOP/s", "GB/s");
+  int run = 0;
+  for (auto& c : kernel_bench_cases()) {
+    if (!std::regex_search(c.name + " " + c.shape, filter)) continue;
+    ++run;
+    auto record = c.setup(ctx);
+    CommandStream cs(ctx, /*profile=*/true);
+    record(cs);  // warm-up (also creates the pipeline)
+    cs.submit_and_wait();
+    std::vector<double> ms;
+    for (int r = 0; r < reps; ++r) {
+      record(cs);
+      cs.submit_and_wait();
+      double t = 0;
+      if (cs.profiling())
+        for (auto& d : cs.timings()) t += d.ms;
+      else
+        t = cs.last_submit_ms();
+      ms.push_back(t);
+    }
+    std::sort(ms.begin(), ms.end());
+    double med = ms[ms.size() / 2];
+    char gf[32] = "-", gb[32] = "-";
+    if (c.flops > 0) std::snprintf(gf, sizeof gf, "%.1f", c.flops / (med * 1e6));
+    if (c.bytes > 0) std::snprintf(gb, sizeof gb, "%.1f", c.bytes / (med * 1e6));
+    std::printf("%-14s %-18s %10.2f %10s %10s\n", c.name.c_str(), c.shape.c_str(), med, gf, gb);
+    std::fflush(stdout);
+  }
+  if (!run) {
+    std::fprintf(stderr, "regist3r bench kernels: no case matches --filter\n");
+    return 1;
+  }
+  return 0;
+}
+
+}  // namespace r3::bench

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <opencv2/core/utility.hpp>
 #include <string>
 #include <vector>
 
@@ -82,38 +83,43 @@ inline uint8_t clip8(int64_t acc) {
 }
 
 // dst row y reads src row (y + row_offset).
+// Rows are independent, so splitting them over threads leaves the result unchanged.
 void resample_horizontal(const cv::Mat& src, cv::Mat& dst, int row_offset, const AxisTaps& t) {
   const int cn = src.channels();
-  for (int y = 0; y < dst.rows; ++y) {
-    const uint8_t* in = src.ptr<uint8_t>(y + row_offset);
-    uint8_t* out = dst.ptr<uint8_t>(y);
-    for (int x = 0; x < dst.cols; ++x) {
-      const int32_t* w = &t.weights[static_cast<size_t>(x) * t.ksize];
-      const uint8_t* p = in + static_cast<size_t>(t.first[x]) * cn;
-      for (int c = 0; c < cn; ++c) {
-        int64_t acc = 1 << (kPrecisionBits - 1);
-        for (int i = 0; i < t.count[x]; ++i) acc += static_cast<int64_t>(p[i * cn + c]) * w[i];
-        out[x * cn + c] = clip8(acc);
+  cv::parallel_for_(cv::Range(0, dst.rows), [&](const cv::Range& rows) {
+    for (int y = rows.start; y < rows.end; ++y) {
+      const uint8_t* in = src.ptr<uint8_t>(y + row_offset);
+      uint8_t* out = dst.ptr<uint8_t>(y);
+      for (int x = 0; x < dst.cols; ++x) {
+        const int32_t* w = &t.weights[static_cast<size_t>(x) * t.ksize];
+        const uint8_t* p = in + static_cast<size_t>(t.first[x]) * cn;
+        for (int c = 0; c < cn; ++c) {
+          int64_t acc = 1 << (kPrecisionBits - 1);
+          for (int i = 0; i < t.count[x]; ++i) acc += static_cast<int64_t>(p[i * cn + c]) * w[i];
+          out[x * cn + c] = clip8(acc);
+        }
       }
     }
-  }
+  });
 }
 
 // first_shift is subtracted from every tap start (the intermediate starts at that source row).
 void resample_vertical(const cv::Mat& src, cv::Mat& dst, int first_shift, const AxisTaps& t) {
   const int row_len = src.cols * src.channels();
-  std::vector<int64_t> acc(row_len);
-  for (int y = 0; y < dst.rows; ++y) {
-    const int32_t* w = &t.weights[static_cast<size_t>(y) * t.ksize];
-    std::fill(acc.begin(), acc.end(), int64_t{1} << (kPrecisionBits - 1));
-    for (int i = 0; i < t.count[y]; ++i) {
-      const uint8_t* in = src.ptr<uint8_t>(t.first[y] - first_shift + i);
-      const int64_t wi = w[i];
-      for (int j = 0; j < row_len; ++j) acc[j] += in[j] * wi;
+  cv::parallel_for_(cv::Range(0, dst.rows), [&](const cv::Range& rows) {
+    std::vector<int64_t> acc(row_len);
+    for (int y = rows.start; y < rows.end; ++y) {
+      const int32_t* w = &t.weights[static_cast<size_t>(y) * t.ksize];
+      std::fill(acc.begin(), acc.end(), int64_t{1} << (kPrecisionBits - 1));
+      for (int i = 0; i < t.count[y]; ++i) {
+        const uint8_t* in = src.ptr<uint8_t>(t.first[y] - first_shift + i);
+        const int64_t wi = w[i];
+        for (int j = 0; j < row_len; ++j) acc[j] += in[j] * wi;
+      }
+      uint8_t* out = dst.ptr<uint8_t>(y);
+      for (int j = 0; j < row_len; ++j) out[j] = clip8(acc[j]);
     }
-    uint8_t* out = dst.ptr<uint8_t>(y);
-    for (int j = 0; j < row_len; ++j) out[j] = clip8(acc[j]);
-  }
+  });
 }
 
 }  // namespace
@@ -121,8 +127,7 @@ void resample_vertical(const cv::Mat& src, cv::Mat& dst, int first_shift, const 
 cv::Mat pil_resize(const cv::Mat& src, int out_w, int out_h, ResampleFilter filter) {
   if (src.empty()) throw Error("pil_resize: empty input image");
   if (src.depth() != CV_8U || src.channels() < 1 || src.channels() > 4)
-    throw Error("pil_resize: expected an 8-bit image with 1-4 channels, got type " +
-                std::to_string(src.type()));
+    throw Error("pil_resize: expected an 8-bit image with 1-4 channels, got type " + std::to_string(src.type()));
   if (out_w <= 0 || out_h <= 0)
     throw Error("pil_resize: invalid output size " + std::to_string(out_w) + "x" + std::to_string(out_h));
   const bool need_h = out_w != src.cols;

@@ -5,4 +5,6 @@
 namespace r3::bench {
 // `regist3r bench kernels ...` (arguments after "kernels").
 int run_kernel_bench(const std::vector<std::string>& argv);
+// `regist3r bench model ...`.
+int run_model_bench(const std::vector<std::string>& argv);
 }  // namespace r3::bench

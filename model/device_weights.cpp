@@ -1,0 +1,158 @@
+#include "model/device_weights.h"
+
+#include <algorithm>
+
+#include "runtime/context.h"
+
+namespace r3 {
+namespace {
+
+constexpr size_t kAlign = 256;
+constexpr size_t kChunk = size_t(256) << 20;
+
+size_t padded_f32_bytes(const HostTensor& h) { return (size_t(h.numel()) * 4 + kAlign - 1) / kAlign * kAlign; }
+
+std::string shape_str(const std::vector<int64_t>& s) {
+  std::string r = "[";
+  for (size_t i = 0; i < s.size(); ++i) r += (i ? ", " : "") + std::to_string(s[i]);
+  return r + "]";
+}
+
+std::string mib(size_t b) { return std::to_string(b >> 20) + " MiB"; }
+
+}  // namespace
+
+void DeviceWeights::add_group(const std::string& name, const WeightKeys& keys) {
+  Group& g = groups_[name];
+  for (auto& [key, shape] : keys) {
+    if (group_of_.count(key)) continue;  // shared tensors live in their first group
+    const HostTensor& h = lookup_(key);
+    if (h.shape != shape)
+      throw Error("checkpoint tensor '" + key + "' has shape " + h.shape_str() + ", the architecture needs " +
+                  shape_str(shape));
+    if (h.dtype != DType::F32 && h.dtype != DType::F16 && h.dtype != DType::BF16 && h.dtype != DType::F64)
+      throw Error("checkpoint tensor '" + key + "' has dtype " + dtype_name(h.dtype) + "; floats are needed");
+    g.tensors.push_back({key, &h});
+    g.bytes += padded_f32_bytes(h);
+    group_of_[key] = name;
+  }
+}
+
+void DeviceWeights::upload(const std::string& name, Group& g) {
+  size_t i = 0;
+  try {
+    while (i < g.tensors.size()) {
+      size_t j = i, size = 0;
+      while (j < g.tensors.size()) {
+        size_t b = padded_f32_bytes(*g.tensors[j].second);
+        if (j > i && size + b > kChunk) break;
+        size += b;
+        ++j;
+      }
+      auto buf = Buffer::create(ctx_, size, name + " weights");
+      g.buffers.push_back(buf);
+      size_t off = 0;
+      for (size_t k = i; k < j; ++k) {
+        const HostTensor& h = *g.tensors[k].second;
+        DeviceTensor t;
+        t.buffer = buf;
+        t.offset = off;
+        t.shape = h.shape;
+        t.dtype = DType::F32;
+        if (h.dtype == DType::F32) {
+          buf->upload(h.data, h.nbytes, off);
+        } else {
+          auto f = h.to_float();
+          buf->upload(f.data(), f.size() * 4, off);
+        }
+        off += padded_f32_bytes(h);
+        resident_[g.tensors[k].first] = std::move(t);
+      }
+      i = j;
+    }
+  } catch (const Error& e) {
+    evict(name, g);
+    throw Error("stage '" + name + "' needs " + mib(g.bytes) + " of weights on the device: " + e.what() +
+                " (try --weights f16 or a smaller --batch)");
+  }
+  g.resident = true;
+  ++uploads_;
+  lru_.push_back(name);
+}
+
+void DeviceWeights::evict(const std::string& name, Group& g) {
+  for (auto& [key, h] : g.tensors) resident_.erase(key);
+  g.buffers.clear();
+  g.resident = false;
+  lru_.remove(name);
+}
+
+void DeviceWeights::require(const std::vector<std::string>& names, size_t reserve_bytes) {
+  size_t need = 0;
+  for (auto& n : names) {
+    auto it = groups_.find(n);
+    if (it == groups_.end()) throw Error("no weight group '" + n + "'");
+    if (!it->second.resident) need += it->second.bytes;
+  }
+  const size_t budget = ctx_.heap_budget();
+  // Evict least recently used groups not needed now until the new ones fit.
+  for (auto it = lru_.begin(); it != lru_.end() && ctx_.allocated_bytes() + need + reserve_bytes > budget;) {
+    std::string victim = *it++;
+    if (std::find(names.begin(), names.end(), victim) != names.end()) continue;
+    evict(victim, groups_[victim]);
+  }
+  for (auto& n : names) {
+    Group& g = groups_[n];
+    if (!g.resident) {
+      upload(n, g);
+    } else {
+      lru_.remove(n);
+      lru_.push_back(n);
+    }
+  }
+}
+
+void DeviceWeights::require_all() {
+  std::vector<std::string> all;
+  for (auto& [n, g] : groups_) all.push_back(n);
+  require(all, 0);
+}
+
+void DeviceWeights::release_all() {
+  for (auto& [n, g] : groups_)
+    if (g.resident) evict(n, g);
+}
+
+const DeviceTensor& DeviceWeights::get(const std::string& key) const {
+  auto it = resident_.find(key);
+  if (it != resident_.end()) return it->second;
+  auto g = group_of_.find(key);
+  if (g == group_of_.end()) throw Error("weight '" + key + "' is not part of the architecture");
+  throw Error("weight '" + key + "' of stage '" + g->second + "' is not resident on the device");
+}
+
+size_t DeviceWeights::group_bytes(const std::string& group) const {
+  auto it = groups_.find(group);
+  return it == groups_.end() ? 0 : it->second.bytes;
+}
+
+size_t DeviceWeights::total_bytes() const {
+  size_t b = 0;
+  for (auto& [n, g] : groups_) b += g.bytes;
+  return b;
+}
+
+size_t DeviceWeights::resident_bytes() const {
+  size_t b = 0;
+  for (auto& [n, g] : groups_)
+    if (g.resident) b += g.bytes;
+  return b;
+}
+
+std::vector<std::string> DeviceWeights::groups() const {
+  std::vector<std::string> out;
+  for (auto& [n, g] : groups_) out.push_back(n);
+  return out;
+}
+
+}  // namespace r3

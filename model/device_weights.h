@@ -1,0 +1,67 @@
+#pragma once
+// Weights on the device as float32, organised in residency groups (one per
+// network stage: "target encoder", "reference encoder", ...). A group is
+// uploaded when a stage requires it, packed into a few large buffers (each
+// tensor a 256-byte aligned range), and evicted (least recently used first)
+// when another stage needs the memory: full-size checkpoints exceed small
+// device heaps (lavapipe: 2 GiB) but every single stage fits.
+#include <functional>
+#include <list>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "model/host_tensor.h"
+#include "runtime/buffer.h"
+
+namespace r3 {
+
+class Context;
+
+// Returns the host tensor stored under a key; throws r3::Error naming a missing key.
+using WeightLookup = std::function<const HostTensor&(const std::string& key)>;
+using WeightKeys = std::vector<std::pair<std::string, std::vector<int64_t>>>;
+
+class DeviceWeights {
+ public:
+  DeviceWeights(Context& ctx, WeightLookup lookup) : ctx_(ctx), lookup_(std::move(lookup)) {}
+
+  // Registers a group; every key is looked up and its shape checked now, so a
+  // bad checkpoint fails before any device work. Nothing is uploaded yet.
+  void add_group(const std::string& group, const WeightKeys& keys);
+  // Makes the groups resident, evicting others if the device heap would
+  // otherwise overflow (keeping `reserve_bytes` free for activations).
+  void require(const std::vector<std::string>& groups, size_t reserve_bytes = size_t(384) << 20);
+  // Uploads every group (small models).
+  void require_all();
+  // Evicts every group (another network needs the device memory).
+  void release_all();
+
+  const DeviceTensor& get(const std::string& key) const;  // throws if absent or not resident
+  size_t group_bytes(const std::string& group) const;
+  size_t total_bytes() const;       // all groups
+  size_t resident_bytes() const;
+  size_t upload_count() const { return uploads_; }
+  std::vector<std::string> groups() const;
+
+ private:
+  struct Group {
+    std::vector<std::pair<std::string, const HostTensor*>> tensors;
+    size_t bytes = 0;
+    bool resident = false;
+    std::vector<std::shared_ptr<Buffer>> buffers;
+  };
+  void upload(const std::string& name, Group& g);
+  void evict(const std::string& name, Group& g);
+
+  Context& ctx_;
+  WeightLookup lookup_;
+  std::map<std::string, Group> groups_;
+  std::map<std::string, std::string> group_of_;    // key -> group (first registration wins)
+  std::map<std::string, DeviceTensor> resident_;   // key -> tensor
+  std::list<std::string> lru_;                     // resident groups, most recent at the back
+  size_t uploads_ = 0;
+};
+
+}  // namespace r3

@@ -1,0 +1,114 @@
+#pragma once
+// The two networks, on the device:
+//  - Dust3rNetwork (AsymmetricCroCo3DStereo): shared encoder for both views,
+//    two decoders updating simultaneously, one dec_norm, two heads.
+//  - Regist3RNetwork: a 7-channel reference encoder with its own decoder
+//    blocks, a target encoder and decoder that cross-attends block i to
+//    reference output i, one head; inference normalisation of the reference
+//    pointmap and de-normalisation of the output.
+// Weights are uploaded once, activations come from a reused workspace. Besides
+// the plain forward there is the reuse API the pipeline needs: encode an image
+// once, compute a reference side once, register many targets in one batch.
+#include <chrono>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "model/device_weights.h"
+#include "model/heads.h"
+#include "model/network_config.h"
+#include "model/vit_encoder.h"
+#include "model/workspace.h"
+
+namespace r3 {
+
+using TensorMap = std::map<std::string, HostTensor>;
+
+HostTensor download_host(const DeviceTensor& t, std::vector<int64_t> shape);
+
+class NetworkBase {
+ public:
+  NetworkBase(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup);
+  const NetworkConfig& config() const { return cfg_; }
+  Context& context() { return ctx_; }
+  size_t weight_bytes() const { return weights_.total_bytes(); }
+  DeviceWeights& weights() { return weights_; }
+  // Frees the device memory this network holds (weights and workspace); the
+  // next call uploads what it needs again.
+  void release_device_memory() {
+    weights_.release_all();
+    ws_.clear();
+  }
+  size_t workspace_bytes() const { return ws_.bytes(); }
+  TokenGrid grid(int64_t batch, int64_t H, int64_t W) const;  // checks H, W multiples of the patch size
+
+  // Target encoder (patch_embed, enc_blocks, enc_norm): img [B,3,H,W] -> [B*N, enc_dim].
+  DeviceTensor encode(const DeviceTensor& img);
+  DeviceTensor upload_image(const HostTensor& img, const char* label);  // [B,3,H,W] float
+
+  // Stage timing for benchmarks: when on, each stage (target encoder,
+  // reference encoder, reference decoder, target decoder, head) is submitted
+  // on its own and its wall time accumulated here.
+  void set_stage_timing(bool on) { stage_timing_ = on; }
+  std::map<std::string, double>& stage_ms() { return stage_ms_; }
+
+ protected:
+  void stage_begin();
+  void stage_end(CommandStream& cs, const std::string& stage);  // submits when timing
+
+  bool stage_timing_ = false;
+  std::map<std::string, double> stage_ms_;
+  std::chrono::steady_clock::time_point stage_start_;
+  Context& ctx_;
+  NetworkConfig cfg_;
+  DeviceWeights weights_;
+  Workspace ws_;
+};
+
+class Dust3rNetwork : public NetworkBase {
+ public:
+  Dust3rNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup);
+  // img1, img2: [B,3,H,W]. Outputs pts3d_1, conf_1, pts3d_2, conf_2; with
+  // `intermediates` also enc_1, enc_2, dec1_i, dec2_i, head_raw_1, head_raw_2.
+  TensorMap forward(const HostTensor& img1, const HostTensor& img2, bool intermediates = false);
+  // The same from already encoded views ([B*N, enc_dim] each, from encode()).
+  TensorMap forward_encoded(const DeviceTensor& enc1, const DeviceTensor& enc2, const TokenGrid& grid,
+                            bool intermediates = false);
+};
+
+// The reference side of Regist3R for one batch of references: the decoder
+// inputs R[0..D-1] (R[0] = decoder_embed_ref(F_ref), R[j+1] = dec_blocks_ref[j](R[j])).
+struct ReferenceSide {
+  TokenGrid grid;
+  std::vector<DeviceTensor> layers;           // D tensors [B*N, dec_dim]
+  std::vector<float> center, scale;           // per sample: the normalisation m (3 floats) and s
+  DeviceTensor input;                         // ref_input_normalized [B,7,H,W] (kept for intermediates)
+  DeviceTensor enc;                           // enc_ref [B*N, enc_dim]
+  // Sample `i` as a batch of one (views into the same buffers).
+  ReferenceSide sample(int64_t i) const;
+};
+
+class Regist3RNetwork : public NetworkBase {
+ public:
+  Regist3RNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup);
+
+  // img_ref [B,3,H,W], pts_ref [B,H,W,3] (world frame), conf_ref [B,H,W], img [B,3,H,W].
+  // Outputs pts3d [B,H,W,3] (world frame), conf [B,H,W]; with `intermediates`
+  // also ref_input_normalized, enc_ref, enc, dec_0..dec_D, head_raw.
+  TensorMap forward(const HostTensor& img_ref, const HostTensor& pts_ref, const HostTensor& conf_ref,
+                    const HostTensor& img, bool intermediates = false);
+
+  // Reuse API. The reference side of a batch of references.
+  ReferenceSide reference_side(const HostTensor& img_ref, const HostTensor& pts_ref, const HostTensor& conf_ref);
+  // Registers B targets (encoded with encode(), each [N, enc_dim]) against B
+  // reference sides of batch 1 (one per target; the same side may repeat).
+  TensorMap register_targets(const std::vector<const ReferenceSide*>& refs, const std::vector<DeviceTensor>& targets,
+                             bool intermediates = false);
+};
+
+// Checkpoint keys and shapes the architecture needs, by residency group (stage).
+std::vector<std::pair<std::string, WeightKeys>> network_weight_groups(const NetworkConfig& cfg);
+WeightKeys network_weight_keys(const NetworkConfig& cfg);
+
+}  // namespace r3

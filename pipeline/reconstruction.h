@@ -1,0 +1,65 @@
+#pragma once
+// The Regist3R reconstruction (reference_spec.md §8): unordered images in,
+// world pointmaps, one focal and a pose per image out.
+//   1. preprocess (PIL-exact load_images, consistent shape);
+//   2. encode every image once with the DUSt3R encoder; normdist affinity;
+//   3. registration tree (MST/SPT, depth compression);
+//   4. DUSt3R on (root, first child): the root's pointmap defines the world;
+//   5. breadth-first registration by depth in batches, each parent's reference
+//      side computed once for all its children (or the DUSt3R-dagger baseline:
+//      infer-then-align with a weighted similarity);
+//   6. focal from the root pointmap (Weiszfeld) unless given;
+//   7. PnP (SQPnP + RANSAC) for every image.
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "model/networks.h"
+#include "pipeline/pnp.h"
+#include "pipeline/preprocess.h"
+#include "pipeline/progress.h"
+#include "pipeline/registration_tree.h"
+
+namespace r3 {
+
+enum class ConfFeedback { Aware, Constant };
+
+struct ReconstructionOptions {
+  int size = 512;                  // 512 or 224 (load_images modes)
+  bool consistent_shape = true;
+  TreeType tree = TreeType::MST;
+  int compress = 0;                // depth compression passes
+  int root = -1;                   // -1: argmax of the affinity's column sums
+  int batch = 8;                   // registration batch size
+  ConfFeedback conf_feedback = ConfFeedback::Aware;
+  std::optional<double> focal_px;  // at the processed resolution
+  double min_conf = 6.0;           // PnP: raw confidence threshold
+  // Regist3R's target encoder is bit-identical to DUSt3R's (see
+  // same_target_encoder): the features computed for the affinity are reused.
+  bool shared_target_encoder = false;
+};
+
+struct Reconstruction {
+  std::vector<PreprocessedImage> images;
+  Eigen::MatrixXd affinity;
+  RegistrationTree tree;
+  std::vector<std::vector<float>> pts3d;  // per image [H*W*3], world = root camera frame
+  std::vector<std::vector<float>> conf;   // per image [H*W], raw confidence (>= 1)
+  double focal_px = 0;
+  bool focal_estimated = true;
+  std::vector<PnpResult> poses;
+  bool shared_target_encoder = false;     // Regist3R's target encoder == DUSt3R's (features reused)
+  double flops_saved = 0;                 // by encoding once and reusing reference sides
+};
+
+// `regist3r` may be null: the DUSt3R-dagger baseline registers every image.
+// Throws r3::Error with a one-line reason on bad input.
+Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNetwork& dust3r,
+                           Regist3RNetwork* regist3r, const ReconstructionOptions& options, Progress& progress);
+
+// True when the two checkpoints' target encoders (patch_embed, enc_blocks, enc_norm) are bit-identical.
+bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const NetworkConfig& cfg);
+
+}  // namespace r3

@@ -1,0 +1,132 @@
+// `regist3r bench model`: the whole forward of DUSt3R or Regist3R with stage
+// times, FLOPs, GFLOP/s and peak device memory.
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <random>
+
+#include "model/network_from_checkpoint.h"
+#include "model/flops.h"
+#include "model/networks.h"
+#include "model/random_weights.h"
+#include "runtime/context.h"
+#include "tools/args.h"
+#include "tools/bench/bench.h"
+
+namespace r3::bench {
+namespace {
+
+HostTensor random_tensor(std::vector<int64_t> shape, uint32_t seed, float lo, float hi) {
+  int64_t n = 1;
+  for (auto d : shape) n *= d;
+  std::vector<float> v(size_t(n));
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> d(lo, hi);
+  for (auto& x : v) x = d(rng);
+  return HostTensor::from_floats(std::move(shape), std::move(v));
+}
+
+double mib(double b) { return b / double(1 << 20); }
+
+}  // namespace
+
+int run_model_bench(const std::vector<std::string>& argv) {
+  tools::Args args(argv, {"help", "random"}, {"arch", "size", "batch", "model", "device", "reps"});
+  if (args.flag("help")) {
+    std::printf(
+        "usage: regist3r bench model --arch regist3r|dust3r [--size HxW] [--batch B] (--model MODEL | --random)\n"
+        "                            [--device D] [--reps N]\n"
+        "  --random builds the official full-size architecture (ViT-L/16 encoder 24x1024x16 heads, ViT-B decoder\n"
+        "  12x768x12 heads, DPT head 256/128/[96,192,384,768]) with random weights. Prints the time, FLOPs and\n"
+        "  GFLOP/s per stage and per pair, and the peak device memory. Default size 512x384 (HxW = 384x512).\n");
+    return 0;
+  }
+  const std::string arch = args.get_or("arch", "regist3r");
+  if (arch != "regist3r" && arch != "dust3r") throw Error("--arch must be regist3r or dust3r, got '" + arch + "'");
+  const std::string size = args.get_or("size", "512x384");
+  int W = 0, H = 0;
+  if (std::sscanf(size.c_str(), "%dx%d", &W, &H) != 2 || W <= 0 || H <= 0)
+    throw Error("--size must be WxH (e.g. 512x384), got '" + size + "'");
+  const int B = args.get_int("batch", 1);
+  if (B < 1) throw Error("--batch must be >= 1");
+  const int reps = std::max(1, args.get_int("reps", 1));
+  if (args.flag("random") == args.get("model").has_value()) throw Error("give exactly one of --random and --model");
+
+  ContextOptions opt;
+  opt.device = args.get_or("device", "");
+  Context ctx(opt);
+  const auto& info = ctx.info();
+
+  NetworkConfig cfg;
+  std::unique_ptr<RandomWeights> random;
+  std::unique_ptr<LoadedModel> loaded;
+  WeightLookup lookup;
+  const NetworkKind kind = arch == "dust3r" ? NetworkKind::DUSt3R : NetworkKind::Regist3R;
+  if (args.flag("random")) {
+    cfg = NetworkConfig::official(kind);
+    random = std::make_unique<RandomWeights>(cfg);
+    lookup = random->lookup();
+  } else {
+    loaded = std::make_unique<LoadedModel>(load_model(*args.get("model")));
+    cfg = loaded->config;
+    if (cfg.kind != kind) throw Error(*args.get("model") + " is not a " + arch + " checkpoint");
+    lookup = loaded->lookup();
+  }
+  std::printf("device: %s (%s), driver %s %s; fp32 weights and activations, fp32 accumulation\n",
+              info.name.c_str(), info.type_name().c_str(), info.driver_name.c_str(), info.driver_info.c_str());
+  std::printf("model: %s %s, enc %dx%d/%d heads, dec %dx%d/%d heads, %s head; size %dx%d (WxH), batch %d\n",
+              arch.c_str(), args.flag("random") ? "(random weights)" : args.get("model")->c_str(), cfg.enc_depth,
+              cfg.enc_dim, cfg.enc_heads, cfg.dec_depth, cfg.dec_dim, cfg.dec_heads,
+              cfg.head == HeadKind::Dpt ? "DPT" : "linear", W, H, B);
+  std::fflush(stdout);
+
+  auto img1 = random_tensor({B, 3, H, W}, 1, -1, 1), img2 = random_tensor({B, 3, H, W}, 2, -1, 1);
+  auto pts = random_tensor({B, H, W, 3}, 3, -2, 2), conf = random_tensor({B, H, W}, 4, 0.5f, 1);
+  const StageFlops fl = stage_flops(cfg, H, W);
+  std::map<std::string, double> stage_flop;
+  std::unique_ptr<NetworkBase> net;
+  auto t0 = std::chrono::steady_clock::now();
+  if (kind == NetworkKind::Regist3R) {
+    net = std::make_unique<Regist3RNetwork>(ctx, cfg, lookup);
+    stage_flop = {{"target encoder", fl.target_encoder * B}, {"reference encoder", fl.reference_encoder * B},
+                  {"reference decoder", fl.reference_decoder * B}, {"target decoder", fl.target_decoder * B},
+                  {"head", fl.head * B}};
+  } else {
+    net = std::make_unique<Dust3rNetwork>(ctx, cfg, lookup);
+    stage_flop = {{"target encoder", 2 * fl.target_encoder * B}, {"decoders", 2 * fl.target_decoder * B},
+                  {"heads", 2 * fl.head * B}};
+  }
+  double build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  std::printf("weights: %.0f MiB fp32 in %zu stage groups (checked in %.0f ms)\n", mib(double(net->weight_bytes())),
+              net->weights().groups().size(), build_ms);
+  std::fflush(stdout);
+
+  net->set_stage_timing(true);
+  std::vector<double> totals;
+  for (int r = 0; r < reps; ++r) {
+    net->stage_ms().clear();
+    auto s = std::chrono::steady_clock::now();
+    if (kind == NetworkKind::Regist3R)
+      static_cast<Regist3RNetwork&>(*net).forward(img1, pts, conf, img2);
+    else
+      static_cast<Dust3rNetwork&>(*net).forward(img1, img2);
+    totals.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - s).count());
+  }
+  std::printf("\n%-20s %12s %12s %10s\n", "stage", "time ms", "GFLOP", "GFLOP/s");
+  double compute_ms = 0, flops = 0;
+  for (auto& [stage, f] : stage_flop) {
+    double ms = net->stage_ms()[stage];
+    compute_ms += ms;
+    flops += f;
+    std::printf("%-20s %12.1f %12.1f %10.1f\n", stage.c_str(), ms, f * 1e-9, ms > 0 ? f / (ms * 1e6) : 0.0);
+  }
+  std::printf("%-20s %12.1f %12.1f %10.1f\n", "all stages", compute_ms, flops * 1e-9, flops / (compute_ms * 1e6));
+  std::printf("\nper pair: %.2f s wall (last of %d runs; includes %zu weight uploads in total), %.2f s in stages\n",
+              totals.back() / 1e3 / B, reps, net->weights().upload_count(), compute_ms / 1e3 / B);
+  std::printf("device memory: peak %.0f MiB of a %.0f MiB heap (weights resident now %.0f MiB, activations workspace %.0f MiB)\n",
+              mib(double(ctx.peak_allocated_bytes())), mib(double(ctx.heap_budget())),
+              mib(double(net->weights().resident_bytes())), mib(double(net->workspace_bytes())));
+  return 0;
+}
+
+}  // namespace r3::bench

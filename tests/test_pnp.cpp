@@ -6,9 +6,11 @@
 #include <vector>
 
 #include "model/error.h"
+#include "model/safetensors.h"
 #include "pipeline/pnp.h"
 #include "pipeline/pose_metrics.h"
 #include "pipeline/synthetic_scene.h"
+#include "tests/support/golden.h"
 
 namespace r3 {
 namespace {
@@ -210,6 +212,49 @@ TEST(Pnp, WrongFocalIsWorse) {
   const double e_good = (camera_center(good.cam_from_world) - camera_center(gt)).norm();
   const double e_bad = bad.ok ? (camera_center(bad.cam_from_world) - camera_center(gt)).norm() : 1e9;
   EXPECT_GT(e_bad, 100 * e_good + 1e-3);
+}
+
+// The official pipeline output on real images with the tiny random weights:
+// its raw confidences stay below 6, so the official DirectRegister gets an
+// exception in every solvePnPRansac and silently stores the identity. We must
+// report each failure instead; with a lower threshold PnP runs on the same
+// data without crashing and reports a consistent result.
+TEST(PnpGolden, PipelineTinyOutputs) {
+  R3_REQUIRE_GOLDEN(path, "pipeline_tiny/expected.safetensors");
+  const SafetensorsFile file = SafetensorsFile::open(path);
+  const HostTensor& pts = file.at("224/MST/k0/pts3d");
+  const HostTensor& conf = file.at("224/MST/k0/conf");
+  ASSERT_EQ(pts.shape.size(), 4u);
+  const int n = int(pts.shape[0]), H = int(pts.shape[1]), W = int(pts.shape[2]);
+  const auto xyz = pts.view<float>();
+  const auto c = conf.view<float>();
+  const size_t npix = size_t(H) * W;
+  std::vector<PointmapView> views;
+  for (int i = 0; i < n; ++i)
+    views.push_back({W, H, xyz.subspan(size_t(i) * npix * 3, npix * 3), c.subspan(size_t(i) * npix, npix), {}});
+  const double focal = 0.5 * W / std::tan(30.0 * 3.14159265358979323846 / 180);  // any positive focal
+  const auto strict = solve_pnp_all(views, focal);
+  for (int i = 0; i < n; ++i) {
+    size_t confident = 0;
+    for (size_t p = 0; p < npix; ++p) confident += c[size_t(i) * npix + p] > 6.0f;
+    EXPECT_EQ(strict[size_t(i)].num_points, int(confident));
+    if (confident < 4) {
+      EXPECT_FALSE(strict[size_t(i)].ok);
+      EXPECT_FALSE(strict[size_t(i)].reason.empty());
+    }
+  }
+  PnpOptions loose;
+  loose.min_conf = 0.0;
+  const auto all = solve_pnp_all(views, focal, loose);
+  for (int i = 0; i < n; ++i) {
+    const PnpResult& r = all[size_t(i)];
+    EXPECT_EQ(r.num_points, int(npix));
+    EXPECT_TRUE(r.ok || !r.reason.empty());
+    EXPECT_LE(r.num_inliers, r.num_points);
+    if (r.ok) {
+      EXPECT_LT((r.world_from_cam.matrix() * r.cam_from_world.matrix() - Eigen::Matrix4d::Identity()).norm(), 1e-9);
+    }
+  }
 }
 
 }  // namespace

@@ -1,5 +1,7 @@
 #include "model/networks.h"
 
+#include "model/pointmap_normalization.h"
+
 #include <cmath>
 
 #include "runtime/context.h"
@@ -246,8 +248,7 @@ ReferenceSide ReferenceSide::sample(int64_t i) const {
   s.grid = TokenGrid{1, grid.h, grid.w};
   const int64_t N = grid.tokens();
   for (auto& l : layers) s.layers.push_back(l.view(i * N * l.shape[1], {N, l.shape[1]}));
-  s.center.assign(center.begin() + 3 * i, center.begin() + 3 * i + 3);
-  s.scale = {scale[size_t(i)]};
+  s.norms = {norms[size_t(i)]};
   if (input.valid()) s.input = input.view(i * input.numel() / input.shape[0], {1, input.shape[1], input.shape[2], input.shape[3]});
   if (enc.valid()) s.enc = enc.view(i * N * enc.shape[1], {N, enc.shape[1]});
   return s;
@@ -268,33 +269,19 @@ ReferenceSide Regist3RNetwork::reference_side(const HostTensor& img_ref, const H
   auto g = grid(B, H, W);
   ReferenceSide side;
   side.grid = g;
-  // Inference normalisation (reference_spec.md §5.4): per sample, unmasked mean
-  // and mean distance to it; P_n = (P - m) / (s + 1e-8).
+  // Inference normalisation of the reference pointmap (reference_spec.md §5.4).
   auto img = img_ref.to_float(), pts = pts_ref.to_float(), conf = conf_ref.to_float();
-  std::vector<float> in7(size_t(B * 7 * HW));
-  side.center.resize(size_t(3 * B));
-  side.scale.resize(size_t(B));
+  std::vector<float> pts_n(pts.size());
+  side.norms = normalize_pointmaps(pts, int(B), pts_n);
+  std::vector<float> in7(static_cast<size_t>(B * 7 * HW));
   for (int64_t b = 0; b < B; ++b) {
-    const float* P = pts.data() + b * HW * 3;
-    double m[3] = {0, 0, 0};
-    for (int64_t p = 0; p < HW; ++p)
-      for (int c = 0; c < 3; ++c) m[c] += P[p * 3 + c];
-    for (double& c : m) c /= double(HW);
-    double s = 0;
-    for (int64_t p = 0; p < HW; ++p) {
-      double dx = P[p * 3] - m[0], dy = P[p * 3 + 1] - m[1], dz = P[p * 3 + 2] - m[2];
-      s += std::sqrt(dx * dx + dy * dy + dz * dz);
-    }
-    s /= double(HW);
-    const float mf[3] = {float(m[0]), float(m[1]), float(m[2])}, sf = float(s);
-    const float denom = sf + 1e-8f;
+    // Channels: 0-2 RGB, 3-5 normalised XYZ (CHW), 6 confidence.
     float* dst = in7.data() + b * 7 * HW;
+    const float* P = pts_n.data() + b * HW * 3;
     std::copy(img.begin() + b * 3 * HW, img.begin() + (b + 1) * 3 * HW, dst);
     for (int c = 0; c < 3; ++c)
-      for (int64_t p = 0; p < HW; ++p) dst[(3 + c) * HW + p] = (P[p * 3 + c] - mf[c]) / denom;
+      for (int64_t p = 0; p < HW; ++p) dst[(3 + c) * HW + p] = P[p * 3 + c];
     std::copy(conf.begin() + b * HW, conf.begin() + (b + 1) * HW, dst + 6 * HW);
-    for (int c = 0; c < 3; ++c) side.center[size_t(3 * b + c)] = mf[c];
-    side.scale[size_t(b)] = sf;
   }
   if (cfg_.ref_in_channels != 7) throw Error("reference encoder expects " + std::to_string(cfg_.ref_in_channels) + " channels");
   side.input = DeviceTensor::from_floats(ctx_, {B, 7, H, W}, in7, "ref_input_normalized");
@@ -396,17 +383,11 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
   stage_end(cs, "head");
   cs.submit_and_wait();
 
-  // De-normalise into the world frame: pts * s + m (no +1e-8 here).
+  // De-normalise into the world frame: pts * s + m (no +1e-8 here), per sample.
   auto p = pts.download();
-  const int64_t HW = H * W;
-  for (int64_t b = 0; b < B; ++b) {
-    const auto& r = *refs[size_t(b)];
-    for (int64_t q = 0; q < HW; ++q)
-      for (int c = 0; c < 3; ++c) {
-        float& v = p[size_t((b * HW + q) * 3 + c)];
-        v = v * r.scale[0] + r.center[size_t(c)];
-      }
-  }
+  std::vector<PointmapNormalization> norms;
+  for (auto* r : refs) norms.push_back(r->norms[0]);
+  denormalize_pointmaps(p, norms, p);
   TensorMap out;
   out["pts3d"] = host_floats({B, H, W, 3}, std::move(p));
   out["conf"] = download_host(conf, {B, H, W});

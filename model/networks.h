@@ -18,6 +18,7 @@
 #include "model/device_weights.h"
 #include "model/heads.h"
 #include "model/network_config.h"
+#include "model/pointmap_normalization.h"
 #include "model/vit_encoder.h"
 #include "model/workspace.h"
 
@@ -82,7 +83,7 @@ class Dust3rNetwork : public NetworkBase {
 struct ReferenceSide {
   TokenGrid grid;
   std::vector<DeviceTensor> layers;           // D tensors [B*N, dec_dim]
-  std::vector<float> center, scale;           // per sample: the normalisation m (3 floats) and s
+  std::vector<PointmapNormalization> norms;   // per sample: the reference normalisation (m, s)
   DeviceTensor input;                         // ref_input_normalized [B,7,H,W] (kept for intermediates)
   DeviceTensor enc;                           // enc_ref [B*N, enc_dim]
   // Sample `i` as a batch of one (views into the same buffers).

@@ -19,7 +19,7 @@ const HostTensor& RandomWeights::get(const std::string& key) {
   const auto& shape = it->second;
   int64_t n = 1;
   for (auto d : shape) n *= d;
-  std::vector<float> v(size_t(n));
+  std::vector<float> v(static_cast<size_t>(n));
   uint32_t h = seed_;
   for (char ch : key) h = h * 16777619u ^ uint8_t(ch);
   std::mt19937 rng(h);

@@ -4,6 +4,7 @@
 #include <map>
 
 #include "model/flops.h"
+#include "model/pointmap_normalization.h"
 #include "pipeline/affinity.h"
 #include "pipeline/focal.h"
 #include "pipeline/image_io.h"
@@ -42,6 +43,40 @@ bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const Net
   return true;
 }
 
+void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& opt, Progress& progress) {
+  const int n = int(rec.images.size());
+  const int H = rec.images[0].height, W = rec.images[0].width;
+  const int root = rec.tree.root;
+  // Intrinsics: one focal from the root pointmap.
+  if (opt.focal_px) {
+    if (!(*opt.focal_px > 0)) throw Error("--focal must be positive");
+    rec.focal_px = *opt.focal_px;
+    rec.focal_estimated = false;
+  } else {
+    rec.focal_px = estimate_focal_weiszfeld(rec.pts3d[size_t(root)].data(), H, W);
+  }
+
+  // Poses.
+  progress.begin("PnP", size_t(n));
+  std::vector<PointmapView> views;
+  for (int i = 0; i < n; ++i) {
+    PointmapView pv;
+    pv.width = W;
+    pv.height = H;
+    pv.xyz_world = rec.pts3d[size_t(i)];
+    pv.conf = rec.conf[size_t(i)];
+    views.push_back(pv);
+  }
+  PnpOptions po;
+  po.min_conf = opt.min_conf;
+  rec.poses = solve_pnp_all(views, rec.focal_px, po);
+  progress.advance(size_t(n));
+  progress.end();
+  for (int i = 0; i < n; ++i)
+    if (!rec.poses[size_t(i)].ok)
+      progress.note("PnP failed for " + rec.images[size_t(i)].name + ": " + rec.poses[size_t(i)].reason);
+}
+
 Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNetwork& dust3r,
                            Regist3RNetwork* regist3r, const ReconstructionOptions& opt, Progress& progress) {
   Reconstruction rec;
@@ -76,8 +111,8 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
 
   // 2. Encode every image once (DUSt3R encoder), affinity from the features.
   progress.begin("encode", size_t(n));
-  std::vector<DeviceTensor> features(size_t(n));
-  std::vector<std::vector<float>> host_features(size_t(n));
+  std::vector<DeviceTensor> features(static_cast<size_t>(n));
+  std::vector<std::vector<float>> host_features(static_cast<size_t>(n));
   for (int i = 0; i < n; ++i) {
     features[size_t(i)] = dust3r.encode(dust3r.upload_image(image_tensor(rec.images[size_t(i)]), "image"));
     host_features[size_t(i)] = features[size_t(i)].download();
@@ -99,7 +134,7 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
   progress.begin("DUSt3R", 1);
   rec.pts3d.assign(size_t(n), {});
   rec.conf.assign(size_t(n), {});
-  std::vector<std::vector<float>> conf_in(size_t(n));  // the confidence channel fed to Regist3R
+  std::vector<std::vector<float>> conf_in(static_cast<size_t>(n));  // the confidence channel fed to Regist3R
   const int partner = rec.tree.children[size_t(root)].empty() ? root : rec.tree.children[size_t(root)][0];
   {
     // The official bootstrap re-encodes both images.
@@ -120,7 +155,7 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
     Regist3RNetwork& net = *regist3r;
     std::map<int, ReferenceSide> sides;      // parent -> its reference side
     std::map<int, int> children_left;        // parent -> children not yet registered
-    std::vector<DeviceTensor> reg_features(size_t(n));
+    std::vector<DeviceTensor> reg_features(static_cast<size_t>(n));
     auto target_features = [&](int i) -> const DeviceTensor& {
       if (opt.shared_target_encoder) return features[size_t(i)];
       if (!reg_features[size_t(i)].valid())
@@ -154,9 +189,8 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
           const int v = level[k], p = rec.tree.parent[size_t(v)];
           rec.pts3d[size_t(v)] = sample_values(out.at("pts3d"), int64_t(k - start));
           rec.conf[size_t(v)] = sample_values(out.at("conf"), int64_t(k - start));
-          auto& c = conf_in[size_t(v)];
-          c = rec.conf[size_t(v)];
-          for (auto& x : c) x = opt.conf_feedback == ConfFeedback::Aware ? x / (1.0f + x) : 1.0f;
+          conf_in[size_t(v)] = opt.conf_feedback == ConfFeedback::Aware ? confidence_feedback(rec.conf[size_t(v)])
+                                                                         : std::vector<float>(size_t(H * W), 1.0f);
           if (--children_left[p] == 0) sides.erase(p);  // no child of p left: release its side
           reg_features[size_t(v)] = DeviceTensor();
         }
@@ -187,34 +221,7 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
     progress.end();
   }
 
-  // 6. Intrinsics: one focal from the root pointmap.
-  if (opt.focal_px) {
-    if (!(*opt.focal_px > 0)) throw Error("--focal must be positive");
-    rec.focal_px = *opt.focal_px;
-    rec.focal_estimated = false;
-  } else {
-    rec.focal_px = estimate_focal_weiszfeld(rec.pts3d[size_t(root)].data(), H, W);
-  }
-
-  // 7. Poses.
-  progress.begin("PnP", size_t(n));
-  std::vector<PointmapView> views;
-  for (int i = 0; i < n; ++i) {
-    PointmapView pv;
-    pv.width = W;
-    pv.height = H;
-    pv.xyz_world = rec.pts3d[size_t(i)];
-    pv.conf = rec.conf[size_t(i)];
-    views.push_back(pv);
-  }
-  PnpOptions po;
-  po.min_conf = opt.min_conf;
-  rec.poses = solve_pnp_all(views, rec.focal_px, po);
-  progress.advance(size_t(n));
-  progress.end();
-  for (int i = 0; i < n; ++i)
-    if (!rec.poses[size_t(i)].ok)
-      progress.note("PnP failed for " + rec.images[size_t(i)].name + ": " + rec.poses[size_t(i)].reason);
+  estimate_cameras(rec, opt, progress);
   return rec;
 }
 

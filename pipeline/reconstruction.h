@@ -59,6 +59,11 @@ struct Reconstruction {
 Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNetwork& dust3r,
                            Regist3RNetwork* regist3r, const ReconstructionOptions& options, Progress& progress);
 
+// Steps 6 and 7 on predicted pointmaps (rec.images, tree, pts3d, conf set):
+// the focal (estimated from the root pointmap unless options.focal_px) and a
+// PnP pose per image; failures are reported through `progress` and pnp_ok.
+void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& options, Progress& progress);
+
 // True when the two checkpoints' target encoders (patch_embed, enc_blocks, enc_norm) are bit-identical.
 bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const NetworkConfig& cfg);
 

@@ -102,7 +102,7 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
                       meta);
 
     // Views with colours, the point cloud.
-    std::vector<std::vector<uint8_t>> rgb(size_t(n));
+    std::vector<std::vector<uint8_t>> rgb(static_cast<size_t>(n));
     std::vector<PointmapView> views, registered_views;
     std::vector<RegisteredImage> registered;
     for (int i = 0; i < n; ++i) {

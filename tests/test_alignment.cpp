@@ -10,7 +10,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "model/error.h"
-#include "pipeline/pointmap_normalization.h"
+#include "model/pointmap_normalization.h"
 #include "pipeline/similarity_alignment.h"
 
 namespace r3 {

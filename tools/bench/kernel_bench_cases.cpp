@@ -9,7 +9,7 @@ namespace {
 
 DeviceTensor filled(Context& ctx, std::vector<int64_t> shape, float scale, const char* label) {
   auto t = DeviceTensor::create(ctx, std::move(shape), DType::F32, label);
-  std::vector<float> v(size_t(t.numel()));
+  std::vector<float> v(static_cast<size_t>(t.numel()));
   uint32_t s = 12345;
   for (auto& x : v) {
     s = s * 1664525u + 1013904223u;

@@ -19,7 +19,7 @@ namespace {
 HostTensor random_tensor(std::vector<int64_t> shape, uint32_t seed, float lo, float hi) {
   int64_t n = 1;
   for (auto d : shape) n *= d;
-  std::vector<float> v(size_t(n));
+  std::vector<float> v(static_cast<size_t>(n));
   std::mt19937 rng(seed);
   std::uniform_real_distribution<float> d(lo, hi);
   for (auto& x : v) x = d(rng);

@@ -1,4 +1,4 @@
-#include "pipeline/pointmap_normalization.h"
+#include "model/pointmap_normalization.h"
 
 #include <cmath>
 #include <string>

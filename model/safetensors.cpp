@@ -1,10 +1,5 @@
 #include "model/safetensors.h"
 
-#include <fcntl.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -12,49 +7,23 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "model/file_map.h"
+
 namespace r3 {
-namespace {
-
-struct Mapping {
-  void* addr = nullptr;
-  size_t size = 0;
-  ~Mapping() {
-    if (addr && addr != MAP_FAILED) munmap(addr, size);
-  }
-};
-
-std::shared_ptr<Mapping> map_file(const std::string& path) {
-  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw Error(path + ": cannot open: " + std::strerror(errno));
-  struct stat st{};
-  if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    ::close(fd);
-    throw Error(path + ": not a regular file");
-  }
-  auto m = std::make_shared<Mapping>();
-  m->size = size_t(st.st_size);
-  if (m->size > 0) {
-    m->addr = mmap(nullptr, m->size, PROT_READ, MAP_PRIVATE, fd, 0);
-    if (m->addr == MAP_FAILED) {
-      ::close(fd);
-      throw Error(path + ": mmap failed: " + std::strerror(errno));
-    }
-  }
-  ::close(fd);
-  return m;
-}
-
-}  // namespace
 
 SafetensorsFile SafetensorsFile::open(const std::string& path) {
   auto map = map_file(path);
-  const auto* bytes = static_cast<const std::byte*>(map->addr);
-  if (map->size < 8) throw Error(path + ": not a safetensors file (shorter than its 8-byte header length)");
+  return parse(path, map, map->data, map->size);
+}
+
+SafetensorsFile SafetensorsFile::parse(const std::string& path, std::shared_ptr<const void> owner,
+                                       const std::byte* bytes, size_t size) {
+  if (size < 8) throw Error(path + ": not a safetensors file (shorter than its 8-byte header length)");
   uint64_t header_len = 0;
   for (int i = 7; i >= 0; --i) header_len = header_len << 8 | uint64_t(bytes[i]);
-  if (header_len > map->size - 8 || header_len > (100u << 20))
+  if (header_len > size - 8 || header_len > (100u << 20))
     throw Error(path + ": safetensors header length " + std::to_string(header_len) + " exceeds the file size " +
-                std::to_string(map->size));
+                std::to_string(size));
   const char* hdr = reinterpret_cast<const char*>(bytes + 8);
   nlohmann::json j;
   try {
@@ -64,7 +33,7 @@ SafetensorsFile SafetensorsFile::open(const std::string& path) {
   }
   if (!j.is_object()) throw Error(path + ": safetensors header is not a JSON object");
   const std::byte* data = bytes + 8 + header_len;
-  const uint64_t data_size = map->size - 8 - header_len;
+  const uint64_t data_size = size - 8 - header_len;
 
   SafetensorsFile f;
   f.path = path;
@@ -109,7 +78,7 @@ SafetensorsFile SafetensorsFile::open(const std::string& path) {
                 dtype_name(t.dtype) + " needs " + std::to_string(numel * dtype_size(t.dtype)));
     t.data = data + b;
     t.nbytes = size_t(e - b);
-    t.owner = map;
+    t.owner = owner;
     if (e > b) ranges.push_back({b, {e, key}});
     f.tensors.emplace(key, std::move(t));
   }

@@ -18,6 +18,10 @@ struct SafetensorsFile {
 
   // Throws r3::Error naming the file and the offending key.
   static SafetensorsFile open(const std::string& path);
+  // The same checks on bytes already in memory (`owner` keeps them alive;
+  // `path` only names them in messages). Used by open() and the fuzz tests.
+  static SafetensorsFile parse(const std::string& path, std::shared_ptr<const void> owner,
+                               const std::byte* bytes, size_t size);
   const HostTensor& at(const std::string& name) const;  // throws naming the missing key
   bool has(const std::string& name) const { return tensors.count(name) != 0; }
 };

@@ -1,0 +1,112 @@
+// regist3r inspect MODEL: what a checkpoint is, without running it.
+#include <cstdio>
+#include <map>
+#include <set>
+
+#include "model/checkpoint.h"
+#include "model/model_description.h"
+#include "tools/args.h"
+#include "tools/command.h"
+
+namespace r3::tools {
+namespace {
+
+std::string mode_str(const std::string& mode, double lo, double hi) {
+  return "('" + mode + "', " + config_float(lo).repr() + ", " + config_float(hi).repr() + ")";
+}
+
+std::string with_commas(int64_t n) {
+  std::string s = std::to_string(n), out;
+  for (size_t i = 0; i < s.size(); ++i) {
+    if (i && (s.size() - i) % 3 == 0) out.push_back(',');
+    out.push_back(s[i]);
+  }
+  return out;
+}
+
+int inspect(const std::vector<std::string>& argv) {
+  Args a(argv, {"help", "json", "read-all"}, {});
+  if (a.flag("help") || a.positional().size() != 1) {
+    std::fprintf(stderr,
+                 "usage: regist3r inspect MODEL [--json] [--read-all]\n"
+                 "  MODEL: a .pth (torch.save), a .safetensors, or a Hugging Face folder (config.json +\n"
+                 "  model.safetensors). Prints the model kind, constructor, dims, parameter counts and dtypes.\n"
+                 "  --json      print the model description as JSON only\n"
+                 "  --read-all  also read every weight byte (prints a checksum; for load measurements)\n");
+    return a.flag("help") ? 0 : 2;
+  }
+  const Checkpoint c = load_checkpoint(a.positional()[0]);
+  const ModelDescription& d = c.desc;
+  if (a.flag("json")) {
+    std::printf("%s\n", d.to_json().c_str());
+    return 0;
+  }
+  std::printf("file:         %s (%s)\n", c.source_path.c_str(), c.format.c_str());
+  std::printf("model:        %s\n", d.kind_name());
+  std::printf("constructor:  %s\n", c.constructor.c_str());
+  std::printf("encoder:      %d blocks, width %d, %d heads (head dim %d), mlp %d, patch %d, RoPE base %g\n",
+              d.enc_depth, d.enc_embed_dim, d.enc_num_heads, d.enc_head_dim(), d.enc_mlp_dim, d.patch_size,
+              double(d.rope_base));
+  std::printf("decoder:      %d blocks, width %d, %d heads (head dim %d), mlp %d\n", d.dec_depth, d.dec_embed_dim,
+              d.dec_num_heads, d.dec_head_dim(), d.dec_mlp_dim);
+  if (d.kind == ModelDescription::Kind::Regist3R)
+    std::printf("reference:    %d input channels (RGB, XYZ, confidence), %d ref decoder blocks\n", d.ref_in_channels,
+                d.dec_depth - 1);
+  if (d.head_type == ModelDescription::HeadType::Dpt)
+    std::printf("head:         dpt x%zu, feature_dim %d, head.0 %d, last_dim %d, layer_dims [%d, %d, %d, %d], "
+                "hooks [%d, %d, %d, %d], %d output channels\n",
+                d.head_prefixes().size(), d.dpt_feature_dim, d.dpt_head_mid_dim, d.dpt_last_dim, d.dpt_layer_dims[0],
+                d.dpt_layer_dims[1], d.dpt_layer_dims[2], d.dpt_layer_dims[3], d.dpt_hooks[0], d.dpt_hooks[1],
+                d.dpt_hooks[2], d.dpt_hooks[3], d.head_out_channels);
+  else
+    std::printf("head:         linear x%zu, %d output channels\n", d.head_prefixes().size(), d.head_out_channels);
+  std::printf("depth_mode:   %s\n", mode_str(d.depth_mode, d.depth_min, d.depth_max).c_str());
+  std::printf("conf_mode:    %s\n", d.has_conf ? mode_str(d.conf_mode, d.conf_min, d.conf_max).c_str() : "None");
+  std::printf("img_size:     %d x %d (training size)\n", d.img_size[0], d.img_size[1]);
+  std::printf("parameters:   %s\n", with_commas(d.param_count).c_str());
+  for (auto& [part, n] : d.part_params) std::printf("  %-12s %s\n", part.c_str(), with_commas(n).c_str());
+
+  // Dtypes and tensors outside the architecture (aliases counted once by data pointer).
+  std::set<std::string> used;
+  for (auto& s : required_tensors(d)) used.insert(s.name);
+  std::map<std::string, std::pair<int, int64_t>> dtypes;
+  std::set<const std::byte*> seen;
+  std::vector<std::string> unused;
+  size_t bytes = 0;
+  for (auto& [k, t] : c.weights) {
+    if (!seen.insert(t.data).second && t.nbytes) continue;
+    auto& e = dtypes[dtype_name(t.dtype)];
+    ++e.first;
+    e.second += t.numel();
+    bytes += t.nbytes;
+    if (!used.count(k)) unused.push_back(k);
+  }
+  std::string ds;
+  for (auto& [n, e] : dtypes) ds += (ds.empty() ? "" : ", ") + n + " (" + std::to_string(e.first) + " tensors)";
+  std::printf("dtypes:       %s\n", ds.c_str());
+  std::printf("tensors:      %zu names, %s bytes of weights\n", c.weights.size(), with_commas(int64_t(bytes)).c_str());
+  if (!unused.empty()) {
+    std::string u;
+    for (size_t i = 0; i < unused.size() && i < 6; ++i) u += (i ? ", " : "") + unused[i];
+    if (unused.size() > 6) u += ", ...";
+    std::printf("not used:     %zu (%s)\n", unused.size(), u.c_str());
+  }
+  if (a.flag("read-all")) {
+    uint64_t sum = 0;
+    for (auto& [k, t] : c.weights) {
+      uint64_t h = 1469598103934665603ull;
+      const auto* b = reinterpret_cast<const uint64_t*>(t.data);
+      size_t n = t.nbytes / 8;
+      for (size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 1099511628211ull;
+      for (size_t i = n * 8; i < t.nbytes; ++i) h = (h ^ uint64_t(t.data[i])) * 1099511628211ull;
+      sum += h;
+    }
+    std::printf("checksum:     %016llx (every weight byte read)\n", static_cast<unsigned long long>(sum));
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace r3::tools
+
+R3_COMMAND("inspect", "describe a checkpoint (.pth, .safetensors or Hugging Face folder)", r3::tools::inspect);

@@ -75,6 +75,11 @@ Checkpoint from_safetensors(const SafetensorsFile& f, const fs::path& config_pat
 
 }  // namespace
 
+std::string dpt_alias_of(const std::string& key) {
+  std::string twin;
+  return layer_rn_twin(key, &twin) ? twin : std::string();
+}
+
 const HostTensor& Checkpoint::weight(const std::string& key) const {
   auto it = weights.find(key);
   if (it != weights.end()) return it->second;

@@ -40,6 +40,9 @@ Checkpoint load_checkpoint(const std::string& path);
 Checkpoint assemble_checkpoint(ModelConfig config, std::string constructor, WeightMap weights,
                                std::string source_path, std::string format);
 
+// The other name of a DPT scratch.layer{k}_rn / scratch.layer_rn.{k-1} key, or "".
+std::string dpt_alias_of(const std::string& key);
+
 // Metadata keys of our safetensors files.
 inline constexpr const char* kMetaConstructor = "regist3r.constructor";
 inline constexpr const char* kMetaDescription = "regist3r.description";

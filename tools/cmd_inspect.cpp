@@ -1,4 +1,5 @@
 // regist3r inspect MODEL: what a checkpoint is, without running it.
+#include <cmath>
 #include <cstdio>
 #include <map>
 #include <set>
@@ -11,8 +12,13 @@
 namespace r3::tools {
 namespace {
 
+std::string number_str(double v) {  // 1 rather than 1.0, as the constructors write it
+  if (std::isfinite(v) && v == std::floor(v) && std::abs(v) < 1e15) return std::to_string(int64_t(v));
+  return config_float(v).repr();
+}
+
 std::string mode_str(const std::string& mode, double lo, double hi) {
-  return "('" + mode + "', " + config_float(lo).repr() + ", " + config_float(hi).repr() + ")";
+  return "('" + mode + "', " + number_str(lo) + ", " + number_str(hi) + ")";
 }
 
 std::string with_commas(int64_t n) {
@@ -68,7 +74,10 @@ int inspect(const std::vector<std::string>& argv) {
 
   // Dtypes and tensors outside the architecture (aliases counted once by data pointer).
   std::set<std::string> used;
-  for (auto& s : required_tensors(d)) used.insert(s.name);
+  for (auto& s : required_tensors(d)) {
+    used.insert(s.name);
+    if (auto twin = dpt_alias_of(s.name); !twin.empty()) used.insert(twin);
+  }
   std::map<std::string, std::pair<int, int64_t>> dtypes;
   std::set<const std::byte*> seen;
   std::vector<std::string> unused;

@@ -3,7 +3,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <sstream>
 
 #include "model/error.h"
@@ -17,15 +16,21 @@ namespace {
 
 // The DPT scratch module holds layer{k}_rn and a ModuleList layer_rn[k-1] of the same convs.
 bool layer_rn_twin(const std::string& key, std::string* twin) {
-  static const std::regex a(R"((.*\.dpt\.scratch\.)layer([1-4])_rn(\..*))");
-  static const std::regex b(R"((.*\.dpt\.scratch\.)layer_rn\.([0-3])(\..*))");
-  std::smatch m;
-  if (std::regex_match(key, m, a)) {
-    *twin = m[1].str() + "layer_rn." + std::to_string(std::stoi(m[2].str()) - 1) + m[3].str();
+  static const std::string scratch = ".dpt.scratch.";
+  const size_t at = key.find(scratch);
+  if (at == std::string::npos) return false;
+  const size_t p = at + scratch.size();
+  const std::string head = key.substr(0, p);
+  // layer{k}_rn.<rest>, k = 1..4
+  if (key.compare(p, 5, "layer") == 0 && p + 9 <= key.size() && key[p + 5] >= '1' && key[p + 5] <= '4' &&
+      key.compare(p + 6, 3, "_rn") == 0 && (p + 9 == key.size() || key[p + 9] == '.')) {
+    *twin = head + "layer_rn." + char(key[p + 5] - 1) + key.substr(p + 9);
     return true;
   }
-  if (std::regex_match(key, m, b)) {
-    *twin = m[1].str() + "layer" + std::to_string(std::stoi(m[2].str()) + 1) + "_rn" + m[3].str();
+  // layer_rn.{k}.<rest>, k = 0..3
+  if (key.compare(p, 9, "layer_rn.") == 0 && p + 10 <= key.size() && key[p + 9] >= '0' && key[p + 9] <= '3' &&
+      (p + 10 == key.size() || key[p + 10] == '.')) {
+    *twin = head + "layer" + char(key[p + 9] + 1) + "_rn" + key.substr(p + 10);
     return true;
   }
   return false;

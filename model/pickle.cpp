@@ -54,6 +54,8 @@ class Machine {
   Machine(std::span<const std::byte> data, const std::string& name) : d_(data), name_(name) {}
 
   Unpickled run() {
+    out_.values.reserve(std::min<size_t>(d_.size() / 4 + 16, size_t(1) << 22));  // about one value per 4-8 bytes
+    stack_.reserve(64);
     while (true) {
       const size_t at = pos_;
       const uint8_t op = u8();

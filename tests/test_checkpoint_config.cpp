@@ -111,3 +111,15 @@ TEST(ModelConfig, DescriptionRefusals) {
   EXPECT_EQ(d.head_out_channels, 3);
   EXPECT_EQ(ModelDescription::from_json(d.to_json()), d);
 }
+
+#include "model/checkpoint.h"
+
+TEST(ModelConfig, DptAliasNames) {
+  EXPECT_EQ(dpt_alias_of("downstream_head1.dpt.scratch.layer1_rn.weight"), "downstream_head1.dpt.scratch.layer_rn.0.weight");
+  EXPECT_EQ(dpt_alias_of("downstream_head.dpt.scratch.layer_rn.3.weight"), "downstream_head.dpt.scratch.layer4_rn.weight");
+  EXPECT_EQ(dpt_alias_of("downstream_head.dpt.scratch.layer5_rn.weight"), "");
+  EXPECT_EQ(dpt_alias_of("downstream_head.dpt.scratch.layer_rn.4.weight"), "");
+  EXPECT_EQ(dpt_alias_of("downstream_head.dpt.scratch.layer1_rnx.weight"), "");
+  EXPECT_EQ(dpt_alias_of("downstream_head.dpt.scratch.refinenet1.out_conv.weight"), "");
+  EXPECT_EQ(dpt_alias_of("enc_blocks.0.attn.qkv.weight"), "");
+}

@@ -1,6 +1,8 @@
 // regist3r inspect MODEL: what a checkpoint is, without running it.
 #include <cmath>
 #include <cstdio>
+#include <fstream>
+#include <string>
 #include <map>
 #include <set>
 
@@ -111,6 +113,10 @@ int inspect(const std::vector<std::string>& argv) {
       sum += h;
     }
     std::printf("checksum:     %016llx (every weight byte read)\n", static_cast<unsigned long long>(sum));
+    // Mapped file pages count in RSS but are clean page cache; the heap is RssAnon.
+    std::ifstream status("/proc/self/status");
+    for (std::string line; std::getline(status, line);)
+      if (line.rfind("RssAnon:", 0) == 0 || line.rfind("RssFile:", 0) == 0) std::printf("memory:       %s\n", line.c_str());
   }
   return 0;
 }

@@ -287,3 +287,21 @@ TEST(Checkpoint, StorageOffsetsAndStrides) {
   EXPECT_NE(c.weights.at("transposed").owner, c.weights.at("offset").owner);
   fs::remove_all(tmp);
 }
+
+TEST(Checkpoint, EitherAliasNameAlone) {
+  const std::string ctor = test::tiny_constructor(true, "dpt");
+  WeightMap only_list;  // a checkpoint carrying only the ModuleList names scratch.layer_rn.{k-1}
+  for (auto& [k, t] : test::tiny_weights(ctor)) {
+    const std::string twin = dpt_alias_of(k);
+    only_list.emplace(twin.empty() ? k : twin, t);
+  }
+  ASSERT_FALSE(only_list.count("downstream_head.dpt.scratch.layer1_rn.weight"));
+  const Checkpoint c = assemble_checkpoint(parse_constructor(ctor), ctor, only_list, "x", "memory");
+  EXPECT_EQ(c.weight("downstream_head.dpt.scratch.layer1_rn.weight").data,
+            c.weight("downstream_head.dpt.scratch.layer_rn.0.weight").data);
+  EXPECT_EQ(c.desc.dpt_layer_dims, (std::array<int, 4>{4, 8, 12, 16}));
+  // Twins of different shapes are an error, not a silent pick.
+  WeightMap both = only_list;
+  both["downstream_head.dpt.scratch.layer1_rn.weight"] = HostTensor::from_floats({1}, {0});
+  EXPECT_THROW(assemble_checkpoint(parse_constructor(ctor), ctor, both, "x", "memory"), Error);
+}

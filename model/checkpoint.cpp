@@ -1,6 +1,7 @@
 #include "model/checkpoint.h"
 
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -170,7 +171,12 @@ Checkpoint load_checkpoint(const std::string& path) {
       std::string ctor = pth.constructor;
       return assemble_checkpoint(std::move(cfg), std::move(ctor), std::move(pth.weights), path, "pth");
     }
-    SafetensorsFile f = SafetensorsFile::open(path);
+    SafetensorsFile f;
+    try {
+      f = SafetensorsFile::open(path);
+    } catch (const Error& e) {
+      throw Error(path + ": neither a torch.save zip nor a valid safetensors file (" + e.what() + ")");
+    }
     fs::path cfg;
     if (!f.metadata.count(kMetaConstructor)) {
       fs::path beside = p.parent_path() / "config.json";
@@ -199,10 +205,25 @@ void save_checkpoint_safetensors(const Checkpoint& ckpt, const std::string& path
     }
     const bool is_float = t.dtype == DType::F32 || t.dtype == DType::F64 || t.dtype == DType::BF16;
     if (fp16 && is_float) {
-      const std::vector<float> v = t.to_float();
-      std::vector<uint16_t> h(v.size());
-      for (size_t i = 0; i < v.size(); ++i) h[i] = float_to_half(v[i]);
-      out.emplace_back(k, HostTensor::from_vector(DType::F16, t.shape, h));
+      const size_t n = size_t(t.numel());
+      std::vector<std::byte> h(n * 2);
+      for (size_t i = 0; i < n; ++i) {
+        float f;
+        if (t.dtype == DType::F32) {
+          std::memcpy(&f, t.data + 4 * i, 4);
+        } else if (t.dtype == DType::BF16) {
+          uint16_t b;
+          std::memcpy(&b, t.data + 2 * i, 2);
+          f = bfloat16_to_float(b);
+        } else {
+          double d;
+          std::memcpy(&d, t.data + 8 * i, 8);
+          f = float(d);
+        }
+        const uint16_t v = float_to_half(f);
+        std::memcpy(h.data() + 2 * i, &v, 2);
+      }
+      out.emplace_back(k, HostTensor::from_bytes(DType::F16, t.shape, std::move(h)));
     } else {
       out.emplace_back(k, t);
     }

@@ -235,3 +235,28 @@ TEST_F(Hostile, HostileConstructorAndConfig) {
   EXPECT_NE(load_error(dir + "/hf").find("config.json"), std::string::npos) << load_error(dir + "/hf");
   EXPECT_EQ(load_error(dir + "/hf/model.safetensors"), "");
 }
+
+TEST_F(Hostile, Zip64EndRecordsAreRead) {
+  // Rewrite a small archive's end as a zip64 writer would: saturated fields in the classic record,
+  // the real values in a zip64 end record found through its locator.
+  const std::string good = test::write_tiny_pth(dir, false);
+  auto b = test::read_bytes(good);
+  const size_t eocd = eocd_of(b);
+  const uint64_t count = uint64_t(b[eocd + 10]) | uint64_t(b[eocd + 11]) << 8;
+  const uint64_t cd_size = u32_at(b, eocd + 12), cd_off = u32_at(b, eocd + 16);
+  b.resize(eocd);
+  auto le = [&](uint64_t v, int n) { for (int i = 0; i < n; ++i) b.push_back(std::byte((v >> (8 * i)) & 0xff)); };
+  const uint64_t z64 = b.size();
+  le(0x06064b50, 4); le(44, 8); le(45, 2); le(45, 2); le(0, 4); le(0, 4);
+  le(count, 8); le(count, 8); le(cd_size, 8); le(cd_off, 8);
+  le(0x07064b50, 4); le(0, 4); le(z64, 8); le(1, 4);
+  le(0x06054b50, 4); le(0, 4); le(0xffff, 2); le(0xffff, 2); le(0xffffffff, 4); le(0xffffffff, 4); le(0, 2);
+  test::write_bytes(dir + "/z64.pth", b);
+  const Checkpoint c = load_checkpoint(dir + "/z64.pth");
+  EXPECT_EQ(c.desc, load_checkpoint(good).desc);
+  // A saturated record without its locator is refused.
+  auto broken = b;
+  put_u32(broken, z64 + 56, 0);
+  test::write_bytes(dir + "/z64b.pth", broken);
+  EXPECT_NE(load_error(dir + "/z64b.pth").find("zip64"), std::string::npos) << load_error(dir + "/z64b.pth");
+}

@@ -17,7 +17,7 @@ double gelu_ref(double x) { return 0.5 * x * std::erfc(-x / std::sqrt(2.0)); }
 
 std::vector<float> linear_ref(const std::vector<float>& x, const std::vector<float>& w, const std::vector<float>* b,
                               bool gelu, const std::vector<float>* r, int64_t M, int64_t N, int64_t K) {
-  std::vector<float> y(size_t(M * N));
+  std::vector<float> y(static_cast<size_t>(M * N));
   for (int64_t m = 0; m < M; ++m)
     for (int64_t n = 0; n < N; ++n) {
       double acc = b ? (*b)[size_t(n)] : 0.0;

@@ -1,0 +1,69 @@
+#include "runtime/ops/attention.h"
+
+#include <cmath>
+
+#include "runtime/ops/op_util.h"
+
+namespace r3::ops {
+
+void record_attention(CommandStream& cs, Context& ctx, const DeviceTensor& q, const DeviceTensor& k,
+                      const DeviceTensor& v, const DeviceTensor& out, const AttentionParams& a) {
+  const std::string op = "attention";
+  auto s = [](int64_t x) { return std::to_string(x); };
+  require(a.batch > 0 && a.num_heads > 0 && a.nq > 0 && a.nk > 0, op,
+          "batch, num_heads, nq and nk must be positive (got " + s(a.batch) + ", " + s(a.num_heads) + ", " + s(a.nq) +
+              ", " + s(a.nk) + ")");
+  require(a.head_dim > 0 && a.head_dim % 4 == 0 && a.head_dim <= 256, op,
+          "head_dim " + s(a.head_dim) + " must be a multiple of 4 in [4, 256]");
+  require(std::isfinite(a.scale), op, "scale must be finite");
+  require(a.queries_per_invocation >= 1 && a.queries_per_invocation <= 32 && a.key_block >= 1 && a.key_block <= 16, op,
+          "queries_per_invocation must be in [1, 32] and key_block in [1, 16]");
+  const int64_t HD = a.num_heads * a.head_dim;
+  struct Operand {
+    const char* name;
+    const DeviceTensor& t;
+    int64_t rows, stride, offset;
+  };
+  for (const Operand& o : {Operand{"q", q, a.batch * a.nq, a.q_stride, a.q_offset},
+                           Operand{"k", k, a.batch * a.nk, a.k_stride, a.k_offset},
+                           Operand{"v", v, a.batch * a.nk, a.v_stride, a.v_offset}}) {
+    const std::string n = o.name;
+    require(o.t.dtype == DType::F32, op, n + ": float32 tensors only");
+    require(o.offset >= 0 && o.offset + HD <= o.stride, op,
+            n + ": columns [" + s(o.offset) + ", +" + s(HD) + ") exceed the row stride " + s(o.stride));
+    require(o.stride % 4 == 0 && o.offset % 4 == 0 && o.t.offset % 16 == 0, op,
+            n + ": stride " + s(o.stride) + " and offset " + s(o.offset) +
+                " must be multiples of 4 and the tensor 16-byte aligned");
+    require(o.t.numel() >= (o.rows - 1) * o.stride + o.offset + HD, op,
+            n + ": tensor " + o.t.shape_str() + " is smaller than " + s(o.rows) + " rows of stride " + s(o.stride));
+    require(o.rows * o.stride < (int64_t(1) << 31), op, n + ": tensor too large for 32-bit indexing");
+  }
+  require(out.dtype == DType::F32 && out.numel() == a.batch * a.nq * HD, op,
+          "output " + out.shape_str() + " must hold [" + s(a.batch * a.nq) + ", " + s(HD) + "] floats");
+  for (const DeviceTensor* in : {&q, &k, &v})
+    require(in->buffer != out.buffer || in->offset >= out.offset + out.bytes() || out.offset >= in->offset + in->bytes(),
+            op, "output overlaps an input");
+  require(a.batch * a.nq * HD < (int64_t(1) << 31), op, "output too large for 32-bit indexing");
+  require(out.offset % 16 == 0, op, "output must start at a 16-byte aligned offset");
+
+  const int tq = a.queries_per_invocation;
+  SpecConstants sc;
+  sc.set(0, 64).set(1, tq).set(2, a.key_block).set(3, int32_t(a.head_dim));
+  const Kernel& kernel = ctx.kernels().get("attention", sc);
+  const int64_t groups = ceil_div(a.nq, tq);
+  struct {
+    int32_t B, H, nq, nk;
+    int32_t q_stride, q_offset, k_stride, k_offset, v_stride, v_offset;
+    int32_t groups;
+    float scale_log2;
+  } push{int32_t(a.batch), int32_t(a.num_heads), int32_t(a.nq), int32_t(a.nk),
+         int32_t(a.q_stride / 4), int32_t(a.q_offset / 4), int32_t(a.k_stride / 4), int32_t(a.k_offset / 4),
+         int32_t(a.v_stride / 4), int32_t(a.v_offset / 4), int32_t(groups),
+         float(double(a.scale) * 1.4426950408889634)};
+  const VkFormat f = VK_FORMAT_R32G32B32A32_SFLOAT;
+  cs.dispatch(kernel, {bind(q, f), bind(k, f), bind(v, f), bind(out)}, push,
+              linear_groups(ctx, a.batch * a.num_heads * groups, 64),
+              "attention " + s(a.batch) + "x" + s(a.num_heads) + "x" + s(a.nq) + "x" + s(a.nk) + "x" + s(a.head_dim));
+}
+
+}  // namespace r3::ops

@@ -1,0 +1,34 @@
+#pragma once
+// Fused multi-head attention softmax(Q K^T * scale) V for self- and
+// cross-attention, reading q, k and v in the row layouts the GEMMs write.
+#include "runtime/command_stream.h"
+
+namespace r3::ops {
+
+struct AttentionParams {
+  int64_t batch = 1, num_heads = 0, head_dim = 0;
+  int64_t nq = 0, nk = 0;  // queries and keys per batch item
+  // Query i of batch b, head h, dim d is q[(b*nq + i)*q_stride + q_offset + h*head_dim + d];
+  // k and v likewise with nk rows. Self-attention on a fused qkv [B*N, 3C]:
+  // the same tensor three times, strides 3C, offsets 0, C, 2C.
+  int64_t q_stride = 0, q_offset = 0;
+  int64_t k_stride = 0, k_offset = 0;
+  int64_t v_stride = 0, v_offset = 0;
+  float scale = 0.f;  // applied to the dot products (croco: head_dim^-0.5)
+  // Tuning: queries per invocation and keys per block (spec constants).
+  int queries_per_invocation = 16;
+  int key_block = 4;
+};
+
+// out: [B*nq, num_heads*head_dim] (any shape with that element count), heads
+// concatenated in order, ready for the output projection. Requires head_dim,
+// strides and offsets to be multiples of 4 and q/k/v bound at 16-byte offsets.
+void record_attention(CommandStream& cs, Context& ctx, const DeviceTensor& q, const DeviceTensor& k,
+                      const DeviceTensor& v, const DeviceTensor& out, const AttentionParams& params);
+
+// Multiply-adds counted as 2 FLOPs: Q K^T and P V.
+inline double attention_flops(const AttentionParams& a) {
+  return 4.0 * double(a.batch) * double(a.num_heads) * double(a.nq) * double(a.nk) * double(a.head_dim);
+}
+
+}  // namespace r3::ops

@@ -1,0 +1,34 @@
+#version 450
+// y = a + b elementwise over n floats. VEC4=1 reads RGBA32F texels (n % 4 == 0),
+// else R32F; each invocation handles PER consecutive texels.
+#extension GL_EXT_control_flow_attributes : enable
+
+layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
+layout(constant_id = 1) const int VEC4 = 1;
+layout(constant_id = 2) const int PER = 4;
+
+layout(binding = 0) uniform samplerBuffer A;
+layout(binding = 1) uniform samplerBuffer Bv;
+layout(binding = 2) writeonly buffer Y { float y[]; };
+
+layout(push_constant) uniform Params {
+  int texels;  // n / 4 (VEC4) or n
+} p;
+
+void main() {
+  int inv = int(gl_GlobalInvocationID.x) + int(gl_GlobalInvocationID.y) * int(gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  int t0 = inv * PER;
+  [[unroll]] for (int j = 0; j < PER; ++j) {
+    int t = t0 + j;
+    if (t >= p.texels) return;
+    if (VEC4 == 1) {
+      vec4 v = texelFetch(A, t) + texelFetch(Bv, t);
+      y[4 * t + 0] = v.x;
+      y[4 * t + 1] = v.y;
+      y[4 * t + 2] = v.z;
+      y[4 * t + 3] = v.w;
+    } else {
+      y[t] = texelFetch(A, t).x + texelFetch(Bv, t).x;
+    }
+  }
+}

@@ -1,0 +1,128 @@
+// LayerNorm kernel against a naive double-precision reference.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "runtime/ops/layer_norm.h"
+#include "tests/support/golden.h"
+#include "tests/support/vulkan_env.h"
+
+using namespace r3;
+using r3::test::compare;
+
+namespace {
+
+std::vector<float> layer_norm_ref(const std::vector<float>& x, const std::vector<float>& g,
+                                  const std::vector<float>& b, int64_t M, int64_t C, double eps) {
+  std::vector<float> y(size_t(M * C));
+  for (int64_t m = 0; m < M; ++m) {
+    const float* r = &x[size_t(m * C)];
+    double mean = 0, var = 0;
+    for (int64_t c = 0; c < C; ++c) mean += r[c];
+    mean /= double(C);
+    for (int64_t c = 0; c < C; ++c) var += (r[c] - mean) * (r[c] - mean);
+    var /= double(C);
+    const double rstd = 1.0 / std::sqrt(var + eps);
+    for (int64_t c = 0; c < C; ++c) y[size_t(m * C + c)] = float((r[c] - mean) * rstd * g[size_t(c)] + b[size_t(c)]);
+  }
+  return y;
+}
+
+struct LayerNormCase {
+  int64_t M, C;
+  float offset;  // added to every input: a large common mean tests the variance's stability
+  float eps;
+};
+
+class LayerNormTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<LayerNormCase> {};
+
+TEST_P(LayerNormTest, MatchesReference) {
+  auto c = GetParam();
+  auto x = r3::test::random_floats(size_t(c.M * c.C), 11, -2.f, 2.f);
+  for (auto& v : x) v += c.offset;
+  auto g = r3::test::random_floats(size_t(c.C), 12, 0.5f, 1.5f);
+  auto b = r3::test::random_floats(size_t(c.C), 13);
+  auto dx = r3::test::upload({c.M, c.C}, x), dg = r3::test::upload({c.C}, g), db = r3::test::upload({c.C}, b);
+  auto dy = r3::test::poisoned({c.M, c.C});
+  CommandStream cs(ctx());
+  ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, c.eps);
+  cs.submit_and_wait();
+  auto cmp = compare(dy.download(), layer_norm_ref(x, g, b, c.M, c.C, c.eps));
+  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+}
+
+INSTANTIATE_TEST_SUITE_P(Shapes, LayerNormTest,
+                         ::testing::Values(LayerNormCase{1, 1, 0.f, 1e-6f}, LayerNormCase{1, 4, 0.f, 1e-6f},
+                                           LayerNormCase{3, 17, 0.f, 1e-6f}, LayerNormCase{17, 3, 0.f, 1e-5f},
+                                           LayerNormCase{61, 127, 0.f, 1e-6f}, LayerNormCase{127, 64, 0.f, 1e-6f},
+                                           LayerNormCase{20, 768, 0.f, 1e-6f}, LayerNormCase{63, 1024, 0.f, 1e-6f},
+                                           LayerNormCase{5, 1024, 300.f, 1e-6f}, LayerNormCase{7, 61, -50.f, 1e-6f}));
+
+TEST_F(LayerNormTest, ConstantRowGivesBeta) {
+  // var = 0: the output is beta exactly up to eps (x - mean = 0 whatever eps).
+  const int64_t M = 3, C = 8;
+  std::vector<float> x(size_t(M * C), 2.5f);
+  auto g = r3::test::random_floats(size_t(C), 5), b = r3::test::random_floats(size_t(C), 6);
+  auto dx = r3::test::upload({M, C}, x), dg = r3::test::upload({C}, g), db = r3::test::upload({C}, b);
+  auto dy = r3::test::poisoned({M, C});
+  CommandStream cs(ctx());
+  ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, 1e-6f);
+  cs.submit_and_wait();
+  auto y = dy.download();
+  for (int64_t i = 0; i < M * C; ++i) EXPECT_EQ(y[size_t(i)], b[size_t(i % C)]) << "element " << i;
+}
+
+TEST_F(LayerNormTest, ViewsAtAnOffset) {
+  // Input, gamma and output are views 4 floats (16 bytes, the device binding
+  // alignment) into larger buffers; C = 17 takes the scalar path, C = 32 the vector path.
+  for (int64_t C : {17, 32}) {
+    const int64_t M = 9;
+    auto xs = r3::test::random_floats(size_t(M * C + 4), 21);
+    auto gs = r3::test::random_floats(size_t(C + 4), 22);
+    auto b = r3::test::random_floats(size_t(C), 23);
+    auto dxs = r3::test::upload({M * C + 4}, xs), dgs = r3::test::upload({C + 4}, gs), db = r3::test::upload({C}, b);
+    auto dys = r3::test::poisoned({M * C + 8});
+    auto dx = dxs.view(4, {M, C}), dg = dgs.view(4, {C}), dy = dys.view(4, {M, C});
+    CommandStream cs(ctx());
+    ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, 1e-6f);
+    cs.submit_and_wait();
+    std::vector<float> x(xs.begin() + 4, xs.end()), g(gs.begin() + 4, gs.end());
+    auto all = dys.download();
+    auto cmp = compare(std::vector<float>(all.begin() + 4, all.begin() + 4 + M * C), layer_norm_ref(x, g, b, M, C, 1e-6));
+    EXPECT_TRUE(cmp.within(1e-5)) << "C=" << C << ": " << cmp.str();
+    for (int i : {0, 1, 2, 3}) EXPECT_TRUE(std::isnan(all[size_t(i)])) << "wrote before the output view";
+    for (int64_t i = 4 + M * C; i < M * C + 8; ++i) EXPECT_TRUE(std::isnan(all[size_t(i)])) << "wrote past the output view";
+  }
+}
+
+TEST_F(LayerNormTest, RejectsMismatchedShapes) {
+  auto dx = r3::test::upload({4, 8}, std::vector<float>(32, 1.f));
+  auto dg = r3::test::upload({7}, std::vector<float>(7, 1.f)), db = r3::test::upload({8}, std::vector<float>(8, 0.f));
+  auto dg8 = r3::test::upload({8}, std::vector<float>(8, 1.f));
+  auto dy = r3::test::poisoned({4, 8}), dy_bad = r3::test::poisoned({4, 7});
+  CommandStream cs(ctx());
+  EXPECT_THROW(ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, 1e-6f), Error);
+  EXPECT_THROW(ops::record_layer_norm(cs, ctx(), dx, dg8, db, dy_bad, 1e-6f), Error);
+}
+
+// Real-model shape (encoder LayerNorm, 768 tokens x 1024). Run with
+// --gtest_also_run_disabled_tests and REGIST3R_TEST_VALIDATION=0.
+TEST_F(LayerNormTest, DISABLED_TimingModelShape) {
+  const int64_t M = 768, C = 1024;
+  auto dx = r3::test::upload({M, C}, r3::test::random_floats(size_t(M * C), 1));
+  auto dg = r3::test::upload({C}, r3::test::random_floats(size_t(C), 2));
+  auto db = r3::test::upload({C}, r3::test::random_floats(size_t(C), 3));
+  auto dy = r3::test::poisoned({M, C});
+  CommandStream cs(ctx(), true);
+  std::vector<double> ms;
+  for (int rep = 0; rep < 7; ++rep) {
+    ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, 1e-6f);
+    cs.submit_and_wait();
+    if (rep > 0) ms.push_back(cs.timings().at(0).ms);
+  }
+  std::sort(ms.begin(), ms.end());
+  std::printf("layer_norm %lldx%lld: median %.3f ms (min %.3f)\n", (long long)M, (long long)C, ms[ms.size() / 2], ms[0]);
+}
+
+}  // namespace

@@ -16,7 +16,8 @@ layout(constant_id = 1) const int VEC4 = 1;  // Q % 4 == 0, offsets and strides 
 
 layout(binding = 0) uniform samplerBuffer Tin;     // the tokens (read view)
 layout(binding = 1) uniform samplerBuffer Table;   // [P][2][Q]
-layout(binding = 2) writeonly buffer Tout { float t[]; };  // the same tokens (write view)
+layout(binding = 2) writeonly buffer Tout { float t[]; };   // the same tokens (write view)
+layout(binding = 3) writeonly buffer Tout4 { vec4 t4[]; };  // the same tokens as texels (VEC4 writes)
 
 layout(push_constant) uniform Params {
   int rows;             // batch * tokens_per_image
@@ -49,10 +50,8 @@ void main() {
       vec4 s = texelFetch(Table, ((tab + Q) >> 2) + i4);
       vec4 ra = a * c - b * s;
       vec4 rb = b * c + a * s;
-      int o = base + 4 * i4;
-      t[o + 0] = ra.x; t[o + 1] = ra.y; t[o + 2] = ra.z; t[o + 3] = ra.w;
-      o += Q;
-      t[o + 0] = rb.x; t[o + 1] = rb.y; t[o + 2] = rb.z; t[o + 3] = rb.w;
+      t4[(base >> 2) + i4] = ra;
+      t4[((base + Q) >> 2) + i4] = rb;
     }
   } else {
     for (int i = 0; i < Q; ++i) {

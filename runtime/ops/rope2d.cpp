@@ -66,7 +66,7 @@ void record_rope2d(CommandStream& cs, Context& ctx, const DeviceTensor& t, const
   } push{int32_t(rows), int32_t(rp.tokens_per_image), int32_t(rp.grid_w), int32_t(rp.row_stride),
          int32_t(rp.col_offset), int32_t(rp.num_heads), int32_t(Q)};
   const VkFormat fmt = vec4 ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
-  cs.dispatch(k, {bind(t, fmt), bind(*table, fmt), bind(t)}, push, linear_groups(ctx, rows * rp.num_heads * 2, 64),
+  cs.dispatch(k, {bind(t, fmt), bind(*table, fmt), bind(t), bind(t)}, push, linear_groups(ctx, rows * rp.num_heads * 2, 64),
               "rope2d " + s(rows) + "x" + s(rp.num_heads) + "x" + s(rp.head_dim));
 }
 

@@ -10,6 +10,7 @@ layout(constant_id = 2) const int PER = 4;
 layout(binding = 0) uniform samplerBuffer A;
 layout(binding = 1) uniform samplerBuffer Bv;
 layout(binding = 2) writeonly buffer Y { float y[]; };
+layout(binding = 3) writeonly buffer Y4 { vec4 y4[]; };  // the same output as texels (VEC4 writes)
 
 layout(push_constant) uniform Params {
   int texels;  // n / 4 (VEC4) or n
@@ -22,11 +23,7 @@ void main() {
     int t = t0 + j;
     if (t >= p.texels) return;
     if (VEC4 == 1) {
-      vec4 v = texelFetch(A, t) + texelFetch(Bv, t);
-      y[4 * t + 0] = v.x;
-      y[4 * t + 1] = v.y;
-      y[4 * t + 2] = v.z;
-      y[4 * t + 3] = v.w;
+      y4[t] = texelFetch(A, t) + texelFetch(Bv, t);
     } else {
       y[t] = texelFetch(A, t).x + texelFetch(Bv, t).x;
     }

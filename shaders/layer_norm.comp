@@ -14,7 +14,8 @@ layout(constant_id = 1) const int VEC4 = 1;
 layout(binding = 0) uniform samplerBuffer X;      // [M, C]
 layout(binding = 1) uniform samplerBuffer G;      // [C]
 layout(binding = 2) uniform samplerBuffer Bt;     // [C]
-layout(binding = 3) writeonly buffer Y { float y[]; };  // [M, C]
+layout(binding = 3) writeonly buffer Y { float y[]; };    // [M, C]
+layout(binding = 4) writeonly buffer Y4 { vec4 y4[]; };   // the same output as texels (VEC4 writes)
 
 layout(push_constant) uniform Params {
   int M, C;
@@ -40,13 +41,9 @@ void main() {
     float corr = (s1.x + s1.y + s1.z + s1.w) * inv_c;
     float var = max((q.x + q.y + q.z + q.w) * inv_c - corr * corr, 0.0);
     float rstd = 1.0 / sqrt(var + p.eps);
-    int out0 = row * p.C;
     for (int k = 0; k < C4; ++k) {
       vec4 v = ((texelFetch(X, base + k) - mean) - corr) * rstd * texelFetch(G, k) + texelFetch(Bt, k);
-      y[out0 + 4 * k + 0] = v.x;
-      y[out0 + 4 * k + 1] = v.y;
-      y[out0 + 4 * k + 2] = v.z;
-      y[out0 + 4 * k + 3] = v.w;
+      y4[base + k] = v;
     }
   } else {
     int base = row * p.C;

@@ -18,7 +18,7 @@ void record_add(CommandStream& cs, Context& ctx, const DeviceTensor& a, const De
     return u.offset < v.offset + v.bytes() && v.offset < u.offset + u.bytes();
   };
   require(!partial_alias(y, a) && !partial_alias(y, b), op, "output partially overlaps an input");
-  const bool vec4 = n % 4 == 0 && a.offset % 16 == 0 && b.offset % 16 == 0;
+  const bool vec4 = n % 4 == 0 && a.offset % 16 == 0 && b.offset % 16 == 0 && y.offset % 16 == 0;
   const int per = 4;
   SpecConstants sc;
   sc.set(0, 64).set(1, vec4 ? 1 : 0).set(2, per);
@@ -28,7 +28,7 @@ void record_add(CommandStream& cs, Context& ctx, const DeviceTensor& a, const De
     int32_t texels;
   } push{int32_t(texels)};
   const VkFormat fmt = vec4 ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
-  cs.dispatch(k, {bind(a, fmt), bind(b, fmt), bind(y)}, push, linear_groups(ctx, ceil_div(texels, per), 64),
+  cs.dispatch(k, {bind(a, fmt), bind(b, fmt), bind(y), bind(y)}, push, linear_groups(ctx, ceil_div(texels, per), 64),
               "add " + std::to_string(n));
 }
 

@@ -20,7 +20,7 @@ void record_layer_norm(CommandStream& cs, Context& ctx, const DeviceTensor& x, c
           op, "float32 tensors only");
   require(eps >= 0.f, op, "eps must be >= 0");
   require(M * C < (int64_t(1) << 31), op, "input " + x.shape_str() + " too large for 32-bit indexing");
-  const bool vec4 = C % 4 == 0 && x.offset % 16 == 0 && gamma.offset % 16 == 0 && beta.offset % 16 == 0;
+  const bool vec4 = C % 4 == 0 && x.offset % 16 == 0 && gamma.offset % 16 == 0 && beta.offset % 16 == 0 && y.offset % 16 == 0;
   SpecConstants sc;
   sc.set(0, 64).set(1, vec4 ? 1 : 0);
   const Kernel& k = ctx.kernels().get("layer_norm", sc);
@@ -29,7 +29,7 @@ void record_layer_norm(CommandStream& cs, Context& ctx, const DeviceTensor& x, c
     float eps;
   } push{int32_t(M), int32_t(C), eps};
   const VkFormat fmt = vec4 ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
-  cs.dispatch(k, {bind(x, fmt), bind(gamma, fmt), bind(beta, fmt), bind(y)}, push, linear_groups(ctx, M, 64),
+  cs.dispatch(k, {bind(x, fmt), bind(gamma, fmt), bind(beta, fmt), bind(y), bind(y)}, push, linear_groups(ctx, M, 64),
               "layer_norm " + std::to_string(M) + "x" + std::to_string(C));
 }
 

@@ -96,6 +96,21 @@ TEST_F(LayerNormTest, ViewsAtAnOffset) {
   }
 }
 
+TEST_F(LayerNormTest, InPlace) {
+  // Each row is read and then written by one invocation only: y == x is allowed.
+  for (int64_t C : {17, 64}) {
+    const int64_t M = 13;
+    auto x = r3::test::random_floats(size_t(M * C), 24);
+    auto g = r3::test::random_floats(size_t(C), 25), b = r3::test::random_floats(size_t(C), 26);
+    auto dx = r3::test::upload({M, C}, x), dg = r3::test::upload({C}, g), db = r3::test::upload({C}, b);
+    CommandStream cs(ctx());
+    ops::record_layer_norm(cs, ctx(), dx, dg, db, dx, 1e-6f);
+    cs.submit_and_wait();
+    auto cmp = compare(dx.download(), layer_norm_ref(x, g, b, M, C, 1e-6));
+    EXPECT_TRUE(cmp.within(1e-5)) << "C=" << C << ": " << cmp.str();
+  }
+}
+
 TEST_F(LayerNormTest, RejectsMismatchedShapes) {
   auto dx = r3::test::upload({4, 8}, std::vector<float>(32, 1.f));
   auto dg = r3::test::upload({7}, std::vector<float>(7, 1.f)), db = r3::test::upload({8}, std::vector<float>(8, 0.f));

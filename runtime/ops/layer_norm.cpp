@@ -19,6 +19,9 @@ void record_layer_norm(CommandStream& cs, Context& ctx, const DeviceTensor& x, c
   require(x.dtype == DType::F32 && gamma.dtype == DType::F32 && beta.dtype == DType::F32 && y.dtype == DType::F32,
           op, "float32 tensors only");
   require(eps >= 0.f, op, "eps must be >= 0");
+  const bool same = y.buffer == x.buffer && y.offset == x.offset;
+  require(same || y.buffer != x.buffer || y.offset >= x.offset + x.bytes() || x.offset >= y.offset + y.bytes(), op,
+          "output partially overlaps the input");
   require(M * C < (int64_t(1) << 31), op, "input " + x.shape_str() + " too large for 32-bit indexing");
   const bool vec4 = C % 4 == 0 && x.offset % 16 == 0 && gamma.offset % 16 == 0 && beta.offset % 16 == 0 && y.offset % 16 == 0;
   SpecConstants sc;

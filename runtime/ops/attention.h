@@ -15,7 +15,11 @@ struct AttentionParams {
   int64_t k_stride = 0, k_offset = 0;
   int64_t v_stride = 0, v_offset = 0;
   float scale = 0.f;  // applied to the dot products (croco: head_dim^-0.5)
-  // Tuning: queries per invocation and keys per block (spec constants).
+  // Tuning: queries per invocation and keys per block (spec constants; each
+  // (tiling, head_dim) is its own pipeline). On lavapipe 16 x 4 was fastest
+  // for 768 x 768 x 64; its first-ever JIT takes ~10-25 s (LLVM, 2048 live
+  // floats per invocation), cached afterwards by Mesa's on-disk shader cache.
+  // 8 x 4 JITs in ~4 s and runs ~10-25% slower.
   int queries_per_invocation = 16;
   int key_block = 4;
 };

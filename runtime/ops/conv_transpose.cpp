@@ -1,0 +1,47 @@
+#include "runtime/ops/conv_transpose.h"
+
+#include "runtime/ops/op_util.h"
+
+namespace r3::ops {
+
+void record_conv_transpose(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+                           const DeviceTensor* bias, const DeviceTensor& y, int stride) {
+  const std::string op = "conv_transpose";
+  require(x.shape.size() == 4, op, "input must be [B, Cin, H, W], got " + x.shape_str());
+  require(stride >= 1 && stride <= 16, op, "stride " + std::to_string(stride) + " out of range 1..16");
+  const int64_t B = x.shape[0], Cin = x.shape[1], H = x.shape[2], W = x.shape[3];
+  require(B >= 1 && Cin >= 1 && H >= 1 && W >= 1, op, "empty input " + x.shape_str());
+  require(w.shape.size() == 4 && w.shape[0] == Cin && w.shape[2] == stride && w.shape[3] == stride && w.shape[1] >= 1, op,
+          "weight " + w.shape_str() + " is not [Cin=" + std::to_string(Cin) + ", Cout, " + std::to_string(stride) + ", " +
+              std::to_string(stride) + "] (kernel must equal the stride)");
+  const int64_t Cout = w.shape[1];
+  const std::vector<int64_t> yshape{B, Cout, H * stride, W * stride};
+  require(y.shape == yshape, op, "output " + y.shape_str() + " is not [" + std::to_string(B) + ", " + std::to_string(Cout) +
+                                     ", " + std::to_string(H * stride) + ", " + std::to_string(W * stride) + "]");
+  require(!bias || bias->numel() == Cout, op, "bias must have " + std::to_string(Cout) + " values");
+  require(x.dtype == DType::F32 && w.dtype == DType::F32 && y.dtype == DType::F32 && (!bias || bias->dtype == DType::F32),
+          op, "float32 tensors only");
+  require(x.numel() < (int64_t(1) << 31) && y.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+
+  const int max_tile = ctx.info().is_cpu() ? 16 : 8;
+  const int tco = std::min(Cout > 8 ? 16 : Cout > 4 ? 8 : 4, max_tile);
+  const int tp = std::min(H * W > 8 ? 16 : H * W > 4 ? 8 : 4, max_tile);
+  SpecConstants sc;
+  sc.set(0, 64).set(1, tco).set(2, tp);
+  const Kernel& k = ctx.kernels().get("conv_transpose", sc);
+  struct { int32_t B, Cin, H, W, Cout, S, ptiles, co_blocks, tiles, has_bias; } push{};
+  push.B = int32_t(B), push.Cin = int32_t(Cin), push.H = int32_t(H), push.W = int32_t(W);
+  push.Cout = int32_t(Cout), push.S = stride;
+  push.ptiles = int32_t(ceil_div(H * W, tp));
+  push.co_blocks = int32_t(ceil_div(Cout, tco));
+  const int64_t tiles = B * push.co_blocks * int64_t(stride) * stride * push.ptiles;
+  require(tiles < (int64_t(1) << 31), op, "too many tiles");
+  push.tiles = int32_t(tiles);
+  push.has_bias = bias ? 1 : 0;
+  cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(w, VK_FORMAT_R32_SFLOAT), bind_optional(ctx, bias), bind(y)}, push,
+              linear_groups(ctx, tiles, 64),
+              "conv_transpose " + std::to_string(Cin) + "->" + std::to_string(Cout) + " s" + std::to_string(stride) + " " +
+                  std::to_string(H) + "x" + std::to_string(W));
+}
+
+}  // namespace r3::ops

@@ -1,0 +1,47 @@
+#include "runtime/ops/patch_embed.h"
+
+#include "runtime/ops/op_util.h"
+
+namespace r3::ops {
+
+void record_patch_embed(CommandStream& cs, Context& ctx, const DeviceTensor& img, const DeviceTensor& w,
+                        const DeviceTensor& bias, const DeviceTensor& tokens, int patch) {
+  const std::string op = "patch_embed";
+  require(patch >= 1 && patch <= 64, op, "patch size " + std::to_string(patch) + " out of range 1..64");
+  require(img.shape.size() == 4, op, "image must be [B, Cin, H, W], got " + img.shape_str());
+  const int64_t B = img.shape[0], Cin = img.shape[1], H = img.shape[2], W = img.shape[3];
+  require(B >= 1 && Cin >= 1 && H >= patch && W >= patch && H % patch == 0 && W % patch == 0, op,
+          "image " + img.shape_str() + " must have H and W multiples of the patch size " + std::to_string(patch));
+  require(w.shape.size() == 4 && w.shape[1] == Cin && w.shape[2] == patch && w.shape[3] == patch && w.shape[0] >= 1, op,
+          "weight " + w.shape_str() + " is not [C, " + std::to_string(Cin) + ", " + std::to_string(patch) + ", " +
+              std::to_string(patch) + "]");
+  const int64_t C = w.shape[0], h = H / patch, wt = W / patch, N = h * wt;
+  require(bias.numel() == C, op, "bias must have " + std::to_string(C) + " values, got " + bias.shape_str());
+  const std::vector<int64_t> tshape{B, N, C};
+  require(tokens.shape == tshape, op, "tokens " + tokens.shape_str() + " are not [" + std::to_string(B) + ", " +
+                                          std::to_string(N) + ", " + std::to_string(C) + "]");
+  require(img.dtype == DType::F32 && w.dtype == DType::F32 && bias.dtype == DType::F32 && tokens.dtype == DType::F32, op,
+          "float32 tensors only");
+  require(img.numel() < (int64_t(1) << 31) && tokens.numel() < (int64_t(1) << 31) && w.numel() < (int64_t(1) << 31), op,
+          "tensor too large for 32-bit indexing");
+
+  const bool vec4 = patch % 4 == 0 && img.offset % 16 == 0 && w.offset % 16 == 0;
+  const int max_tile = ctx.info().is_cpu() ? 16 : 8;
+  const int tm = std::min(B * N > 8 ? 16 : 8, max_tile);
+  const int tn = std::min(C > 8 ? 16 : C > 4 ? 8 : 4, max_tile);
+  SpecConstants sc;
+  sc.set(0, 64).set(1, tm).set(2, tn).set(3, patch).set(4, vec4 ? 1 : 0);
+  const Kernel& k = ctx.kernels().get("patch_embed", sc);
+  struct { int32_t B, Cin, H, W, C, h, w, m_tiles, tiles; } push{};
+  push.B = int32_t(B), push.Cin = int32_t(Cin), push.H = int32_t(H), push.W = int32_t(W);
+  push.C = int32_t(C), push.h = int32_t(h), push.w = int32_t(wt);
+  push.m_tiles = int32_t(ceil_div(B * N, tm));
+  const int64_t tiles = int64_t(push.m_tiles) * ceil_div(C, tn);
+  push.tiles = int32_t(tiles);
+  const VkFormat fmt = vec4 ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
+  cs.dispatch(k, {bind(img, fmt), bind(w, fmt), bind(bias, VK_FORMAT_R32_SFLOAT), bind(tokens)}, push,
+              linear_groups(ctx, tiles, 64),
+              "patch_embed " + std::to_string(Cin) + "->" + std::to_string(C) + " " + std::to_string(H) + "x" + std::to_string(W));
+}
+
+}  // namespace r3::ops

@@ -1,0 +1,130 @@
+// Conv2d (implicit GEMM over NCHW, with the ReLU-on-load and residual fusions)
+// against a naive double-precision reference.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+
+#include "runtime/ops/conv2d.h"
+#include "tests/support/golden.h"
+#include "tests/support/vulkan_env.h"
+
+using namespace r3;
+using r3::test::compare;
+
+namespace {
+
+struct ConvCase {
+  int64_t B, Cin, H, W, Cout, kh, kw;
+  int stride, pad;
+  bool bias, relu_input, residual;
+};
+
+void PrintTo(const ConvCase& c, std::ostream* os) {
+  *os << "B" << c.B << " Cin" << c.Cin << " " << c.H << "x" << c.W << " Cout" << c.Cout << " k" << c.kh << "x" << c.kw
+      << " s" << c.stride << " p" << c.pad << (c.bias ? " bias" : "") << (c.relu_input ? " relu" : "")
+      << (c.residual ? " residual" : "");
+}
+
+std::vector<float> conv2d_ref(const ConvCase& c, const std::vector<float>& x, const std::vector<float>& w,
+                              const std::vector<float>& b, const std::vector<float>& r, int64_t Ho, int64_t Wo) {
+  std::vector<float> y(size_t(c.B * c.Cout * Ho * Wo));
+  for (int64_t n = 0; n < c.B; ++n)
+    for (int64_t o = 0; o < c.Cout; ++o)
+      for (int64_t oy = 0; oy < Ho; ++oy)
+        for (int64_t ox = 0; ox < Wo; ++ox) {
+          double acc = c.bias ? b[size_t(o)] : 0.0;
+          for (int64_t ci = 0; ci < c.Cin; ++ci)
+            for (int64_t ky = 0; ky < c.kh; ++ky)
+              for (int64_t kx = 0; kx < c.kw; ++kx) {
+                int64_t iy = oy * c.stride - c.pad + ky, ix = ox * c.stride - c.pad + kx;
+                if (iy < 0 || iy >= c.H || ix < 0 || ix >= c.W) continue;
+                double v = x[size_t(((n * c.Cin + ci) * c.H + iy) * c.W + ix)];
+                if (c.relu_input) v = std::max(v, 0.0);
+                acc += v * w[size_t(((o * c.Cin + ci) * c.kh + ky) * c.kw + kx)];
+              }
+          size_t i = size_t(((n * c.Cout + o) * Ho + oy) * Wo + ox);
+          if (c.residual) acc += r[i];
+          y[i] = float(acc);
+        }
+  return y;
+}
+
+class Conv2dTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<ConvCase> {};
+
+TEST_P(Conv2dTest, MatchesReference) {
+  const ConvCase c = GetParam();
+  const int64_t Ho = ops::conv2d_output_size(c.H, c.kh, c.stride, c.pad);
+  const int64_t Wo = ops::conv2d_output_size(c.W, c.kw, c.stride, c.pad);
+  auto x = r3::test::random_floats(size_t(c.B * c.Cin * c.H * c.W), 11);
+  auto w = r3::test::random_floats(size_t(c.Cout * c.Cin * c.kh * c.kw), 12, -0.3f, 0.3f);
+  auto b = r3::test::random_floats(size_t(c.Cout), 13);
+  auto r = r3::test::random_floats(size_t(c.B * c.Cout * Ho * Wo), 14);
+  auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x), dw = r3::test::upload({c.Cout, c.Cin, c.kh, c.kw}, w);
+  auto db = r3::test::upload({c.Cout}, b), dr = r3::test::upload({c.B, c.Cout, Ho, Wo}, r);
+  auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
+  CommandStream cs(ctx());
+  ops::Conv2dParams prm;
+  prm.stride = c.stride;
+  prm.pad = c.pad;
+  prm.relu_input = c.relu_input;
+  prm.residual = c.residual ? &dr : nullptr;
+  ops::record_conv2d(cs, ctx(), dx, dw, c.bias ? &db : nullptr, dy, prm);
+  cs.submit_and_wait();
+  auto cmp = compare(dy.download(), conv2d_ref(c, x, w, b, r, Ho, Wo));
+  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Shapes, Conv2dTest,
+    ::testing::Values(
+        //       B  Cin  H   W  Cout kh kw  s  p   bias   relu   res
+        ConvCase{1, 1, 1, 1, 1, 1, 1, 1, 0, false, false, false},
+        ConvCase{1, 1, 1, 1, 1, 3, 3, 1, 1, true, true, true},      // 1x1 image, all taps but the centre padded
+        ConvCase{2, 3, 5, 5, 17, 3, 3, 1, 1, true, true, true},     // the RCU conv2 form
+        ConvCase{1, 17, 17, 17, 3, 3, 3, 2, 1, true, false, false}, // stride-2 downsampling conv
+        ConvCase{2, 17, 3, 5, 1, 1, 1, 1, 0, true, false, true},    // 1x1 conv (out_conv, head.4)
+        ConvCase{1, 3, 17, 5, 17, 3, 3, 2, 0, false, true, false},
+        ConvCase{1, 5, 1, 17, 8, 3, 3, 1, 1, false, false, true},
+        ConvCase{1, 17, 6, 37, 20, 3, 3, 1, 1, true, true, false},  // several pixel tiles, partial last one
+        ConvCase{2, 3, 5, 17, 5, 1, 1, 2, 0, true, false, false},   // 1x1 stride 2
+        ConvCase{1, 3, 5, 17, 4, 2, 3, 1, 1, true, false, false},   // non-square kernel
+        ConvCase{1, 61, 4, 20, 33, 3, 3, 1, 1, true, true, true}));
+
+TEST_F(Conv2dTest, ResidualConvUnitInTwoDispatches) {
+  // RCU(x) = x + conv2(relu(conv1(relu(x)))), the DPT fusion blocks' unit.
+  const int64_t B = 1, C = 9, H = 7, W = 6;
+  auto x = r3::test::random_floats(size_t(B * C * H * W), 21);
+  auto w1 = r3::test::random_floats(size_t(C * C * 9), 22, -0.3f, 0.3f), w2 = r3::test::random_floats(size_t(C * C * 9), 23, -0.3f, 0.3f);
+  auto b1 = r3::test::random_floats(size_t(C), 24), b2 = r3::test::random_floats(size_t(C), 25);
+  auto dx = r3::test::upload({B, C, H, W}, x);
+  auto dw1 = r3::test::upload({C, C, 3, 3}, w1), dw2 = r3::test::upload({C, C, 3, 3}, w2);
+  auto db1 = r3::test::upload({C}, b1), db2 = r3::test::upload({C}, b2);
+  auto dt = r3::test::poisoned({B, C, H, W}), dy = r3::test::poisoned({B, C, H, W});
+  CommandStream cs(ctx());
+  ops::record_conv2d(cs, ctx(), dx, dw1, &db1, dt, {1, 1, true, nullptr});
+  ops::record_conv2d(cs, ctx(), dt, dw2, &db2, dy, {1, 1, true, &dx});
+  cs.submit_and_wait();
+  ConvCase c1{B, C, H, W, C, 3, 3, 1, 1, true, true, false};
+  auto t = conv2d_ref(c1, x, w1, b1, {}, H, W);
+  ConvCase c2 = c1;
+  c2.residual = true;
+  auto ref = conv2d_ref(c2, t, w2, b2, x, H, W);
+  auto cmp = compare(dy.download(), ref);
+  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+}
+
+TEST_F(Conv2dTest, RejectsBadShapes) {
+  auto dx = r3::test::upload({1, 3, 5, 5}, std::vector<float>(75, 1.f));
+  auto dw = r3::test::upload({4, 2, 3, 3}, std::vector<float>(72, 1.f));  // wrong Cin
+  auto dw_ok = r3::test::upload({4, 3, 3, 3}, std::vector<float>(108, 1.f));
+  auto dy = r3::test::poisoned({1, 4, 5, 5});
+  auto dy_bad = r3::test::poisoned({1, 4, 3, 3});
+  CommandStream cs(ctx());
+  EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw, nullptr, dy, {1, 1, false, nullptr}), Error);
+  EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, nullptr, dy_bad, {1, 1, false, nullptr}), Error);  // pad 1 keeps 5x5
+  EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, nullptr, dy, {0, 1, false, nullptr}), Error);      // stride 0
+  EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, &dx, dy, {1, 1, false, nullptr}), Error);          // bias size
+  EXPECT_EQ(cs.pending(), 0u);
+}
+
+}  // namespace

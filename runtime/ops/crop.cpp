@@ -1,0 +1,24 @@
+#include "runtime/ops/crop.h"
+
+#include "runtime/ops/op_util.h"
+
+namespace r3::ops {
+
+void record_crop(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y) {
+  const std::string op = "crop";
+  require(x.shape.size() == 4 && y.shape.size() == 4, op, "input and output must be [B, C, H, W], got " + x.shape_str() +
+                                                              " and " + y.shape_str());
+  require(y.shape[0] == x.shape[0] && y.shape[1] == x.shape[1] && y.shape[2] >= 1 && y.shape[3] >= 1 &&
+              y.shape[2] <= x.shape[2] && y.shape[3] <= x.shape[3],
+          op, "output " + y.shape_str() + " is not a crop of input " + x.shape_str());
+  require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 tensors only");
+  require(x.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  SpecConstants sc;
+  sc.set(0, 64);
+  const Kernel& k = ctx.kernels().get("crop", sc);
+  struct { int32_t planes, H, W, h, w; } push{int32_t(x.shape[0] * x.shape[1]), int32_t(x.shape[2]), int32_t(x.shape[3]),
+                                             int32_t(y.shape[2]), int32_t(y.shape[3])};
+  cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(y)}, push, linear_groups(ctx, y.numel(), 64), "crop " + y.shape_str());
+}
+
+}  // namespace r3::ops

@@ -1,0 +1,25 @@
+#include "runtime/ops/postprocess.h"
+
+#include "runtime/ops/op_util.h"
+
+namespace r3::ops {
+
+void record_postprocess(CommandStream& cs, Context& ctx, const DeviceTensor& head_out, const DeviceTensor& pts3d,
+                        const DeviceTensor& conf) {
+  const std::string op = "postprocess";
+  require(head_out.shape.size() == 4 && head_out.shape[1] == 4, op, "head output must be [B, 4, H, W], got " + head_out.shape_str());
+  const int64_t B = head_out.shape[0], H = head_out.shape[2], W = head_out.shape[3];
+  require(B >= 1 && H >= 1 && W >= 1, op, "empty head output " + head_out.shape_str());
+  require(pts3d.shape == std::vector<int64_t>{B, H, W, 3}, op, "pts3d " + pts3d.shape_str() + " is not [B, H, W, 3]");
+  require(conf.shape == std::vector<int64_t>{B, H, W}, op, "conf " + conf.shape_str() + " is not [B, H, W]");
+  require(head_out.dtype == DType::F32 && pts3d.dtype == DType::F32 && conf.dtype == DType::F32, op, "float32 tensors only");
+  require(head_out.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  SpecConstants sc;
+  sc.set(0, 64);
+  const Kernel& k = ctx.kernels().get("postprocess", sc);
+  struct { int32_t B, HW; } push{int32_t(B), int32_t(H * W)};
+  cs.dispatch(k, {bind(head_out, VK_FORMAT_R32_SFLOAT), bind(pts3d), bind(conf)}, push, linear_groups(ctx, B * H * W, 64),
+              "postprocess " + std::to_string(H) + "x" + std::to_string(W));
+}
+
+}  // namespace r3::ops

@@ -1,0 +1,26 @@
+#include "runtime/ops/tokens_to_nchw.h"
+
+#include "runtime/ops/op_util.h"
+
+namespace r3::ops {
+
+void record_tokens_to_nchw(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y) {
+  const std::string op = "tokens_to_nchw";
+  require(x.shape.size() == 3, op, "input must be [B, N, C], got " + x.shape_str());
+  require(y.shape.size() == 4, op, "output must be [B, C, h, w], got " + y.shape_str());
+  const int64_t B = x.shape[0], N = x.shape[1], C = x.shape[2];
+  require(B >= 1 && N >= 1 && C >= 1, op, "empty input " + x.shape_str());
+  require(y.shape[0] == B && y.shape[1] == C && y.shape[2] * y.shape[3] == N, op,
+          "output " + y.shape_str() + " does not hold the tokens " + x.shape_str());
+  require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 tensors only");
+  require(x.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  const int tn = 4;
+  SpecConstants sc;
+  sc.set(0, 64).set(1, tn);
+  const Kernel& k = ctx.kernels().get("tokens_to_nchw", sc);
+  struct { int32_t B, N, C, ntiles; } push{int32_t(B), int32_t(N), int32_t(C), int32_t(ceil_div(N, tn))};
+  cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(y)}, push, linear_groups(ctx, B * C * int64_t(push.ntiles), 64),
+              "tokens_to_nchw " + x.shape_str());
+}
+
+}  // namespace r3::ops

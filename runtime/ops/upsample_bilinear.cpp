@@ -1,0 +1,33 @@
+#include "runtime/ops/upsample_bilinear.h"
+
+#include "runtime/ops/op_util.h"
+
+namespace r3::ops {
+
+namespace {
+// PyTorch's area_pixel_compute_scale for align_corners=True, in float.
+float align_corners_scale(int64_t in, int64_t out) { return out > 1 ? float(in - 1) / float(out - 1) : 0.0f; }
+}  // namespace
+
+void record_upsample_bilinear2x(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y) {
+  const std::string op = "upsample_bilinear2x";
+  require(x.shape.size() == 4, op, "input must be [B, C, H, W], got " + x.shape_str());
+  const int64_t B = x.shape[0], C = x.shape[1], H = x.shape[2], W = x.shape[3];
+  require(B >= 1 && C >= 1 && H >= 1 && W >= 1, op, "empty input " + x.shape_str());
+  require(y.shape == std::vector<int64_t>{B, C, 2 * H, 2 * W}, op,
+          "output " + y.shape_str() + " is not twice the size of input " + x.shape_str());
+  require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 tensors only");
+  require(y.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  SpecConstants sc;
+  sc.set(0, 64);
+  const Kernel& k = ctx.kernels().get("upsample_bilinear", sc);
+  struct {
+    int32_t planes, H, W, Ho, Wo;
+    float scale_h, scale_w;
+  } push{int32_t(B * C), int32_t(H), int32_t(W), int32_t(2 * H), int32_t(2 * W), align_corners_scale(H, 2 * H),
+         align_corners_scale(W, 2 * W)};
+  cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(y)}, push, linear_groups(ctx, y.numel(), 64),
+              "upsample_bilinear2x " + std::to_string(C) + "x" + std::to_string(H) + "x" + std::to_string(W));
+}
+
+}  // namespace r3::ops

@@ -2,7 +2,9 @@
 // against a naive double-precision reference.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
+#include <functional>
 
 #include "runtime/ops/conv2d.h"
 #include "tests/support/golden.h"
@@ -88,11 +90,17 @@ INSTANTIATE_TEST_SUITE_P(
         ConvCase{1, 17, 6, 37, 20, 3, 3, 1, 1, true, true, false},  // several pixel tiles, partial last one
         ConvCase{2, 3, 5, 17, 5, 1, 1, 2, 0, true, false, false},   // 1x1 stride 2
         ConvCase{1, 3, 5, 17, 4, 2, 3, 1, 1, true, false, false},   // non-square kernel
-        ConvCase{1, 61, 4, 20, 33, 3, 3, 1, 1, true, true, true}));
+        ConvCase{1, 61, 4, 20, 33, 3, 3, 1, 1, true, true, true},
+        // W % 4 == 0: the input rows are read as RGBA texels.
+        ConvCase{1, 3, 8, 12, 5, 3, 3, 1, 1, true, true, true},
+        ConvCase{2, 5, 6, 8, 7, 3, 3, 2, 1, true, false, false},
+        ConvCase{1, 17, 3, 64, 20, 1, 1, 1, 0, true, true, true},   // 1x1 with 32-pixel tiles
+        ConvCase{1, 2, 6, 36, 17, 1, 1, 1, 0, false, false, false}, // ... and a partial last tile
+        ConvCase{1, 3, 7, 8, 4, 5, 5, 1, 2, true, false, false}));  // pad 2: segment starts mid-texel
 
 TEST_F(Conv2dTest, ResidualConvUnitInTwoDispatches) {
   // RCU(x) = x + conv2(relu(conv1(relu(x)))), the DPT fusion blocks' unit.
-  const int64_t B = 1, C = 9, H = 7, W = 6;
+  const int64_t B = 2, C = 9, H = 7, W = 12;
   auto x = r3::test::random_floats(size_t(B * C * H * W), 21);
   auto w1 = r3::test::random_floats(size_t(C * C * 9), 22, -0.3f, 0.3f), w2 = r3::test::random_floats(size_t(C * C * 9), 23, -0.3f, 0.3f);
   auto b1 = r3::test::random_floats(size_t(C), 24), b2 = r3::test::random_floats(size_t(C), 25);
@@ -100,9 +108,13 @@ TEST_F(Conv2dTest, ResidualConvUnitInTwoDispatches) {
   auto dw1 = r3::test::upload({C, C, 3, 3}, w1), dw2 = r3::test::upload({C, C, 3, 3}, w2);
   auto db1 = r3::test::upload({C}, b1), db2 = r3::test::upload({C}, b2);
   auto dt = r3::test::poisoned({B, C, H, W}), dy = r3::test::poisoned({B, C, H, W});
+  // Weights packed once up front, as the model does at load.
+  CommandStream pack(ctx());
+  const auto pw1 = ops::record_pack_conv2d_weight(pack, ctx(), dw1), pw2 = ops::record_pack_conv2d_weight(pack, ctx(), dw2);
+  pack.submit_and_wait();
   CommandStream cs(ctx());
-  ops::record_conv2d(cs, ctx(), dx, dw1, &db1, dt, {1, 1, true, nullptr});
-  ops::record_conv2d(cs, ctx(), dt, dw2, &db2, dy, {1, 1, true, &dx});
+  ops::record_conv2d(cs, ctx(), dx, pw1, &db1, dt, {1, 1, true, nullptr});
+  ops::record_conv2d(cs, ctx(), dt, pw2, &db2, dy, {1, 1, true, &dx});
   cs.submit_and_wait();
   ConvCase c1{B, C, H, W, C, 3, 3, 1, 1, true, true, false};
   auto t = conv2d_ref(c1, x, w1, b1, {}, H, W);
@@ -125,6 +137,55 @@ TEST_F(Conv2dTest, RejectsBadShapes) {
   EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, nullptr, dy, {0, 1, false, nullptr}), Error);      // stride 0
   EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, &dx, dy, {1, 1, false, nullptr}), Error);          // bias size
   EXPECT_EQ(cs.pending(), 0u);
+}
+
+}  // namespace
+
+// Timings of the real DPT head convolutions at 512x384 (h=24, w=32). Run with
+// REGIST3R_TEST_VALIDATION=0 ./test_conv2d --gtest_also_run_disabled_tests --gtest_filter='*Timing*'
+namespace {
+
+double median_ms(Context& ctx, const std::function<void(CommandStream&)>& record, int reps = 3) {
+  std::vector<double> ms;
+  for (int r = 0; r <= reps; ++r) {
+    CommandStream cs(ctx, true);
+    record(cs);
+    cs.submit_and_wait();
+    double t = 0;
+    for (const auto& d : cs.timings()) t += d.ms;
+    if (r > 0) ms.push_back(t);  // the first run warms caches and the pipeline
+  }
+  std::sort(ms.begin(), ms.end());
+  return ms[ms.size() / 2];
+}
+
+TEST_F(Conv2dTest, DISABLED_RealShapeTimings) {
+  struct Shape {
+    const char* what;
+    int64_t Cin, H, W, Cout, k;
+    int stride, pad;
+    bool relu;
+  };
+  const Shape shapes[] = {
+      {"refinenet2 RCU conv 256->256 3x3 @96x128", 256, 96, 128, 256, 3, 1, 1, true},
+      {"head.0 conv 256->128 3x3 @192x256", 256, 192, 256, 128, 3, 1, 1, false},
+      {"head.2 conv 128->128 3x3 @384x512", 128, 384, 512, 128, 3, 1, 1, false},
+      {"refinenet1 out_conv 256->256 1x1 @192x256", 256, 192, 256, 256, 1, 1, 0, false},
+      {"act_postprocess.3 conv 768->768 3x3 s2 @24x32", 768, 24, 32, 768, 3, 2, 1, false},
+      {"layer4_rn conv 768->256 3x3 @12x16", 768, 12, 16, 256, 3, 1, 1, false},
+      {"head.4 conv 128->4 1x1 relu @384x512", 128, 384, 512, 4, 1, 1, 0, true},
+  };
+  for (const auto& s : shapes) {
+    const int64_t Ho = ops::conv2d_output_size(s.H, s.k, s.stride, s.pad), Wo = ops::conv2d_output_size(s.W, s.k, s.stride, s.pad);
+    auto dx = r3::test::upload({1, s.Cin, s.H, s.W}, r3::test::random_floats(size_t(s.Cin * s.H * s.W), 1));
+    auto dw = r3::test::upload({s.Cout, s.Cin, s.k, s.k}, r3::test::random_floats(size_t(s.Cout * s.Cin * s.k * s.k), 2, -0.05f, 0.05f));
+    auto db = r3::test::upload({s.Cout}, r3::test::random_floats(size_t(s.Cout), 3));
+    auto dy = DeviceTensor::create(ctx(), {1, s.Cout, Ho, Wo}, DType::F32, "y");
+    ops::Conv2dParams prm{s.stride, s.pad, s.relu, nullptr};
+    const double ms = median_ms(ctx(), [&](CommandStream& cs) { ops::record_conv2d(cs, ctx(), dx, dw, &db, dy, prm); });
+    const double gflop = 2.0 * double(s.Cout * Ho * Wo) * double(s.Cin * s.k * s.k) * 1e-9;
+    std::printf("%-50s %9.2f ms  %6.2f GFLOP  %6.1f GFLOP/s\n", s.what, ms, gflop, gflop / (ms * 1e-3));
+  }
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 #include "runtime/ops/conv2d.h"
 
+#include <array>
 #include <limits>
 
 #include "runtime/ops/op_util.h"
@@ -11,52 +12,100 @@ int64_t conv2d_output_size(int64_t n, int64_t k, int stride, int pad) {
   return span < 0 ? 0 : span / stride + 1;
 }
 
-void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
-                   const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& prm) {
+namespace {
+
+constexpr int64_t kCoutAlign = 16;  // the largest output-channel tile
+
+// Checks shapes and options (before anything is recorded); returns {Ho, Wo}.
+std::array<int64_t, 2> check_conv2d(const DeviceTensor& x, int64_t wcout, int64_t wcin, int64_t wkh, int64_t wkw,
+                                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& prm) {
   const std::string op = "conv2d";
   require(x.shape.size() == 4, op, "input must be [B, Cin, H, W], got " + x.shape_str());
-  require(w.shape.size() == 4, op, "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
   const int64_t B = x.shape[0], Cin = x.shape[1], H = x.shape[2], W = x.shape[3];
-  const int64_t Cout = w.shape[0], KH = w.shape[2], KW = w.shape[3];
-  require(w.shape[1] == Cin, op, "weight " + w.shape_str() + " does not take the " + std::to_string(Cin) +
-                                     " channels of input " + x.shape_str());
-  require(KH >= 1 && KW >= 1 && KH <= 32 && KW <= 32, op, "kernel size " + w.shape_str() + " out of range 1..32");
+  const int64_t Cout = wcout, KH = wkh, KW = wkw;
+  const std::string wshape = "[" + std::to_string(Cout) + ", " + std::to_string(wcin) + ", " + std::to_string(KH) + ", " +
+                             std::to_string(KW) + "]";
+  require(wcin == Cin, op, "weight " + wshape + " does not take the " + std::to_string(Cin) + " channels of input " +
+                                x.shape_str());
+  require(KH >= 1 && KW >= 1 && KH <= 32 && KW <= 32, op, "kernel size " + wshape + " out of range 1..32");
   require(prm.stride >= 1 && prm.stride <= 16, op, "stride " + std::to_string(prm.stride) + " out of range 1..16");
-  require(prm.pad >= 0 && prm.pad <= 64, op, "padding " + std::to_string(prm.pad) + " out of range 0..64");
-  require(B >= 1 && Cin >= 1 && H >= 1 && W >= 1 && Cout >= 1, op, "empty tensor " + x.shape_str() + " / " + w.shape_str());
+  require(prm.pad >= 0 && prm.pad <= 32, op, "padding " + std::to_string(prm.pad) + " out of range 0..32");
+  require(B >= 1 && Cin >= 1 && H >= 1 && W >= 1 && Cout >= 1, op, "empty tensor " + x.shape_str() + " / " + wshape);
   const int64_t Ho = conv2d_output_size(H, KH, prm.stride, prm.pad);
   const int64_t Wo = conv2d_output_size(W, KW, prm.stride, prm.pad);
-  require(Ho >= 1 && Wo >= 1, op, "input " + x.shape_str() + " is smaller than the kernel " + w.shape_str());
+  require(Ho >= 1 && Wo >= 1, op, "input " + x.shape_str() + " is smaller than the kernel " + wshape);
   const std::vector<int64_t> yshape{B, Cout, Ho, Wo};
   require(y.shape == yshape, op, "output " + y.shape_str() + " is not [" + std::to_string(B) + ", " + std::to_string(Cout) +
                                      ", " + std::to_string(Ho) + ", " + std::to_string(Wo) + "]");
   require(!bias || bias->numel() == Cout, op, "bias must have " + std::to_string(Cout) + " values");
   require(!prm.residual || prm.residual->shape == yshape, op, "residual must have the output's shape " + y.shape_str());
-  require(x.dtype == DType::F32 && w.dtype == DType::F32 && y.dtype == DType::F32 &&
-              (!bias || bias->dtype == DType::F32) && (!prm.residual || prm.residual->dtype == DType::F32),
+  require(x.dtype == DType::F32 && y.dtype == DType::F32 && (!bias || bias->dtype == DType::F32) &&
+              (!prm.residual || prm.residual->dtype == DType::F32),
           op, "float32 tensors only");
-  require(x.numel() < (int64_t(1) << 31) && y.numel() < (int64_t(1) << 31) && w.numel() < (int64_t(1) << 31), op,
+  require(x.numel() < (int64_t(1) << 31) && y.numel() < (int64_t(1) << 31), op,
           "tensor too large for 32-bit indexing");
 
+  return {Ho, Wo};
+}
+
+}  // namespace
+
+PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
+                                             const std::string& label) {
+  const std::string op = "conv2d weight pack";
+  require(w.shape.size() == 4 && w.numel() >= 1, op, "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
+  require(w.dtype == DType::F32, op, "float32 weights only");
+  require(w.numel() < (int64_t(1) << 31), op, "weight " + w.shape_str() + " too large for 32-bit indexing");
+  PackedConv2dWeight pw;
+  pw.cout = w.shape[0], pw.cin = w.shape[1], pw.kh = w.shape[2], pw.kw = w.shape[3];
+  const int64_t K = pw.cin * pw.kh * pw.kw, coutp = (pw.cout + kCoutAlign - 1) / kCoutAlign * kCoutAlign;
+  pw.packed = DeviceTensor::create(ctx, {K, coutp}, DType::F32, label);
+  SpecConstants sc;
+  sc.set(0, 64);
+  const Kernel& k = ctx.kernels().get("conv_weight_pack", sc);
+  struct { int32_t Cout, K, CoutP; } push{int32_t(pw.cout), int32_t(K), int32_t(coutp)};
+  cs.dispatch(k, {bind(w, VK_FORMAT_R32_SFLOAT), bind(pw.packed)}, push, linear_groups(ctx, K * coutp, 64),
+              "conv2d weight pack " + w.shape_str());
+  return pw;
+}
+
+void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedConv2dWeight& w,
+                   const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& prm) {
+  const std::string op = "conv2d";
+  require(w.packed.valid() && w.packed.shape.size() == 2 && w.packed.shape[0] == w.cin * w.kh * w.kw &&
+              w.packed.shape[1] % kCoutAlign == 0 && w.packed.shape[1] >= w.cout,
+          op, "packed weight " + w.packed.shape_str() + " does not come from record_pack_conv2d_weight");
+  require(w.packed.numel() < (int64_t(1) << 31), op, "packed weight too large for 32-bit indexing");
+  const auto [Ho, Wo] = check_conv2d(x, w.cout, w.cin, w.kh, w.kw, bias, y, prm);
+  const int64_t B = x.shape[0], Cin = x.shape[1], H = x.shape[2], W = x.shape[3];
+  const int64_t Cout = w.cout, KH = w.kh, KW = w.kw;
+
   // Register tile: up to 16 output channels by up to 16 pixels of a row on CPU
-  // devices (lavapipe keeps large tiles in L1), 8 x 8 elsewhere; narrower where
+  // devices (lavapipe keeps large tiles in L1; 16 x 16 measured best for 3x3
+  // against 16 x 32, 32 x 16, 8 x 32), 8 x 8 elsewhere; narrower where
   // the tensor is smaller, and fewer pixels where the unrolled input row segment
   // ((TP-1)*stride + kw values) would get long.
   const int max_tile = ctx.info().is_cpu() ? 16 : 8;
   const int tco = std::min(Cout > 8 ? 16 : Cout > 4 ? 8 : 4, max_tile);
   int tp = std::min(Wo > 8 ? 16 : Wo > 4 ? 8 : 4, max_tile);
   while (tp > 4 && (tp - 1) * prm.stride + KW > 48) tp /= 2;
+  // 1x1 convolutions reuse nothing across taps: 32 pixels per invocation halve
+  // the weight loads per multiply-add (measured ~1.3x faster on lavapipe).
+  if (ctx.info().is_cpu() && KH == 1 && KW == 1 && prm.stride == 1 && Cout > 8 && Wo >= 32) tp = 32;
+  const bool vec_x = W % 4 == 0 && x.offset % 16 == 0;
 
   SpecConstants sc;
-  sc.set(0, 64).set(1, tco).set(2, tp).set(3, int32_t(KH)).set(4, int32_t(KW)).set(5, prm.stride);
+  sc.set(0, 64).set(1, tco).set(2, tp).set(3, int32_t(KH)).set(4, int32_t(KW)).set(5, prm.stride).set(6, prm.pad)
+      .set(7, vec_x ? 1 : 0);
   const Kernel& k = ctx.kernels().get("conv2d", sc);
   struct {
-    int32_t B, Cin, H, W, Cout, Ho, Wo, pad, tiles_x, co_blocks, tiles;
+    int32_t B, Cin, H, W, Cout, Ho, Wo, coutp4, tiles_x, co_blocks, tiles;
     float relu_floor;
     int32_t has_bias, has_residual;
   } push{};
   push.B = int32_t(B), push.Cin = int32_t(Cin), push.H = int32_t(H), push.W = int32_t(W);
-  push.Cout = int32_t(Cout), push.Ho = int32_t(Ho), push.Wo = int32_t(Wo), push.pad = prm.pad;
+  push.Cout = int32_t(Cout), push.Ho = int32_t(Ho), push.Wo = int32_t(Wo);
+  push.coutp4 = int32_t(w.packed.shape[1] / 4);
   push.tiles_x = int32_t(ceil_div(Wo, tp));
   push.co_blocks = int32_t(ceil_div(Cout, tco));
   const int64_t tiles = B * push.co_blocks * Ho * push.tiles_x;
@@ -66,12 +115,20 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   push.has_bias = bias ? 1 : 0;
   push.has_residual = prm.residual ? 1 : 0;
   cs.dispatch(k,
-              {bind(x, VK_FORMAT_R32_SFLOAT), bind(w, VK_FORMAT_R32_SFLOAT), bind_optional(ctx, bias),
-               bind_optional(ctx, prm.residual), bind(y)},
+              {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(w.packed),
+               bind_optional(ctx, bias), bind_optional(ctx, prm.residual), bind(y)},
               push, linear_groups(ctx, tiles, 64),
               "conv2d " + std::to_string(Cin) + "->" + std::to_string(Cout) + " k" + std::to_string(KH) + "x" +
                   std::to_string(KW) + " s" + std::to_string(prm.stride) + " " + std::to_string(Ho) + "x" +
                   std::to_string(Wo));
+}
+
+void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+                   const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& prm) {
+  require(w.shape.size() == 4, "conv2d", "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
+  require(w.dtype == DType::F32, "conv2d", "float32 weights only");
+  check_conv2d(x, w.shape[0], w.shape[1], w.shape[2], w.shape[3], bias, y, prm);
+  record_conv2d(cs, ctx, x, record_pack_conv2d_weight(cs, ctx, w), bias, y, prm);
 }
 
 }  // namespace r3::ops

@@ -14,12 +14,30 @@ struct Conv2dParams {
   const DeviceTensor* residual = nullptr;  // [B, Cout, Ho, Wo], added last
 };
 
+// A Conv2d weight repacked for conv2d.comp: [Cin*kh*kw, CoutP] with the output
+// channels innermost, CoutP = Cout rounded up to 16 (zero filled).
+struct PackedConv2dWeight {
+  DeviceTensor packed;
+  int64_t cout = 0, cin = 0, kh = 0, kw = 0;
+};
+
+// Records the repacking of w [Cout, Cin, kh, kw] (PyTorch Conv2d layout) into a
+// new device tensor. Pack once at model load; dispatches later in the same
+// stream may use the result (the stream orders them).
+PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
+                                             const std::string& label = "conv2d weight (packed)");
+
 // Output size of one axis: floor((n + 2*pad - k) / stride) + 1.
 int64_t conv2d_output_size(int64_t n, int64_t k, int stride, int pad);
 
-// x: [B, Cin, H, W], w: [Cout, Cin, kh, kw], bias: [Cout] or null,
-// y: [B, Cout, Ho, Wo]. y must not overlap x, w, bias or residual.
+// x: [B, Cin, H, W], w: packed weight of [Cout, Cin, kh, kw], bias: [Cout] or
+// null, y: [B, Cout, Ho, Wo]. y must not overlap x, w, bias or residual.
 // FLOPs: 2 * B * Cout * Ho * Wo * Cin * kh * kw.
+void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedConv2dWeight& w,
+                   const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& params = {});
+
+// The same with w [Cout, Cin, kh, kw] in PyTorch layout, repacked into a
+// temporary on every call (one extra small dispatch; prefer packing once).
 void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& params = {});
 

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <functional>
 
+#include "runtime/ops/batch_split.h"
 #include "runtime/ops/conv2d.h"
 #include "tests/support/golden.h"
 #include "tests/support/vulkan_env.h"
@@ -186,6 +187,32 @@ TEST_F(Conv2dTest, DISABLED_RealShapeTimings) {
     const double gflop = 2.0 * double(s.Cout * Ho * Wo) * double(s.Cin * s.k * s.k) * 1e-9;
     std::printf("%-50s %9.2f ms  %6.2f GFLOP  %6.1f GFLOP/s\n", s.what, ms, gflop, gflop / (ms * 1e-3));
   }
+}
+
+}  // namespace
+
+namespace {
+
+TEST_F(Conv2dTest, SplitsBatchesLargerThanOneBinding) {
+  // Batches whose tensors pass the binding limit (maxStorageBufferRange, 128 MiB
+  // on lavapipe; lowered here to keep the test small) run as one dispatch per
+  // item on views, residual included.
+  const ConvCase c{3, 5, 6, 12, 17, 3, 3, 1, 1, true, true, true};
+  const int64_t Ho = 6, Wo = 12;
+  auto x = r3::test::random_floats(size_t(c.B * c.Cin * c.H * c.W), 73);
+  auto w = r3::test::random_floats(size_t(c.Cout * c.Cin * 9), 74, -0.3f, 0.3f);
+  auto b = r3::test::random_floats(size_t(c.Cout), 75), r = r3::test::random_floats(size_t(c.B * c.Cout * Ho * Wo), 76);
+  auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x), dw = r3::test::upload({c.Cout, c.Cin, 3, 3}, w);
+  auto db = r3::test::upload({c.Cout}, b), dr = r3::test::upload({c.B, c.Cout, Ho, Wo}, r);
+  auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
+  ops::set_max_binding_bytes_for_testing(dy.bytes() / 2);
+  CommandStream cs(ctx());
+  ops::record_conv2d(cs, ctx(), dx, dw, &db, dy, {1, 1, true, &dr});
+  ops::set_max_binding_bytes_for_testing(0);
+  EXPECT_EQ(cs.pending(), 1u + size_t(c.B));  // weight pack + one conv per item
+  cs.submit_and_wait();
+  auto cmp = compare(dy.download(), conv2d_ref(c, x, w, b, r, Ho, Wo));
+  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 
 #include <cmath>
 
+#include "runtime/ops/batch_split.h"
 #include "runtime/ops/crop.h"
 #include "runtime/ops/pixel_shuffle.h"
 #include "runtime/ops/relu.h"
@@ -86,6 +87,28 @@ TEST_F(DptOpsTest, UpsampleBilinear2xMatchesTorch) {
     EXPECT_TRUE(exact.within(1e-6)) << H << "x" << W << ": " << exact.str();
     EXPECT_TRUE(torch.within(2e-7)) << H << "x" << W << ": " << torch.str();
   }
+}
+
+TEST_F(DptOpsTest, BatchesLargerThanOneBindingAreSplit) {
+  // Above the binding limit (maxStorageBufferRange; lowered here to keep the
+  // test small) every op records one dispatch per batch item on views.
+  const int64_t B = 3, C = 2, H = 5, W = 4;
+  auto x = r3::test::random_floats(size_t(B * C * H * W), 57);
+  auto dx = r3::test::upload({B, C, H, W}, x);
+  auto up = r3::test::poisoned({B, C, 2 * H, 2 * W}), crop = r3::test::poisoned({B, C, 3, 2});
+  ops::set_max_binding_bytes_for_testing(dx.bytes() / 2);
+  CommandStream cs(ctx());
+  ops::record_upsample_bilinear2x(cs, ctx(), dx, up);
+  ops::record_crop(cs, ctx(), dx, crop);
+  ops::set_max_binding_bytes_for_testing(0);
+  EXPECT_EQ(cs.pending(), 2u * B);
+  cs.submit_and_wait();
+  EXPECT_TRUE(compare(up.download(), upsample_ref(x, B * C, H, W, true)).within(2e-7));
+  std::vector<float> ref;
+  for (int64_t p = 0; p < B * C; ++p)
+    for (int64_t r = 0; r < 3; ++r)
+      for (int64_t c = 0; c < 2; ++c) ref.push_back(x[size_t((p * H + r) * W + c)]);
+  EXPECT_EQ(crop.download(), ref);
 }
 
 TEST_F(DptOpsTest, CropKeepsTopLeft) {

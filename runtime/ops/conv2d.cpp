@@ -3,6 +3,7 @@
 #include <array>
 #include <limits>
 
+#include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {
@@ -77,6 +78,15 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
           op, "packed weight " + w.packed.shape_str() + " does not come from record_pack_conv2d_weight");
   require(w.packed.numel() < (int64_t(1) << 31), op, "packed weight too large for 32-bit indexing");
   const auto [Ho, Wo] = check_conv2d(x, w.cout, w.cin, w.kh, w.kw, bias, y, prm);
+  if (needs_batch_split(ctx, x.shape[0], {&x, &y, prm.residual})) {
+    for (int64_t b = 0; b < x.shape[0]; ++b) {
+      Conv2dParams item = prm;
+      DeviceTensor r;
+      if (prm.residual) r = batch_item(*prm.residual, b), item.residual = &r;
+      record_conv2d(cs, ctx, batch_item(x, b), w, bias, batch_item(y, b), item);
+    }
+    return;
+  }
   const int64_t B = x.shape[0], Cin = x.shape[1], H = x.shape[2], W = x.shape[3];
   const int64_t Cout = w.cout, KH = w.kh, KW = w.kw;
 

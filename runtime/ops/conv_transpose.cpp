@@ -1,5 +1,6 @@
 #include "runtime/ops/conv_transpose.h"
 
+#include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {
@@ -21,6 +22,10 @@ void record_conv_transpose(CommandStream& cs, Context& ctx, const DeviceTensor& 
   require(!bias || bias->numel() == Cout, op, "bias must have " + std::to_string(Cout) + " values");
   require(x.dtype == DType::F32 && w.dtype == DType::F32 && y.dtype == DType::F32 && (!bias || bias->dtype == DType::F32),
           op, "float32 tensors only");
+  if (needs_batch_split(ctx, B, {&x, &y})) {
+    for (int64_t b = 0; b < B; ++b) record_conv_transpose(cs, ctx, batch_item(x, b), w, bias, batch_item(y, b), stride);
+    return;
+  }
   require(x.numel() < (int64_t(1) << 31) && y.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
 
   const int max_tile = ctx.info().is_cpu() ? 16 : 8;

@@ -1,5 +1,6 @@
 #include "runtime/ops/crop.h"
 
+#include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {
@@ -12,6 +13,10 @@ void record_crop(CommandStream& cs, Context& ctx, const DeviceTensor& x, const D
               y.shape[2] <= x.shape[2] && y.shape[3] <= x.shape[3],
           op, "output " + y.shape_str() + " is not a crop of input " + x.shape_str());
   require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 tensors only");
+  if (needs_batch_split(ctx, x.shape[0], {&x, &y})) {
+    for (int64_t b = 0; b < x.shape[0]; ++b) record_crop(cs, ctx, batch_item(x, b), batch_item(y, b));
+    return;
+  }
   require(x.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
   SpecConstants sc;
   sc.set(0, 64);

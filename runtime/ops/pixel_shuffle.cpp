@@ -1,5 +1,6 @@
 #include "runtime/ops/pixel_shuffle.h"
 
+#include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {
@@ -17,6 +18,10 @@ void record_pixel_shuffle(CommandStream& cs, Context& ctx, const DeviceTensor& x
           "input " + x.shape_str() + " is not [" + std::to_string(B) + ", " + std::to_string(h * w) + ", " +
               std::to_string(C * r * r) + "] for output " + y.shape_str());
   require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 tensors only");
+  if (needs_batch_split(ctx, B, {&x, &y})) {
+    for (int64_t b = 0; b < B; ++b) record_pixel_shuffle(cs, ctx, batch_item(x, b), batch_item(y, b), r);
+    return;
+  }
   require(x.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
   SpecConstants sc;
   sc.set(0, 64);

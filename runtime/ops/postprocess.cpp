@@ -1,5 +1,6 @@
 #include "runtime/ops/postprocess.h"
 
+#include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {
@@ -13,6 +14,11 @@ void record_postprocess(CommandStream& cs, Context& ctx, const DeviceTensor& hea
   require(pts3d.shape == std::vector<int64_t>{B, H, W, 3}, op, "pts3d " + pts3d.shape_str() + " is not [B, H, W, 3]");
   require(conf.shape == std::vector<int64_t>{B, H, W}, op, "conf " + conf.shape_str() + " is not [B, H, W]");
   require(head_out.dtype == DType::F32 && pts3d.dtype == DType::F32 && conf.dtype == DType::F32, op, "float32 tensors only");
+  if (needs_batch_split(ctx, B, {&head_out, &pts3d, &conf})) {
+    for (int64_t b = 0; b < B; ++b)
+      record_postprocess(cs, ctx, batch_item(head_out, b), batch_item(pts3d, b), batch_item(conf, b));
+    return;
+  }
   require(head_out.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
   SpecConstants sc;
   sc.set(0, 64);

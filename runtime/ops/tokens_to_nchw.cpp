@@ -1,5 +1,6 @@
 #include "runtime/ops/tokens_to_nchw.h"
 
+#include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {
@@ -13,6 +14,10 @@ void record_tokens_to_nchw(CommandStream& cs, Context& ctx, const DeviceTensor& 
   require(y.shape[0] == B && y.shape[1] == C && y.shape[2] * y.shape[3] == N, op,
           "output " + y.shape_str() + " does not hold the tokens " + x.shape_str());
   require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 tensors only");
+  if (needs_batch_split(ctx, B, {&x, &y})) {
+    for (int64_t b = 0; b < B; ++b) record_tokens_to_nchw(cs, ctx, batch_item(x, b), batch_item(y, b));
+    return;
+  }
   require(x.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
   const int tn = 4;
   SpecConstants sc;

@@ -1,5 +1,6 @@
 #include "runtime/ops/upsample_bilinear.h"
 
+#include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {
@@ -17,6 +18,10 @@ void record_upsample_bilinear2x(CommandStream& cs, Context& ctx, const DeviceTen
   require(y.shape == std::vector<int64_t>{B, C, 2 * H, 2 * W}, op,
           "output " + y.shape_str() + " is not twice the size of input " + x.shape_str());
   require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 tensors only");
+  if (needs_batch_split(ctx, B, {&x, &y})) {
+    for (int64_t b = 0; b < B; ++b) record_upsample_bilinear2x(cs, ctx, batch_item(x, b), batch_item(y, b));
+    return;
+  }
   require(y.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
   SpecConstants sc;
   sc.set(0, 64);

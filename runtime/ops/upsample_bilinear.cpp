@@ -1,5 +1,7 @@
 #include "runtime/ops/upsample_bilinear.h"
 
+#include <array>
+
 #include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
 
@@ -23,15 +25,20 @@ void record_upsample_bilinear2x(CommandStream& cs, Context& ctx, const DeviceTen
     return;
   }
   require(y.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  const int tx = 8;  // outputs per invocation along a row; workgroups of 8 x 8 invocations
+  const std::array<uint32_t, 3> groups{ceil_div(ceil_div(2 * W, tx), 8), ceil_div(2 * H, 8), uint32_t(B * C)};
+  require(groups[1] <= ctx.info().max_workgroup_count[1] && groups[2] <= ctx.info().max_workgroup_count[2], op,
+          "input " + x.shape_str() + " exceeds the device's workgroup counts");
+  const bool vec_y = W % 2 == 0 && y.offset % 16 == 0;
   SpecConstants sc;
-  sc.set(0, 64);
+  sc.set(0, tx).set(1, vec_y ? 1 : 0);
   const Kernel& k = ctx.kernels().get("upsample_bilinear", sc);
   struct {
     int32_t planes, H, W, Ho, Wo;
     float scale_h, scale_w;
   } push{int32_t(B * C), int32_t(H), int32_t(W), int32_t(2 * H), int32_t(2 * W), align_corners_scale(H, 2 * H),
          align_corners_scale(W, 2 * W)};
-  cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(y)}, push, linear_groups(ctx, y.numel(), 64),
+  cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(y)}, push, groups,
               "upsample_bilinear2x " + std::to_string(C) + "x" + std::to_string(H) + "x" + std::to_string(W));
 }
 

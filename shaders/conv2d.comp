@@ -1,8 +1,9 @@
 #version 450
 // 2D convolution over NCHW as an implicit GEMM: y[b,o,oy,ox] = bias[o] +
 // sum_{c,ky,kx} w[o,c,ky,kx] * x[b,c,oy*S-PAD+ky, ox*S-PAD+kx] (zero padding),
-// optionally ReLU on the input as it is loaded (pre-activation units) and a
-// residual added at the end.
+// optionally ReLU on the input as it is loaded (pre-activation units) and up to
+// two residuals added at the end ((conv + bias + R) + R2: the DPT fusion block's
+// a + RCU1(b) = a + (b + conv2(...)) in one dispatch).
 //
 // Each invocation computes a TCO x TP register tile: TCO output channels by TP
 // consecutive pixels of one output row. Per (c, ky) it loads the input row
@@ -34,13 +35,14 @@ layout(binding = 1) uniform samplerBuffer Wp;  // [Cin*KH*KW, CoutP] RGBA32F
 layout(binding = 2) uniform samplerBuffer Bias;  // [Cout] R32F
 layout(binding = 3) uniform samplerBuffer R;   // [B, Cout, Ho, Wo] R32F residual
 layout(binding = 4) writeonly buffer Y { float y[]; };
+layout(binding = 5) uniform samplerBuffer R2;  // [B, Cout, Ho, Wo] R32F second residual
 
 layout(push_constant) uniform Params {
   int B, Cin, H, W;
   int Cout, Ho, Wo, coutp4;   // coutp4 = CoutP / 4
   int tiles_x, co_blocks, tiles;
   float relu_floor;           // 0 applies ReLU to x on load, -inf leaves x as is
-  int has_bias, has_residual;
+  int has_bias, has_residual, has_residual2;
 } p;
 
 void main() {
@@ -126,6 +128,7 @@ void main() {
       if (ox >= p.Wo) break;
       float v = acc[i][j] + bv;
       if (p.has_residual != 0) v += texelFetch(R, obase + ox).x;
+      if (p.has_residual2 != 0) v += texelFetch(R2, obase + ox).x;
       y[obase + ox] = v;
     }
   }

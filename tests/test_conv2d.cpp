@@ -126,6 +126,33 @@ TEST_F(Conv2dTest, ResidualConvUnitInTwoDispatches) {
   EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
 }
 
+TEST_F(Conv2dTest, FusionBlockInputInTwoDispatches) {
+  // FeatureFusionBlock: s = a + RCU1(b) = a + (b + conv2(relu(conv1(relu(b))))),
+  // with b as residual and a as residual2.
+  const int64_t B = 1, C = 6, H = 5, W = 8;
+  auto a = r3::test::random_floats(size_t(B * C * H * W), 81), bb = r3::test::random_floats(size_t(B * C * H * W), 82);
+  auto w1 = r3::test::random_floats(size_t(C * C * 9), 83, -0.3f, 0.3f), w2 = r3::test::random_floats(size_t(C * C * 9), 84, -0.3f, 0.3f);
+  auto b1 = r3::test::random_floats(size_t(C), 85), b2 = r3::test::random_floats(size_t(C), 86);
+  auto da = r3::test::upload({B, C, H, W}, a), dbb = r3::test::upload({B, C, H, W}, bb);
+  auto dw1 = r3::test::upload({C, C, 3, 3}, w1), dw2 = r3::test::upload({C, C, 3, 3}, w2);
+  auto db1 = r3::test::upload({C}, b1), db2 = r3::test::upload({C}, b2);
+  auto dt = r3::test::poisoned({B, C, H, W}), ds = r3::test::poisoned({B, C, H, W});
+  CommandStream cs(ctx());
+  ops::record_conv2d(cs, ctx(), dbb, dw1, &db1, dt, {1, 1, true, nullptr});
+  ops::Conv2dParams second{1, 1, true, &dbb};
+  second.residual2 = &da;
+  ops::record_conv2d(cs, ctx(), dt, dw2, &db2, ds, second);
+  cs.submit_and_wait();
+  ConvCase c1{B, C, H, W, C, 3, 3, 1, 1, true, true, false};
+  auto t = conv2d_ref(c1, bb, w1, b1, {}, H, W);
+  ConvCase c2 = c1;
+  c2.residual = true;
+  auto rcu = conv2d_ref(c2, t, w2, b2, bb, H, W);
+  for (size_t i = 0; i < rcu.size(); ++i) rcu[i] = a[i] + rcu[i];
+  auto cmp = compare(ds.download(), rcu);
+  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+}
+
 TEST_F(Conv2dTest, RejectsBadShapes) {
   auto dx = r3::test::upload({1, 3, 5, 5}, std::vector<float>(75, 1.f));
   auto dw = r3::test::upload({4, 2, 3, 3}, std::vector<float>(72, 1.f));  // wrong Cin
@@ -137,6 +164,7 @@ TEST_F(Conv2dTest, RejectsBadShapes) {
   EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, nullptr, dy_bad, {1, 1, false, nullptr}), Error);  // pad 1 keeps 5x5
   EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, nullptr, dy, {0, 1, false, nullptr}), Error);      // stride 0
   EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, &dx, dy, {1, 1, false, nullptr}), Error);          // bias size
+  EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, nullptr, dy, {1, 1, false, &dx}), Error);          // residual shape
   EXPECT_EQ(cs.pending(), 0u);
 }
 
@@ -205,13 +233,19 @@ TEST_F(Conv2dTest, SplitsBatchesLargerThanOneBinding) {
   auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x), dw = r3::test::upload({c.Cout, c.Cin, 3, 3}, w);
   auto db = r3::test::upload({c.Cout}, b), dr = r3::test::upload({c.B, c.Cout, Ho, Wo}, r);
   auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
+  auto r2 = r3::test::random_floats(r.size(), 77);
+  auto dr2 = r3::test::upload({c.B, c.Cout, Ho, Wo}, r2);
   ops::set_max_binding_bytes_for_testing(dy.bytes() / 2);
   CommandStream cs(ctx());
-  ops::record_conv2d(cs, ctx(), dx, dw, &db, dy, {1, 1, true, &dr});
+  ops::Conv2dParams prm{1, 1, true, &dr};
+  prm.residual2 = &dr2;
+  ops::record_conv2d(cs, ctx(), dx, dw, &db, dy, prm);
   ops::set_max_binding_bytes_for_testing(0);
   EXPECT_EQ(cs.pending(), 1u + size_t(c.B));  // weight pack + one conv per item
   cs.submit_and_wait();
-  auto cmp = compare(dy.download(), conv2d_ref(c, x, w, b, r, Ho, Wo));
+  auto ref = conv2d_ref(c, x, w, b, r, Ho, Wo);
+  for (size_t i = 0; i < ref.size(); ++i) ref[i] += r2[i];
+  auto cmp = compare(dy.download(), ref);
   EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
 }
 

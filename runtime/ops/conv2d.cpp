@@ -40,8 +40,10 @@ std::array<int64_t, 2> check_conv2d(const DeviceTensor& x, int64_t wcout, int64_
                                      ", " + std::to_string(Ho) + ", " + std::to_string(Wo) + "]");
   require(!bias || bias->numel() == Cout, op, "bias must have " + std::to_string(Cout) + " values");
   require(!prm.residual || prm.residual->shape == yshape, op, "residual must have the output's shape " + y.shape_str());
+  require(!prm.residual2 || prm.residual2->shape == yshape, op, "residual2 must have the output's shape " + y.shape_str());
+  require(!prm.residual2 || prm.residual, op, "residual2 without residual");
   require(x.dtype == DType::F32 && y.dtype == DType::F32 && (!bias || bias->dtype == DType::F32) &&
-              (!prm.residual || prm.residual->dtype == DType::F32),
+              (!prm.residual || prm.residual->dtype == DType::F32) && (!prm.residual2 || prm.residual2->dtype == DType::F32),
           op, "float32 tensors only");
   require(x.numel() < (int64_t(1) << 31) && y.numel() < (int64_t(1) << 31), op,
           "tensor too large for 32-bit indexing");
@@ -78,11 +80,12 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
           op, "packed weight " + w.packed.shape_str() + " does not come from record_pack_conv2d_weight");
   require(w.packed.numel() < (int64_t(1) << 31), op, "packed weight too large for 32-bit indexing");
   const auto [Ho, Wo] = check_conv2d(x, w.cout, w.cin, w.kh, w.kw, bias, y, prm);
-  if (needs_batch_split(ctx, x.shape[0], {&x, &y, prm.residual})) {
+  if (needs_batch_split(ctx, x.shape[0], {&x, &y, prm.residual, prm.residual2})) {
     for (int64_t b = 0; b < x.shape[0]; ++b) {
       Conv2dParams item = prm;
-      DeviceTensor r;
+      DeviceTensor r, r2;
       if (prm.residual) r = batch_item(*prm.residual, b), item.residual = &r;
+      if (prm.residual2) r2 = batch_item(*prm.residual2, b), item.residual2 = &r2;
       record_conv2d(cs, ctx, batch_item(x, b), w, bias, batch_item(y, b), item);
     }
     return;
@@ -111,7 +114,7 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   struct {
     int32_t B, Cin, H, W, Cout, Ho, Wo, coutp4, tiles_x, co_blocks, tiles;
     float relu_floor;
-    int32_t has_bias, has_residual;
+    int32_t has_bias, has_residual, has_residual2;
   } push{};
   push.B = int32_t(B), push.Cin = int32_t(Cin), push.H = int32_t(H), push.W = int32_t(W);
   push.Cout = int32_t(Cout), push.Ho = int32_t(Ho), push.Wo = int32_t(Wo);
@@ -124,9 +127,10 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   push.relu_floor = prm.relu_input ? 0.0f : -std::numeric_limits<float>::infinity();
   push.has_bias = bias ? 1 : 0;
   push.has_residual = prm.residual ? 1 : 0;
+  push.has_residual2 = prm.residual2 ? 1 : 0;
   cs.dispatch(k,
               {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(w.packed),
-               bind_optional(ctx, bias), bind_optional(ctx, prm.residual), bind(y)},
+               bind_optional(ctx, bias), bind_optional(ctx, prm.residual), bind(y), bind_optional(ctx, prm.residual2)},
               push, linear_groups(ctx, tiles, 64),
               "conv2d " + std::to_string(Cin) + "->" + std::to_string(Cout) + " k" + std::to_string(KH) + "x" +
                   std::to_string(KW) + " s" + std::to_string(prm.stride) + " " + std::to_string(Ho) + "x" +

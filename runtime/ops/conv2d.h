@@ -1,8 +1,10 @@
 #pragma once
 // 2D convolution over NCHW tensors (PyTorch Conv2d semantics, zero padding),
 // with the fusions the DPT head needs: ReLU applied to the input on load (the
-// pre-activation ResidualConvUnit) and a residual added to the output, so
-// RCU(x) = x + conv2(relu(conv1(relu(x)))) is two dispatches.
+// pre-activation ResidualConvUnit) and up to two residuals added to the output,
+// so RCU(x) = x + conv2(relu(conv1(relu(x)))) is two dispatches and the fusion
+// block input a + RCU1(b) = (conv2(relu(conv1(relu(b)))) + b) + a as well
+// (residual = b, residual2 = a, PyTorch's order of additions).
 #include "runtime/command_stream.h"
 
 namespace r3::ops {
@@ -11,7 +13,8 @@ struct Conv2dParams {
   int stride = 1;                          // both axes
   int pad = 0;                             // zero padding, both axes
   bool relu_input = false;                 // y = conv(relu(x))
-  const DeviceTensor* residual = nullptr;  // [B, Cout, Ho, Wo], added last
+  const DeviceTensor* residual = nullptr;   // [B, Cout, Ho, Wo], added after the bias
+  const DeviceTensor* residual2 = nullptr;  // [B, Cout, Ho, Wo], added after `residual`
 };
 
 // A Conv2d weight repacked for conv2d.comp: [Cin*kh*kw, CoutP] with the output

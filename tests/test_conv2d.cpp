@@ -211,7 +211,10 @@ TEST_F(Conv2dTest, DISABLED_RealShapeTimings) {
     auto db = r3::test::upload({s.Cout}, r3::test::random_floats(size_t(s.Cout), 3));
     auto dy = DeviceTensor::create(ctx(), {1, s.Cout, Ho, Wo}, DType::F32, "y");
     ops::Conv2dParams prm{s.stride, s.pad, s.relu, nullptr};
-    const double ms = median_ms(ctx(), [&](CommandStream& cs) { ops::record_conv2d(cs, ctx(), dx, dw, &db, dy, prm); });
+    CommandStream pack(ctx());
+    const auto pw = ops::record_pack_conv2d_weight(pack, ctx(), dw);
+    pack.submit_and_wait();
+    const double ms = median_ms(ctx(), [&](CommandStream& cs) { ops::record_conv2d(cs, ctx(), dx, pw, &db, dy, prm); });
     const double gflop = 2.0 * double(s.Cout * Ho * Wo) * double(s.Cin * s.k * s.k) * 1e-9;
     std::printf("%-50s %9.2f ms  %6.2f GFLOP  %6.1f GFLOP/s\n", s.what, ms, gflop, gflop / (ms * 1e-3));
   }

@@ -16,8 +16,11 @@ bool needs_batch_split(const Context& ctx, int64_t B, std::initializer_list<cons
   if (B <= 1) return false;
   const VkDeviceSize override_bytes = g_max_binding_override;
   const VkDeviceSize limit = override_bytes ? override_bytes : ctx.info().max_storage_buffer_range;
+  // Inputs are read through texel buffers, whose element limit can be the
+  // tighter one (2^27 texels on many GPUs).
+  const int64_t max_texels = ctx.info().max_texel_buffer_elements;
   for (const DeviceTensor* t : tensors)
-    if (t && t->bytes() > limit) return true;
+    if (t && (t->bytes() > limit || (max_texels > 0 && t->numel() > max_texels))) return true;
   return false;
 }
 

@@ -9,8 +9,9 @@
 
 namespace r3::ops {
 
-// True when B > 1 and one of the (non-null) tensors is larger than a storage
-// binding may be (the device's maxStorageBufferRange, or the override below).
+// True when B > 1 and one of the (non-null) tensors is larger than a binding
+// may be (the device's maxStorageBufferRange or the override below, or more
+// elements than maxTexelBufferElements).
 bool needs_batch_split(const Context& ctx, int64_t B, std::initializer_list<const DeviceTensor*> tensors);
 
 // Tests: split above `bytes` instead of the device limit (0 restores the device limit).

@@ -3,6 +3,7 @@
 // golden case: decoder tokens dec{1,2}_{0,5,7,10} in, pts3d/conf out. This is
 // also the reference composition for the model code (hooks, ReLU placement,
 // residual order, out_conv after upsampling, crop of RefineNet4's output).
+// Likewise the linear head on dust3r_tiny_linear.
 #include <gtest/gtest.h>
 
 #include <map>
@@ -11,6 +12,8 @@
 #include "runtime/ops/conv2d.h"
 #include "runtime/ops/conv_transpose.h"
 #include "runtime/ops/crop.h"
+#include "runtime/ops/linear.h"
+#include "runtime/ops/pixel_shuffle.h"
 #include "runtime/ops/postprocess.h"
 #include "runtime/ops/tokens_to_nchw.h"
 #include "runtime/ops/upsample_bilinear.h"
@@ -124,6 +127,37 @@ TEST_F(DptHeadGoldenTest, Dust3rTinyHeadsMatchPytorch) {
     EXPECT_TRUE(cp.within(1e-4)) << "pts3d_" << v << ": " << cp.str();
     EXPECT_TRUE(cc.within(1e-4)) << "conf_" << v << ": " << cc.str();
     std::printf("view %d: pts3d %s\n        conf  %s\n", view, cp.str().c_str(), cc.str().c_str());
+  }
+}
+
+TEST_F(DptHeadGoldenTest, Dust3rTinyLinearHeadsMatchPytorch) {
+  // LinearPts3d: proj(dec_D) [B,N,4*16*16] -> pixel shuffle 16 -> postprocess.
+  R3_REQUIRE_GOLDEN(dir, "dust3r_tiny_linear");
+  const SafetensorsFile weights = SafetensorsFile::open(dir + "/hf/model.safetensors");
+  const SafetensorsFile expected = SafetensorsFile::open(dir + "/expected.safetensors");
+  const int64_t H = 48, W = 64, D = 10;  // case.json: 48x64, dec_depth 10
+  for (int view = 1; view <= 2; ++view) {
+    const std::string v = std::to_string(view), head = "downstream_head" + v + ".proj.";
+    const HostTensor& t = expected.at("dec" + v + "_" + std::to_string(D));
+    auto tokens = r3::test::upload(t.shape, t.to_float(), "tokens");
+    const HostTensor& hw = weights.at(head + "weight");
+    const HostTensor& hb = weights.at(head + "bias");
+    auto pw = r3::test::upload(hw.shape, hw.to_float()), pb = r3::test::upload(hb.shape, hb.to_float());
+    auto feat = DeviceTensor::create(ctx(), {1, t.shape[1], hw.shape[0]}, DType::F32, "proj");
+    auto out = DeviceTensor::create(ctx(), {1, 4, H, W}, DType::F32, "head out");
+    auto pts = r3::test::poisoned({1, H, W, 3}), conf = r3::test::poisoned({1, H, W});
+    CommandStream cs(ctx());
+    ops::LinearOptions lo;
+    lo.bias = &pb;
+    ops::record_linear(cs, ctx(), tokens, pw, feat, lo);
+    ops::record_pixel_shuffle(cs, ctx(), feat, out, 16);
+    ops::record_postprocess(cs, ctx(), out, pts, conf);
+    cs.submit_and_wait();
+    auto cp = compare(pts.download(), expected.at("pts3d_" + v).to_float());
+    auto cc = compare(conf.download(), expected.at("conf_" + v).to_float());
+    EXPECT_TRUE(cp.within(1e-4)) << "pts3d_" << v << ": " << cp.str();
+    EXPECT_TRUE(cc.within(1e-4)) << "conf_" << v << ": " << cc.str();
+    std::printf("linear view %d: pts3d %s\n               conf  %s\n", view, cp.str().c_str(), cc.str().c_str());
   }
 }
 

@@ -18,14 +18,24 @@ struct ConvTCase {
   int64_t B, Cin, H, W, Cout;
   int s;
   bool bias;
+  bool f16 = false;  // weight and bias stored as float16
 };
 
 void PrintTo(const ConvTCase& c, std::ostream* os) {
   *os << "B" << c.B << " Cin" << c.Cin << " " << c.H << "x" << c.W << " Cout" << c.Cout << " s" << c.s
-      << (c.bias ? " bias" : "");
+      << (c.bias ? " bias" : "") << (c.f16 ? " f16" : "");
 }
 
 class ConvTransposeTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<ConvTCase> {};
+
+// A float16 device tensor of `values`; `values` is rounded in place to what it holds.
+DeviceTensor upload_f16(const std::vector<int64_t>& shape, std::vector<float>& values) {
+  std::vector<uint16_t> h(values.size());
+  for (size_t i = 0; i < values.size(); ++i) h[i] = float_to_half(values[i]), values[i] = half_to_float(h[i]);
+  DeviceTensor t = DeviceTensor::create(r3::test::context(), shape, DType::F16, "f16 param");
+  t.upload_bytes(h.data(), h.size() * 2);
+  return t;
+}
 
 TEST_P(ConvTransposeTest, MatchesReference) {
   const ConvTCase c = GetParam();
@@ -33,8 +43,9 @@ TEST_P(ConvTransposeTest, MatchesReference) {
   auto x = r3::test::random_floats(size_t(c.B * c.Cin * c.H * c.W), 31);
   auto w = r3::test::random_floats(size_t(c.Cin * c.Cout * c.s * c.s), 32, -0.3f, 0.3f);
   auto b = r3::test::random_floats(size_t(c.Cout), 33);
-  auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x), dw = r3::test::upload({c.Cin, c.Cout, c.s, c.s}, w);
-  auto db = r3::test::upload({c.Cout}, b);
+  auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x);
+  auto dw = c.f16 ? upload_f16({c.Cin, c.Cout, c.s, c.s}, w) : r3::test::upload({c.Cin, c.Cout, c.s, c.s}, w);
+  auto db = c.f16 ? upload_f16({c.Cout}, b) : r3::test::upload({c.Cout}, b);
   auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
   CommandStream cs(ctx());
   ops::record_conv_transpose(cs, ctx(), dx, dw, c.bias ? &db : nullptr, dy, c.s);
@@ -59,7 +70,8 @@ TEST_P(ConvTransposeTest, MatchesReference) {
 INSTANTIATE_TEST_SUITE_P(Shapes, ConvTransposeTest,
                          ::testing::Values(ConvTCase{1, 1, 1, 1, 1, 1, false}, ConvTCase{2, 3, 5, 3, 17, 2, true},
                                            ConvTCase{1, 17, 3, 5, 3, 4, true}, ConvTCase{2, 17, 17, 1, 8, 2, false},
-                                           ConvTCase{1, 20, 6, 7, 33, 4, true}));
+                                           ConvTCase{1, 20, 6, 7, 33, 4, true},
+                                           ConvTCase{1, 5, 3, 4, 9, 2, true, true}));
 
 TEST_F(ConvTransposeTest, RejectsBadShapes) {
   auto dx = r3::test::upload({1, 3, 2, 2}, std::vector<float>(12, 1.f));

@@ -17,13 +17,23 @@ namespace {
 struct PatchCase {
   int64_t B, Cin, H, W, C;
   int patch;
+  bool f16 = false;  // weight and bias stored as float16
 };
 
 void PrintTo(const PatchCase& c, std::ostream* os) {
-  *os << "B" << c.B << " Cin" << c.Cin << " " << c.H << "x" << c.W << " C" << c.C << " patch" << c.patch;
+  *os << "B" << c.B << " Cin" << c.Cin << " " << c.H << "x" << c.W << " C" << c.C << " patch" << c.patch << (c.f16 ? " f16" : "");
 }
 
 class PatchEmbedTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<PatchCase> {};
+
+// A float16 device tensor of `values`; `values` is rounded in place to what it holds.
+DeviceTensor upload_f16(const std::vector<int64_t>& shape, std::vector<float>& values) {
+  std::vector<uint16_t> h(values.size());
+  for (size_t i = 0; i < values.size(); ++i) h[i] = float_to_half(values[i]), values[i] = half_to_float(h[i]);
+  DeviceTensor t = DeviceTensor::create(r3::test::context(), shape, DType::F16, "f16 param");
+  t.upload_bytes(h.data(), h.size() * 2);
+  return t;
+}
 
 TEST_P(PatchEmbedTest, MatchesReference) {
   const PatchCase c = GetParam();
@@ -31,8 +41,9 @@ TEST_P(PatchEmbedTest, MatchesReference) {
   auto x = r3::test::random_floats(size_t(c.B * c.Cin * c.H * c.W), 41);
   auto wt = r3::test::random_floats(size_t(c.C * c.Cin * P * P), 42, -0.1f, 0.1f);
   auto b = r3::test::random_floats(size_t(c.C), 43);
-  auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x), dw = r3::test::upload({c.C, c.Cin, P, P}, wt);
-  auto db = r3::test::upload({c.C}, b);
+  auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x);
+  auto dw = c.f16 ? upload_f16({c.C, c.Cin, P, P}, wt) : r3::test::upload({c.C, c.Cin, P, P}, wt);
+  auto db = c.f16 ? upload_f16({c.C}, b) : r3::test::upload({c.C}, b);
   auto dy = r3::test::poisoned({c.B, N, c.C});
   CommandStream cs(ctx());
   ops::record_patch_embed(cs, ctx(), dx, dw, db, dy, c.patch);
@@ -59,7 +70,9 @@ INSTANTIATE_TEST_SUITE_P(Shapes, PatchEmbedTest,
                          ::testing::Values(PatchCase{1, 3, 16, 16, 1, 16}, PatchCase{2, 7, 32, 48, 17, 16},
                                            PatchCase{1, 3, 48, 16, 20, 16}, PatchCase{1, 3, 80, 64, 33, 16},
                                            PatchCase{2, 3, 9, 6, 5, 3},  // scalar path (patch % 4 != 0)
-                                           PatchCase{1, 1, 4, 12, 3, 4}));
+                                           PatchCase{1, 1, 4, 12, 3, 4},
+                                           PatchCase{1, 7, 32, 16, 17, 16, true},  // float16 weights, RGBA16F texels
+                                           PatchCase{1, 3, 6, 9, 5, 3, true}));
 
 TEST_F(PatchEmbedTest, RejectsBadShapes) {
   auto dx = r3::test::upload({1, 3, 24, 16}, std::vector<float>(3 * 24 * 16, 1.f));  // 24 is not a multiple of 16

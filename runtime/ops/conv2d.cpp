@@ -5,6 +5,7 @@
 
 #include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
+#include "runtime/ops/param_format.h"
 
 namespace r3::ops {
 
@@ -42,9 +43,10 @@ std::array<int64_t, 2> check_conv2d(const DeviceTensor& x, int64_t wcout, int64_
   require(!prm.residual || prm.residual->shape == yshape, op, "residual must have the output's shape " + y.shape_str());
   require(!prm.residual2 || prm.residual2->shape == yshape, op, "residual2 must have the output's shape " + y.shape_str());
   require(!prm.residual2 || prm.residual, op, "residual2 without residual");
-  require(x.dtype == DType::F32 && y.dtype == DType::F32 && (!bias || bias->dtype == DType::F32) &&
-              (!prm.residual || prm.residual->dtype == DType::F32) && (!prm.residual2 || prm.residual2->dtype == DType::F32),
-          op, "float32 tensors only");
+  require(x.dtype == DType::F32 && y.dtype == DType::F32 && (!prm.residual || prm.residual->dtype == DType::F32) &&
+              (!prm.residual2 || prm.residual2->dtype == DType::F32),
+          op, "float32 activations only");
+  require(is_param_dtype(bias), op, "bias must be float32 or float16");
   require(x.numel() < (int64_t(1) << 31) && y.numel() < (int64_t(1) << 31), op,
           "tensor too large for 32-bit indexing");
 
@@ -57,7 +59,7 @@ PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, co
                                              const std::string& label) {
   const std::string op = "conv2d weight pack";
   require(w.shape.size() == 4 && w.numel() >= 1, op, "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
-  require(w.dtype == DType::F32, op, "float32 weights only");
+  require(is_param_dtype(w), op, "weights must be float32 or float16");
   require(w.numel() < (int64_t(1) << 31), op, "weight " + w.shape_str() + " too large for 32-bit indexing");
   PackedConv2dWeight pw;
   pw.cout = w.shape[0], pw.cin = w.shape[1], pw.kh = w.shape[2], pw.kw = w.shape[3];
@@ -67,7 +69,7 @@ PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, co
   sc.set(0, 64);
   const Kernel& k = ctx.kernels().get("conv_weight_pack", sc);
   struct { int32_t Cout, K, CoutP; } push{int32_t(pw.cout), int32_t(K), int32_t(coutp)};
-  cs.dispatch(k, {bind(w, VK_FORMAT_R32_SFLOAT), bind(pw.packed)}, push, linear_groups(ctx, K * coutp, 64),
+  cs.dispatch(k, {bind(w, param_texel_format(w)), bind(pw.packed)}, push, linear_groups(ctx, K * coutp, 64),
               "conv2d weight pack " + w.shape_str());
   return pw;
 }
@@ -130,7 +132,7 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   push.has_residual2 = prm.residual2 ? 1 : 0;
   cs.dispatch(k,
               {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(w.packed),
-               bind_optional(ctx, bias), bind_optional(ctx, prm.residual), bind(y), bind_optional(ctx, prm.residual2)},
+               bind_optional(ctx, bias, param_texel_format(bias)), bind_optional(ctx, prm.residual), bind(y), bind_optional(ctx, prm.residual2)},
               push, linear_groups(ctx, tiles, 64),
               "conv2d " + std::to_string(Cin) + "->" + std::to_string(Cout) + " k" + std::to_string(KH) + "x" +
                   std::to_string(KW) + " s" + std::to_string(prm.stride) + " " + std::to_string(Ho) + "x" +
@@ -140,7 +142,7 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
 void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& prm) {
   require(w.shape.size() == 4, "conv2d", "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
-  require(w.dtype == DType::F32, "conv2d", "float32 weights only");
+  require(is_param_dtype(w), "conv2d", "weights must be float32 or float16");
   check_conv2d(x, w.shape[0], w.shape[1], w.shape[2], w.shape[3], bias, y, prm);
   record_conv2d(cs, ctx, x, record_pack_conv2d_weight(cs, ctx, w), bias, y, prm);
 }

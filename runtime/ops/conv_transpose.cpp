@@ -2,6 +2,7 @@
 
 #include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
+#include "runtime/ops/param_format.h"
 
 namespace r3::ops {
 
@@ -20,8 +21,8 @@ void record_conv_transpose(CommandStream& cs, Context& ctx, const DeviceTensor& 
   require(y.shape == yshape, op, "output " + y.shape_str() + " is not [" + std::to_string(B) + ", " + std::to_string(Cout) +
                                      ", " + std::to_string(H * stride) + ", " + std::to_string(W * stride) + "]");
   require(!bias || bias->numel() == Cout, op, "bias must have " + std::to_string(Cout) + " values");
-  require(x.dtype == DType::F32 && w.dtype == DType::F32 && y.dtype == DType::F32 && (!bias || bias->dtype == DType::F32),
-          op, "float32 tensors only");
+  require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 activations only");
+  require(is_param_dtype(w) && is_param_dtype(bias), op, "weight and bias must be float32 or float16");
   if (needs_batch_split(ctx, B, {&x, &y})) {
     for (int64_t b = 0; b < B; ++b) record_conv_transpose(cs, ctx, batch_item(x, b), w, bias, batch_item(y, b), stride);
     return;
@@ -43,7 +44,8 @@ void record_conv_transpose(CommandStream& cs, Context& ctx, const DeviceTensor& 
   require(tiles < (int64_t(1) << 31), op, "too many tiles");
   push.tiles = int32_t(tiles);
   push.has_bias = bias ? 1 : 0;
-  cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(w, VK_FORMAT_R32_SFLOAT), bind_optional(ctx, bias), bind(y)}, push,
+  cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(w, param_texel_format(w)),
+                  bind_optional(ctx, bias, param_texel_format(bias)), bind(y)}, push,
               linear_groups(ctx, tiles, 64),
               "conv_transpose " + std::to_string(Cin) + "->" + std::to_string(Cout) + " s" + std::to_string(stride) + " " +
                   std::to_string(H) + "x" + std::to_string(W));

@@ -6,7 +6,8 @@
 namespace r3::ops {
 
 // x: [B, Cin, H, W], w: [Cin, Cout, s, s] (PyTorch ConvTranspose2d layout: in
-// channels first), bias: [Cout] or null, y: [B, Cout, s*H, s*W].
+// channels first), bias: [Cout] or null (weight and bias float32 or float16),
+// y: [B, Cout, s*H, s*W].
 // out[b,o,s*y+i,s*x+j] = bias[o] + sum_c x[b,c,y,x] * w[c,o,i,j].
 // FLOPs: 2 * B * Cin * Cout * s*s * H * W.
 void record_conv_transpose(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,

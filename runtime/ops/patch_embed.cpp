@@ -1,6 +1,7 @@
 #include "runtime/ops/patch_embed.h"
 
 #include "runtime/ops/op_util.h"
+#include "runtime/ops/param_format.h"
 
 namespace r3::ops {
 
@@ -20,8 +21,8 @@ void record_patch_embed(CommandStream& cs, Context& ctx, const DeviceTensor& img
   const std::vector<int64_t> tshape{B, N, C};
   require(tokens.shape == tshape, op, "tokens " + tokens.shape_str() + " are not [" + std::to_string(B) + ", " +
                                           std::to_string(N) + ", " + std::to_string(C) + "]");
-  require(img.dtype == DType::F32 && w.dtype == DType::F32 && bias.dtype == DType::F32 && tokens.dtype == DType::F32, op,
-          "float32 tensors only");
+  require(img.dtype == DType::F32 && tokens.dtype == DType::F32, op, "float32 image and tokens only");
+  require(is_param_dtype(w) && is_param_dtype(bias), op, "weight and bias must be float32 or float16");
   require(img.numel() < (int64_t(1) << 31) && tokens.numel() < (int64_t(1) << 31) && w.numel() < (int64_t(1) << 31), op,
           "tensor too large for 32-bit indexing");
 
@@ -39,7 +40,7 @@ void record_patch_embed(CommandStream& cs, Context& ctx, const DeviceTensor& img
   const int64_t tiles = int64_t(push.m_tiles) * ceil_div(C, tn);
   push.tiles = int32_t(tiles);
   const VkFormat fmt = vec4 ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
-  cs.dispatch(k, {bind(img, fmt), bind(w, fmt), bind(bias, VK_FORMAT_R32_SFLOAT), bind(tokens)}, push,
+  cs.dispatch(k, {bind(img, fmt), bind(w, param_texel_format(w, vec4)), bind(bias, param_texel_format(bias)), bind(tokens)}, push,
               linear_groups(ctx, tiles, 64),
               "patch_embed " + std::to_string(Cin) + "->" + std::to_string(C) + " " + std::to_string(H) + "x" + std::to_string(W));
 }

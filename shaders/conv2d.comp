@@ -81,7 +81,7 @@ void main() {
   int wq0 = cob * TQ;
   for (int c = 0; c < p.Cin; ++c) {
     int cbase = xbase + c * plane;
-    [[unroll]] for (int ky = 0; ky < KH; ++ky) {
+    [[dont_unroll]] for (int ky = 0; ky < KH; ++ky) {
       int iy = iy0 + ky;
       bool rowok = iy >= 0 && iy < p.H;
       int rbase = cbase + clamp(iy, 0, p.H - 1) * p.W;

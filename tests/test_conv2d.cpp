@@ -108,6 +108,31 @@ INSTANTIATE_TEST_SUITE_P(
         ConvCase{1, 2, 6, 36, 17, 1, 1, 1, 0, false, false, false}, // ... and a partial last tile
         ConvCase{1, 3, 7, 8, 4, 5, 5, 1, 2, true, false, false}));  // pad 2: segment starts mid-texel
 
+TEST_F(Conv2dTest, OtherRegisterTiles) {
+  // The tile GPUs get (8 x 8) and one with a pixel count that is not a power of
+  // two, on shapes with partial tiles in both directions.
+  const ConvCase cases[] = {{1, 5, 6, 13, 11, 3, 3, 1, 1, true, true, true}, {2, 3, 9, 12, 6, 3, 3, 2, 1, true, false, true},
+                            {1, 7, 3, 20, 9, 1, 1, 1, 0, true, false, true}};
+  const std::pair<int, int> tiles[] = {{8, 8}, {4, 12}};
+  for (const auto& c : cases)
+    for (const auto& [tco, tp] : tiles) {
+      const int64_t Ho = ops::conv2d_output_size(c.H, c.kh, c.stride, c.pad), Wo = ops::conv2d_output_size(c.W, c.kw, c.stride, c.pad);
+      auto x = r3::test::random_floats(size_t(c.B * c.Cin * c.H * c.W), 101);
+      auto w = r3::test::random_floats(size_t(c.Cout * c.Cin * c.kh * c.kw), 102, -0.3f, 0.3f);
+      auto b = r3::test::random_floats(size_t(c.Cout), 103), r = r3::test::random_floats(size_t(c.B * c.Cout * Ho * Wo), 104);
+      auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x), dw = r3::test::upload({c.Cout, c.Cin, c.kh, c.kw}, w);
+      auto db = r3::test::upload({c.Cout}, b), dr = r3::test::upload({c.B, c.Cout, Ho, Wo}, r);
+      auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
+      ops::Conv2dParams prm{c.stride, c.pad, c.relu_input, c.residual ? &dr : nullptr};
+      prm.tile_co = tco, prm.tile_px = tp;
+      CommandStream cs(ctx());
+      ops::record_conv2d(cs, ctx(), dx, dw, &db, dy, prm);
+      cs.submit_and_wait();
+      auto cmp = compare(dy.download(), conv2d_ref(c, x, w, b, r, Ho, Wo));
+      EXPECT_TRUE(cmp.within(1e-5)) << ::testing::PrintToString(c) << " tile " << tco << "x" << tp << ": " << cmp.str();
+    }
+}
+
 TEST_F(Conv2dTest, ResidualConvUnitInTwoDispatches) {
   // RCU(x) = x + conv2(relu(conv1(relu(x)))), the DPT fusion blocks' unit.
   const int64_t B = 2, C = 9, H = 7, W = 12;

@@ -95,18 +95,21 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   const int64_t B = x.shape[0], Cin = x.shape[1], H = x.shape[2], W = x.shape[3];
   const int64_t Cout = w.cout, KH = w.kh, KW = w.kw;
 
-  // Register tile: up to 16 output channels by up to 16 pixels of a row on CPU
-  // devices (lavapipe keeps large tiles in L1; 16 x 16 measured best for 3x3
-  // against 16 x 32, 32 x 16, 8 x 32), 8 x 8 elsewhere; narrower where
-  // the tensor is smaller, and fewer pixels where the unrolled input row segment
-  // ((TP-1)*stride + kw values) would get long.
-  const int max_tile = ctx.info().is_cpu() ? 16 : 8;
-  const int tco = std::min(Cout > 8 ? 16 : Cout > 4 ? 8 : 4, max_tile);
-  int tp = std::min(Wo > 8 ? 16 : Wo > 4 ? 8 : 4, max_tile);
-  while (tp > 4 && (tp - 1) * prm.stride + KW > 48) tp /= 2;
+  // Register tile: 16 output channels by 16 pixels of a row on CPU devices
+  // (lavapipe keeps large tiles in L1; 16 x 16 measured best for 3x3 against
+  // 16 x 32, 32 x 16, 8 x 32), 8 x 8 elsewhere, 4 channels where Cout <= 4 (the
+  // head's last conv). Few distinct tiles also keep the number of compiled
+  // variants (each JIT-compiled for seconds on lavapipe) small.
+  const bool cpu = ctx.info().is_cpu();
+  int tco = Cout <= 4 ? 4 : cpu ? 16 : 8;
+  int tp = cpu ? 16 : 8;
   // 1x1 convolutions reuse nothing across taps: 32 pixels per invocation halve
   // the weight loads per multiply-add (measured ~1.3x faster on lavapipe).
-  if (ctx.info().is_cpu() && KH == 1 && KW == 1 && prm.stride == 1 && Cout > 8 && Wo >= 32) tp = 32;
+  if (cpu && KH == 1 && KW == 1 && prm.stride == 1 && Cout > 4 && Wo >= 32) tp = 32;
+  if (prm.tile_co) tco = prm.tile_co;
+  if (prm.tile_px) tp = prm.tile_px;
+  require(tco % 4 == 0 && tco >= 4 && tco <= 32 && tp % 4 == 0 && tp >= 4 && tp <= 64, op,
+          "register tile " + std::to_string(tco) + " x " + std::to_string(tp) + " must be multiples of 4 up to 32 x 64");
   const bool vec_x = W % 4 == 0 && x.offset % 16 == 0;
 
   SpecConstants sc;

@@ -15,6 +15,7 @@ struct Conv2dParams {
   bool relu_input = false;                 // y = conv(relu(x))
   const DeviceTensor* residual = nullptr;   // [B, Cout, Ho, Wo], added after the bias
   const DeviceTensor* residual2 = nullptr;  // [B, Cout, Ho, Wo], added after `residual`
+  int tile_co = 0, tile_px = 0;             // register tile override (multiples of 4; 0: by device)
 };
 
 // A Conv2d weight repacked for conv2d.comp: [Cin*kh*kw, CoutP] with the output

@@ -26,8 +26,8 @@ struct PackedConv2dWeight {
 };
 
 // Records the repacking of w [Cout, Cin, kh, kw] (PyTorch Conv2d layout, float32
-// or float16) into a new float32 device tensor. Pack once at model load; dispatches later in the same
-// stream may use the result (the stream orders them).
+// or float16) into a new float32 device tensor. Pack once at model load;
+// dispatches later in the same stream may use the result (the stream orders them).
 PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
                                              const std::string& label = "conv2d weight (packed)");
 
@@ -35,7 +35,8 @@ PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, co
 int64_t conv2d_output_size(int64_t n, int64_t k, int stride, int pad);
 
 // x: [B, Cin, H, W], w: packed weight of [Cout, Cin, kh, kw], bias: [Cout] or
-// null (float32 or float16), y: [B, Cout, Ho, Wo]; activations float32. y must not overlap x, w, bias or residual.
+// null (float32 or float16), y: [B, Cout, Ho, Wo]; activations float32.
+// y must not overlap x, w, bias or the residuals.
 // FLOPs: 2 * B * Cout * Ho * Wo * Cin * kh * kw.
 void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedConv2dWeight& w,
                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& params = {});

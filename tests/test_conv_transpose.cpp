@@ -1,0 +1,114 @@
+// Transposed convolution (kernel = stride, no padding) against a naive
+// double-precision reference.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+
+#include "runtime/ops/conv_transpose.h"
+#include "tests/support/golden.h"
+#include "tests/support/vulkan_env.h"
+
+using namespace r3;
+using r3::test::compare;
+
+namespace {
+
+struct ConvTCase {
+  int64_t B, Cin, H, W, Cout;
+  int s;
+  bool bias;
+  bool f16 = false;  // weight and bias stored as float16
+};
+
+void PrintTo(const ConvTCase& c, std::ostream* os) {
+  *os << "B" << c.B << " Cin" << c.Cin << " " << c.H << "x" << c.W << " Cout" << c.Cout << " s" << c.s
+      << (c.bias ? " bias" : "") << (c.f16 ? " f16" : "");
+}
+
+class ConvTransposeTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<ConvTCase> {};
+
+// A float16 device tensor of `values`; `values` is rounded in place to what it holds.
+DeviceTensor upload_f16(const std::vector<int64_t>& shape, std::vector<float>& values) {
+  std::vector<uint16_t> h(values.size());
+  for (size_t i = 0; i < values.size(); ++i) h[i] = float_to_half(values[i]), values[i] = half_to_float(h[i]);
+  DeviceTensor t = DeviceTensor::create(r3::test::context(), shape, DType::F16, "f16 param");
+  t.upload_bytes(h.data(), h.size() * 2);
+  return t;
+}
+
+TEST_P(ConvTransposeTest, MatchesReference) {
+  const ConvTCase c = GetParam();
+  const int64_t Ho = c.H * c.s, Wo = c.W * c.s;
+  auto x = r3::test::random_floats(size_t(c.B * c.Cin * c.H * c.W), 31);
+  auto w = r3::test::random_floats(size_t(c.Cin * c.Cout * c.s * c.s), 32, -0.3f, 0.3f);
+  auto b = r3::test::random_floats(size_t(c.Cout), 33);
+  auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x);
+  auto dw = c.f16 ? upload_f16({c.Cin, c.Cout, c.s, c.s}, w) : r3::test::upload({c.Cin, c.Cout, c.s, c.s}, w);
+  auto db = c.f16 ? upload_f16({c.Cout}, b) : r3::test::upload({c.Cout}, b);
+  auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
+  CommandStream cs(ctx());
+  ops::record_conv_transpose(cs, ctx(), dx, dw, c.bias ? &db : nullptr, dy, c.s);
+  cs.submit_and_wait();
+
+  std::vector<float> ref(size_t(c.B * c.Cout * Ho * Wo));
+  for (int64_t n = 0; n < c.B; ++n)
+    for (int64_t o = 0; o < c.Cout; ++o)
+      for (int64_t oy = 0; oy < Ho; ++oy)
+        for (int64_t ox = 0; ox < Wo; ++ox) {
+          const int64_t y = oy / c.s, i = oy % c.s, xx = ox / c.s, j = ox % c.s;
+          double acc = c.bias ? b[size_t(o)] : 0.0;
+          for (int64_t ci = 0; ci < c.Cin; ++ci)
+            acc += double(x[size_t(((n * c.Cin + ci) * c.H + y) * c.W + xx)]) *
+                   w[size_t(((ci * c.Cout + o) * c.s + i) * c.s + j)];
+          ref[size_t(((n * c.Cout + o) * Ho + oy) * Wo + ox)] = float(acc);
+        }
+  auto cmp = compare(dy.download(), ref);
+  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+}
+
+INSTANTIATE_TEST_SUITE_P(Shapes, ConvTransposeTest,
+                         ::testing::Values(ConvTCase{1, 1, 1, 1, 1, 1, false}, ConvTCase{2, 3, 5, 3, 17, 2, true},
+                                           ConvTCase{1, 17, 3, 5, 3, 4, true}, ConvTCase{2, 17, 17, 1, 8, 2, false},
+                                           ConvTCase{1, 20, 6, 7, 33, 4, true},
+                                           ConvTCase{1, 5, 3, 4, 9, 2, true, true}));
+
+TEST_F(ConvTransposeTest, RejectsBadShapes) {
+  auto dx = r3::test::upload({1, 3, 2, 2}, std::vector<float>(12, 1.f));
+  auto dw = r3::test::upload({3, 5, 2, 2}, std::vector<float>(60, 1.f));
+  auto dw_conv_layout = r3::test::upload({5, 3, 2, 2}, std::vector<float>(60, 1.f));
+  auto dy = r3::test::poisoned({1, 5, 4, 4});
+  CommandStream cs(ctx());
+  EXPECT_THROW(ops::record_conv_transpose(cs, ctx(), dx, dw_conv_layout, nullptr, dy, 2), Error);
+  EXPECT_THROW(ops::record_conv_transpose(cs, ctx(), dx, dw, nullptr, dy, 4), Error);  // kernel != stride
+  EXPECT_THROW(ops::record_conv_transpose(cs, ctx(), dx, dw, &dx, dy, 2), Error);      // bias size
+  EXPECT_EQ(cs.pending(), 0u);
+}
+
+}  // namespace
+
+// Timings of the DPT head's transposed convs at 512x384 (h=24, w=32). Run with
+// REGIST3R_TEST_VALIDATION=0 ./test_conv_transpose --gtest_also_run_disabled_tests --gtest_filter='*Timing*'
+namespace {
+TEST_F(ConvTransposeTest, DISABLED_RealShapeTimings) {
+  struct Shape { int64_t C; int s; };
+  for (const Shape sh : {Shape{96, 4}, Shape{192, 2}}) {
+    const int64_t H = 24, W = 32;
+    auto dx = r3::test::upload({1, sh.C, H, W}, r3::test::random_floats(size_t(sh.C * H * W), 1));
+    auto dw = r3::test::upload({sh.C, sh.C, sh.s, sh.s}, r3::test::random_floats(size_t(sh.C * sh.C * sh.s * sh.s), 2));
+    auto db = r3::test::upload({sh.C}, r3::test::random_floats(size_t(sh.C), 3));
+    auto dy = DeviceTensor::create(ctx(), {1, sh.C, H * sh.s, W * sh.s}, DType::F32, "y");
+    std::vector<double> ms;
+    for (int r = 0; r < 4; ++r) {
+      CommandStream cs(ctx(), true);
+      ops::record_conv_transpose(cs, ctx(), dx, dw, &db, dy, sh.s);
+      cs.submit_and_wait();
+      if (r > 0) ms.push_back(cs.timings().at(0).ms);
+    }
+    std::sort(ms.begin(), ms.end());
+    const double gflop = 2.0 * double(sh.C * sh.C * sh.s * sh.s * H * W) * 1e-9;
+    std::printf("conv_transpose %lld->%lld s%d @24x32: %8.2f ms  %5.2f GFLOP  %6.1f GFLOP/s\n", (long long)sh.C,
+                (long long)sh.C, sh.s, ms[1], gflop, gflop / (ms[1] * 1e-3));
+  }
+}
+}  // namespace

@@ -1,0 +1,115 @@
+// Patch embedding (Conv 16x16 stride 16 written as tokens) against a naive
+// double-precision reference.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+
+#include "runtime/ops/patch_embed.h"
+#include "tests/support/golden.h"
+#include "tests/support/vulkan_env.h"
+
+using namespace r3;
+using r3::test::compare;
+
+namespace {
+
+struct PatchCase {
+  int64_t B, Cin, H, W, C;
+  int patch;
+  bool f16 = false;  // weight and bias stored as float16
+};
+
+void PrintTo(const PatchCase& c, std::ostream* os) {
+  *os << "B" << c.B << " Cin" << c.Cin << " " << c.H << "x" << c.W << " C" << c.C << " patch" << c.patch << (c.f16 ? " f16" : "");
+}
+
+class PatchEmbedTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<PatchCase> {};
+
+// A float16 device tensor of `values`; `values` is rounded in place to what it holds.
+DeviceTensor upload_f16(const std::vector<int64_t>& shape, std::vector<float>& values) {
+  std::vector<uint16_t> h(values.size());
+  for (size_t i = 0; i < values.size(); ++i) h[i] = float_to_half(values[i]), values[i] = half_to_float(h[i]);
+  DeviceTensor t = DeviceTensor::create(r3::test::context(), shape, DType::F16, "f16 param");
+  t.upload_bytes(h.data(), h.size() * 2);
+  return t;
+}
+
+TEST_P(PatchEmbedTest, MatchesReference) {
+  const PatchCase c = GetParam();
+  const int64_t P = c.patch, h = c.H / P, w = c.W / P, N = h * w;
+  auto x = r3::test::random_floats(size_t(c.B * c.Cin * c.H * c.W), 41);
+  auto wt = r3::test::random_floats(size_t(c.C * c.Cin * P * P), 42, -0.1f, 0.1f);
+  auto b = r3::test::random_floats(size_t(c.C), 43);
+  auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x);
+  auto dw = c.f16 ? upload_f16({c.C, c.Cin, P, P}, wt) : r3::test::upload({c.C, c.Cin, P, P}, wt);
+  auto db = c.f16 ? upload_f16({c.C}, b) : r3::test::upload({c.C}, b);
+  auto dy = r3::test::poisoned({c.B, N, c.C});
+  CommandStream cs(ctx());
+  ops::record_patch_embed(cs, ctx(), dx, dw, db, dy, c.patch);
+  cs.submit_and_wait();
+
+  std::vector<float> ref(size_t(c.B * N * c.C));
+  for (int64_t n = 0; n < c.B; ++n)
+    for (int64_t t = 0; t < N; ++t)
+      for (int64_t o = 0; o < c.C; ++o) {
+        const int64_t ty = t / w, tx = t % w;
+        double acc = b[size_t(o)];
+        for (int64_t ci = 0; ci < c.Cin; ++ci)
+          for (int64_t ky = 0; ky < P; ++ky)
+            for (int64_t kx = 0; kx < P; ++kx)
+              acc += double(x[size_t(((n * c.Cin + ci) * c.H + ty * P + ky) * c.W + tx * P + kx)]) *
+                     wt[size_t(((o * c.Cin + ci) * P + ky) * P + kx)];
+        ref[size_t((n * N + t) * c.C + o)] = float(acc);
+      }
+  auto cmp = compare(dy.download(), ref);
+  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+}
+
+INSTANTIATE_TEST_SUITE_P(Shapes, PatchEmbedTest,
+                         ::testing::Values(PatchCase{1, 3, 16, 16, 1, 16}, PatchCase{2, 7, 32, 48, 17, 16},
+                                           PatchCase{1, 3, 48, 16, 20, 16}, PatchCase{1, 3, 80, 64, 33, 16},
+                                           PatchCase{2, 3, 9, 6, 5, 3},  // scalar path (patch % 4 != 0)
+                                           PatchCase{1, 1, 4, 12, 3, 4},
+                                           PatchCase{1, 7, 32, 16, 17, 16, true},  // float16 weights, RGBA16F texels
+                                           PatchCase{1, 3, 6, 9, 5, 3, true}));
+
+TEST_F(PatchEmbedTest, RejectsBadShapes) {
+  auto dx = r3::test::upload({1, 3, 24, 16}, std::vector<float>(3 * 24 * 16, 1.f));  // 24 is not a multiple of 16
+  auto dw = r3::test::upload({4, 3, 16, 16}, std::vector<float>(4 * 3 * 256, 1.f));
+  auto db = r3::test::upload({4}, std::vector<float>(4, 1.f));
+  auto dy = r3::test::poisoned({1, 1, 4});
+  CommandStream cs(ctx());
+  EXPECT_THROW(ops::record_patch_embed(cs, ctx(), dx, dw, db, dy), Error);
+  auto dx16 = r3::test::upload({1, 3, 16, 16}, std::vector<float>(3 * 256, 1.f));
+  auto dy_bad = r3::test::poisoned({1, 2, 4});
+  EXPECT_THROW(ops::record_patch_embed(cs, ctx(), dx16, dw, db, dy_bad), Error);
+  EXPECT_EQ(cs.pending(), 0u);
+}
+
+}  // namespace
+
+// Timing of the real encoder patch embedding at 512x384. Run with
+// REGIST3R_TEST_VALIDATION=0 ./test_patch_embed --gtest_also_run_disabled_tests --gtest_filter='*Timing*'
+namespace {
+TEST_F(PatchEmbedTest, DISABLED_RealShapeTiming) {
+  for (int64_t Cin : {3, 7}) {
+    const int64_t H = 384, W = 512, C = 1024, N = (H / 16) * (W / 16);
+    auto dx = r3::test::upload({1, Cin, H, W}, r3::test::random_floats(size_t(Cin * H * W), 1));
+    auto dw = r3::test::upload({C, Cin, 16, 16}, r3::test::random_floats(size_t(C * Cin * 256), 2, -0.05f, 0.05f));
+    auto db = r3::test::upload({C}, r3::test::random_floats(size_t(C), 3));
+    auto dy = DeviceTensor::create(ctx(), {1, N, C}, DType::F32, "tokens");
+    std::vector<double> ms;
+    for (int r = 0; r < 4; ++r) {
+      CommandStream cs(ctx(), true);
+      ops::record_patch_embed(cs, ctx(), dx, dw, db, dy);
+      cs.submit_and_wait();
+      if (r > 0) ms.push_back(cs.timings().at(0).ms);
+    }
+    std::sort(ms.begin(), ms.end());
+    const double gflop = 2.0 * double(N * C) * double(Cin * 256) * 1e-9;
+    std::printf("patch_embed %lld->1024 @384x512: %8.2f ms  %5.2f GFLOP  %6.1f GFLOP/s\n", (long long)Cin, ms[1], gflop,
+                gflop / (ms[1] * 1e-3));
+  }
+}
+}  // namespace

@@ -75,7 +75,8 @@ struct DptContext {
     cp.pad = pad;
     cp.relu_input = relu_input;
     cp.residual = residual;
-    ops::record_conv2d(cs, ctx, x, w.get(p + "weight"), bias ? &w.get(p + "bias") : nullptr, y, cp);
+    const auto& packed = ws.packed_conv(cs, p + "weight", w.get(p + "weight"));
+    ops::record_conv2d(cs, ctx, x, packed, bias ? &w.get(p + "bias") : nullptr, y, cp);
   }
   DeviceTensor tensor(const std::string& slot, int64_t c, int64_t h, int64_t wd) {
     return ws.get(slot, {B, c, h, wd});

@@ -1,5 +1,6 @@
 #include "model/transformer.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "runtime/ops/attention.h"
@@ -46,9 +47,10 @@ ops::LinearOptions bias_of(const DeviceWeights& w, const std::string& prefix) {
   return o;
 }
 
-ops::RopeParams rope_params(const TokenGrid& g, int64_t row_stride, int64_t col_offset, int64_t heads,
-                            const BlockShape& s) {
+ops::RopeParams rope_params(Workspace& ws, const TokenGrid& g, int64_t row_stride, int64_t col_offset,
+                            int64_t heads, const BlockShape& s) {
   ops::RopeParams r;
+  r.table = &ws.rope_table(std::max(g.h, g.w), s.head_dim(), s.rope_base);
   r.batch = g.batch;
   r.tokens_per_image = g.tokens();
   r.grid_w = g.w;
@@ -70,7 +72,7 @@ void record_self_attention(CommandStream& cs, Context& ctx, Workspace& ws, const
   auto qkv = ws.get("qkv", {M, 3 * C});
   ops::record_linear(cs, ctx, xn, w.get(prefix + "attn.qkv.weight"), qkv, bias_of(w, prefix + "attn.qkv."));
   // q and k are adjacent column ranges [0, C) and [C, 2C): one RoPE pass over 2 x heads.
-  ops::record_rope2d(cs, ctx, qkv, rope_params(g, 3 * C, 0, 2 * s.heads, s));
+  ops::record_rope2d(cs, ctx, qkv, rope_params(ws, g, 3 * C, 0, 2 * s.heads, s));
   auto att = ws.get("attn", {M, C});
   ops::AttentionParams a;
   a.batch = g.batch;
@@ -131,8 +133,8 @@ void record_decoder_block(CommandStream& cs, Context& ctx, Workspace& ws, const 
   ops::record_linear(cs, ctx, xn, w.get(prefix + "cross_attn.projq.weight"), q, bias_of(w, prefix + "cross_attn.projq."));
   ops::record_linear(cs, ctx, yn, w.get(prefix + "cross_attn.projk.weight"), k, bias_of(w, prefix + "cross_attn.projk."));
   ops::record_linear(cs, ctx, yn, w.get(prefix + "cross_attn.projv.weight"), v, bias_of(w, prefix + "cross_attn.projv."));
-  ops::record_rope2d(cs, ctx, q, rope_params(xg, C, 0, s.heads, s));
-  ops::record_rope2d(cs, ctx, k, rope_params(yg, C, 0, s.heads, s));
+  ops::record_rope2d(cs, ctx, q, rope_params(ws, xg, C, 0, s.heads, s));
+  ops::record_rope2d(cs, ctx, k, rope_params(ws, yg, C, 0, s.heads, s));
   auto att = ws.get("attn", {M, C});
   ops::AttentionParams a;
   a.batch = xg.batch;

@@ -7,6 +7,8 @@
 #include <vector>
 
 #include "runtime/buffer.h"
+#include "runtime/command_stream.h"
+#include "runtime/ops/conv2d.h"
 
 namespace r3 {
 
@@ -18,11 +20,23 @@ class Workspace {
   // A float32 tensor of `shape` in slot `slot` (contents undefined).
   DeviceTensor get(const std::string& slot, std::vector<int64_t> shape);
   size_t bytes() const;
-  void clear() { slots_.clear(); }
+  void clear() {
+    slots_.clear();
+    rope_tables_.clear();
+    packed_convs_.clear();
+  }
+  // Conv weights in the conv kernel's packed layout, packed once (recorded on
+  // `cs` the first time) per checkpoint key; a derived copy that stays valid
+  // when the source weights are evicted.
+  const ops::PackedConv2dWeight& packed_conv(CommandStream& cs, const std::string& key, const DeviceTensor& w);
+  // The 2D RoPE cos/sin table for `positions` rows and columns (built once per key).
+  const DeviceTensor& rope_table(int64_t positions, int64_t head_dim, float base);
 
  private:
   Context& ctx_;
   std::map<std::string, std::shared_ptr<Buffer>> slots_;
+  std::map<std::string, DeviceTensor> rope_tables_;
+  std::map<std::string, ops::PackedConv2dWeight> packed_convs_;
 };
 
 }  // namespace r3

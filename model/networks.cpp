@@ -21,32 +21,6 @@ using KeyList = std::vector<std::pair<std::string, std::vector<int64_t>>>;
 
 void append(KeyList& a, const KeyList& b) { a.insert(a.end(), b.begin(), b.end()); }
 
-// The official loaders fill missing copies from their originals
-// (AsymmetricCroCo3DStereo: dec_blocks2 <- dec_blocks; Regist3R: *_ref <- the
-// target modules), and a DPT checkpoint may keep either name of layer_rn.
-WeightLookup with_fallbacks(WeightLookup inner) {
-  return [inner](const std::string& key) -> const HostTensor& {
-    try {
-      return inner(key);
-    } catch (const Error&) {
-      auto swap_prefix = [&](const std::string& from, const std::string& to) -> std::string {
-        return key.rfind(from, 0) == 0 ? to + key.substr(from.size()) : std::string();
-      };
-      for (auto [from, to] : {std::pair{"dec_blocks2.", "dec_blocks."}, {"enc_blocks_ref.", "enc_blocks."},
-                              {"dec_blocks_ref.", "dec_blocks."}, {"enc_norm_ref.", "enc_norm."}}) {
-        auto alt = swap_prefix(from, to);
-        if (!alt.empty()) return inner(alt);
-      }
-      auto pos = key.find("scratch.layer");
-      if (pos != std::string::npos && key.size() > pos + 14 && key.compare(pos + 14, 4, "_rn.") == 0) {
-        int k = key[pos + 13] - '0';
-        return inner(key.substr(0, pos) + "scratch.layer_rn." + std::to_string(k - 1) + key.substr(pos + 17));
-      }
-      throw;
-    }
-  };
-}
-
 void linear_keys(KeyList& k, const std::string& p, int64_t out, int64_t in) {
   k.push_back({p + "weight", {out, in}});
   k.push_back({p + "bias", {out}});
@@ -116,7 +90,7 @@ KeyList network_weight_keys(const NetworkConfig& cfg) {
 }
 
 NetworkBase::NetworkBase(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup)
-    : ctx_(ctx), cfg_(cfg), weights_(ctx, with_fallbacks(std::move(lookup))), ws_(ctx) {
+    : ctx_(ctx), cfg_(cfg), weights_(ctx, std::move(lookup)), ws_(ctx) {
   if (cfg.enc_dim % cfg.enc_heads || cfg.dec_dim % cfg.dec_heads)
     throw Error("model dims are not divisible by the head counts");
   if (cfg.head == HeadKind::Dpt && cfg.dec_depth <= 9)

@@ -1,7 +1,12 @@
 // The shapes of the real model at 512x384 (768 tokens) and 224x224 (196 tokens).
 #include <memory>
 
+#include "runtime/ops/attention.h"
+#include "runtime/ops/conv2d.h"
+#include "runtime/ops/layer_norm.h"
 #include "runtime/ops/linear.h"
+#include "runtime/ops/patch_embed.h"
+#include "runtime/ops/rope2d.h"
 #include "tools/bench/kernel_bench.h"
 
 namespace r3::bench {
@@ -39,6 +44,113 @@ KernelBenchCase linear_case(int64_t M, int64_t K, int64_t N, bool gelu = false) 
   return c;
 }
 
+template <class T>
+std::shared_ptr<T> keep(T t) {
+  return std::make_shared<T>(std::move(t));
+}
+
+KernelBenchCase attention_case(int64_t heads, int64_t n, int64_t d) {
+  KernelBenchCase c;
+  c.name = "attention";
+  c.shape = std::to_string(heads) + "x" + std::to_string(n) + "x" + std::to_string(n) + "x" + std::to_string(d);
+  ops::AttentionParams a;
+  a.num_heads = heads;
+  a.head_dim = d;
+  a.nq = a.nk = n;
+  const int64_t C = heads * d;
+  a.q_stride = a.k_stride = a.v_stride = 3 * C;
+  a.k_offset = C;
+  a.v_offset = 2 * C;
+  a.scale = 1.0f / 8.0f;
+  c.flops = ops::attention_flops(a);
+  c.setup = [=](Context& ctx) {
+    auto qkv = keep(filled(ctx, {n, 3 * C}, 1.f, "qkv"));
+    auto out = keep(DeviceTensor::create(ctx, {n, C}, DType::F32, "out"));
+    return std::function<void(CommandStream&)>(
+        [&ctx, qkv, out, a](CommandStream& cs) { ops::record_attention(cs, ctx, *qkv, *qkv, *qkv, *out, a); });
+  };
+  return c;
+}
+
+KernelBenchCase layer_norm_case(int64_t M, int64_t C) {
+  KernelBenchCase c;
+  c.name = "layer_norm";
+  c.shape = std::to_string(M) + "x" + std::to_string(C);
+  c.bytes = 2.0 * double(M * C) * 4;
+  c.setup = [=](Context& ctx) {
+    auto x = keep(filled(ctx, {M, C}, 1.f, "x")), y = keep(DeviceTensor::create(ctx, {M, C}, DType::F32, "y"));
+    auto g = keep(filled(ctx, {C}, 1.f, "g")), b = keep(filled(ctx, {C}, 1.f, "b"));
+    return std::function<void(CommandStream&)>(
+        [&ctx, x, y, g, b](CommandStream& cs) { ops::record_layer_norm(cs, ctx, *x, *g, *b, *y, 1e-6f); });
+  };
+  return c;
+}
+
+KernelBenchCase rope_case(int64_t h, int64_t w, int64_t heads, int64_t d) {
+  KernelBenchCase c;
+  c.name = "rope2d";
+  const int64_t M = h * w, C = heads * d;
+  c.shape = std::to_string(M) + "x" + std::to_string(3 * C);
+  c.bytes = 2.0 * double(M * 2 * C) * 4;
+  c.setup = [=](Context& ctx) {
+    auto t = keep(filled(ctx, {M, 3 * C}, 1.f, "qkv"));
+    auto table = keep(ops::make_rope2d_table(ctx, std::max(h, w), d, 100.f));
+    ops::RopeParams r;
+    r.tokens_per_image = M;
+    r.grid_w = w;
+    r.row_stride = 3 * C;
+    r.num_heads = 2 * heads;
+    r.head_dim = d;
+    return std::function<void(CommandStream&)>([&ctx, t, table, r](CommandStream& cs) {
+      auto p = r;
+      p.table = table.get();
+      ops::record_rope2d(cs, ctx, *t, p);
+    });
+  };
+  return c;
+}
+
+KernelBenchCase conv_case(int64_t cin, int64_t cout, int64_t k, int64_t H, int64_t W, int stride = 1) {
+  KernelBenchCase c;
+  c.name = "conv" + std::to_string(k) + "x" + std::to_string(k) + (stride > 1 ? "s2" : "");
+  c.shape = std::to_string(cin) + "->" + std::to_string(cout) + "@" + std::to_string(H) + "x" + std::to_string(W);
+  const int pad = int(k / 2);
+  const int64_t Ho = ops::conv2d_output_size(H, k, stride, pad), Wo = ops::conv2d_output_size(W, k, stride, pad);
+  c.flops = 2.0 * double(cout * Ho * Wo) * double(cin * k * k);
+  c.setup = [=](Context& ctx) {
+    auto x = keep(filled(ctx, {1, cin, H, W}, 1.f, "x"));
+    auto w = keep(filled(ctx, {cout, cin, k, k}, 0.05f, "w"));
+    auto b = keep(filled(ctx, {cout}, 1.f, "b"));
+    auto y = keep(DeviceTensor::create(ctx, {1, cout, Ho, Wo}, DType::F32, "y"));
+    CommandStream pack(ctx);
+    auto packed = keep(ops::record_pack_conv2d_weight(pack, ctx, *w));
+    pack.submit_and_wait();
+    return std::function<void(CommandStream&)>([&ctx, x, packed, b, y, stride, pad](CommandStream& cs) {
+      ops::Conv2dParams p;
+      p.stride = stride;
+      p.pad = pad;
+      ops::record_conv2d(cs, ctx, *x, *packed, b.get(), *y, p);
+    });
+  };
+  return c;
+}
+
+KernelBenchCase patch_embed_case(int64_t cin, int64_t H, int64_t W) {
+  KernelBenchCase c;
+  c.name = "patch_embed";
+  c.shape = std::to_string(cin) + "->1024@" + std::to_string(H) + "x" + std::to_string(W);
+  c.flops = 2.0 * double(H / 16 * W / 16) * 1024 * double(cin * 256);
+  c.setup = [=](Context& ctx) {
+    auto img = keep(filled(ctx, {1, cin, H, W}, 1.f, "img"));
+    auto w = keep(filled(ctx, {1024, cin, 16, 16}, 0.05f, "w"));
+    auto b = keep(filled(ctx, {1024}, 1.f, "b"));
+    auto t = keep(DeviceTensor::create(ctx, {1, H / 16 * W / 16, 1024}, DType::F32, "tokens"));
+    return std::function<void(CommandStream&)>(
+        [&ctx, img, w, b, t](CommandStream& cs) { ops::record_patch_embed(cs, ctx, *img, *w, *b, *t, 16); });
+  };
+  return c;
+}
+
 }  // namespace
 
 std::vector<KernelBenchCase> kernel_bench_cases() {
@@ -53,6 +165,20 @@ std::vector<KernelBenchCase> kernel_bench_cases() {
     cases.push_back(linear_case(M, 3072, 768));         // decoder fc2
     cases.push_back(linear_case(M, 1024, 768));         // decoder_embed
   }
+  cases.push_back(attention_case(16, 768, 64));  // encoder self-attention at 512x384
+  cases.push_back(attention_case(12, 768, 64));  // decoder
+  cases.push_back(attention_case(16, 196, 64));  // 224x224
+  cases.push_back(layer_norm_case(768, 1024));
+  cases.push_back(rope_case(24, 32, 16, 64));
+  // DPT head at 512x384 (h x w = 24 x 32 tokens).
+  cases.push_back(conv_case(256, 256, 3, 96, 128));   // refinenet2 RCU
+  cases.push_back(conv_case(256, 256, 3, 192, 256));  // refinenet1 RCU
+  cases.push_back(conv_case(256, 128, 3, 192, 256));  // head.0
+  cases.push_back(conv_case(128, 128, 3, 384, 512));  // head.2
+  cases.push_back(conv_case(256, 256, 1, 192, 256));  // out_conv
+  cases.push_back(conv_case(768, 768, 3, 24, 32, 2)); // act_postprocess.3
+  cases.push_back(patch_embed_case(3, 384, 512));
+  cases.push_back(patch_embed_case(7, 384, 512));
   return cases;
 }
 

@@ -1,0 +1,119 @@
+// `regist3r reconstruct` through the binary: small image sets, the baseline
+// mode, and bad input (one-line errors, non-zero exit, nothing half-written).
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "model/safetensors.h"
+#include "tests/support/golden.h"
+
+namespace fs = std::filesystem;
+using namespace r3;
+
+namespace {
+
+struct RunResult {
+  int status = -1;
+  std::string output;  // stdout + stderr
+};
+
+RunResult run(const std::string& args) {
+  auto log = fs::temp_directory_path() / ("r3_cli_" + std::to_string(::getpid()) + ".log");
+  std::string cmd = std::string(REGIST3R_BINARY) + " reconstruct " + args + " > '" + log.string() + "' 2>&1";
+  RunResult r;
+  r.status = std::system(cmd.c_str());
+  std::ifstream in(log);
+  r.output.assign(std::istreambuf_iterator<char>(in), {});
+  fs::remove(log);
+  return r;
+}
+
+class ReconstructCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    tmp_ = fs::temp_directory_path() / ("r3_recon_" + std::to_string(::getpid()));
+    fs::remove_all(tmp_);
+    fs::create_directories(tmp_);
+  }
+  void TearDown() override { fs::remove_all(tmp_); }
+  fs::path tmp_;
+};
+
+std::string q(const std::string& s) { return "'" + s + "'"; }
+
+TEST_F(ReconstructCli, OneAndTwoImagesAndBaseline) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const std::string a = images + "/left01.jpg", b = images + "/left02.jpg";
+  const std::string common = " --quiet --size 224 --dust3r " + q(dust3r);
+  // One image: paired with itself for the bootstrap.
+  auto one = run(common + " --regist3r " + q(regist3r) + " --output " + q((tmp_ / "one").string()) + " --images " + q(a));
+  ASSERT_EQ(one.status, 0) << one.output;
+  auto s1 = SafetensorsFile::open((tmp_ / "one" / "scene.safetensors").string());
+  EXPECT_EQ(s1.at("pts3d").shape, (std::vector<int64_t>{1, 224, 224, 3}));
+  EXPECT_EQ(s1.at("parent").view<int32_t>()[0], -1);
+  // Two images, Regist3R and the DUSt3R-dagger baseline (no --regist3r).
+  for (bool baseline : {false, true}) {
+    auto out = tmp_ / (baseline ? "two_baseline" : "two");
+    auto r = run(common + (baseline ? "" : " --regist3r " + q(regist3r)) + " --output " + q(out.string()) +
+                 " --images " + q(a) + " " + q(b));
+    ASSERT_EQ(r.status, 0) << r.output;
+    auto s = SafetensorsFile::open((out / "scene.safetensors").string());
+    auto parent = s.at("parent").view<int32_t>();
+    EXPECT_EQ(int(parent[0] == -1) + int(parent[1] == -1), 1);
+    EXPECT_EQ(s.metadata.at("mode"), baseline ? "dust3r-dagger" : "regist3r");
+    for (float v : s.at("pts3d").to_float()) ASSERT_TRUE(std::isfinite(v));
+    EXPECT_TRUE(fs::exists(out / "points.ply"));
+    EXPECT_TRUE(fs::exists(out / "cameras.json"));
+  }
+  // Registering the child against its parent moves it into the parent's frame:
+  // the two modes agree on the root and differ on the child.
+  auto r1 = SafetensorsFile::open((tmp_ / "two" / "scene.safetensors").string());
+  auto r2 = SafetensorsFile::open((tmp_ / "two_baseline" / "scene.safetensors").string());
+  auto p1 = r1.at("pts3d").to_float(), p2 = r2.at("pts3d").to_float();
+  const int root = r1.at("parent").view<int32_t>()[0] == -1 ? 0 : 1;
+  const size_t per = p1.size() / 2;
+  auto root_cmp = r3::test::compare({p1.data() + root * per, per}, {p2.data() + root * per, per});
+  auto child_cmp = r3::test::compare({p1.data() + (1 - root) * per, per}, {p2.data() + (1 - root) * per, per});
+  EXPECT_LT(root_cmp.rel, 1e-6) << root_cmp.str();
+  EXPECT_GT(child_cmp.rel, 1e-3) << child_cmp.str();
+}
+
+TEST_F(ReconstructCli, BadInputIsAOneLineErrorAndNothingIsWritten) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const std::string out = (tmp_ / "out").string();
+  auto expect_error = [&](const std::string& args, const std::string& needle) {
+    auto r = run(" --quiet --size 224 --output " + q(out) + " " + args);
+    EXPECT_NE(r.status, 0) << args;
+    EXPECT_NE(r.output.find(needle), std::string::npos) << "expected '" << needle << "' in: " << r.output;
+    EXPECT_FALSE(fs::exists(out)) << args;
+    EXPECT_FALSE(fs::exists(out + ".partial")) << args;
+  };
+  const std::string models = " --dust3r " + q(dust3r) + " --regist3r " + q(regist3r);
+  expect_error(models + " --images " + q((tmp_ / "missing").string()), "missing");
+  fs::create_directories(tmp_ / "empty");
+  expect_error(models + " --images " + q((tmp_ / "empty").string()), "empty");
+  { std::ofstream(tmp_ / "broken.jpg") << "not a jpeg"; }
+  expect_error(models + " --images " + q(images + "/left01.jpg") + " " + q((tmp_ / "broken.jpg").string()), "broken.jpg");
+  expect_error(" --dust3r " + q(regist3r) + " --images " + q(images + "/left01.jpg"), "Regist3R checkpoint");
+  expect_error(" --dust3r " + q(dust3r) + " --regist3r " + q(dust3r) + " --images " + q(images + "/left01.jpg"),
+               "DUSt3R checkpoint");
+  expect_error(models + " --tree xyz --images " + q(images + "/left01.jpg"), "xyz");
+  // An existing output folder is refused without --overwrite and left alone.
+  fs::create_directories(out);
+  { std::ofstream(fs::path(out) / "keep.txt") << "user data"; }
+  auto r = run(" --quiet --size 224 --output " + q(out) + models + " --images " + q(images + "/left01.jpg"));
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("--overwrite"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::exists(fs::path(out) / "keep.txt"));
+}
+
+}  // namespace

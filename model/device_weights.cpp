@@ -12,12 +12,6 @@ constexpr size_t kChunk = size_t(256) << 20;
 
 size_t padded_f32_bytes(const HostTensor& h) { return (size_t(h.numel()) * 4 + kAlign - 1) / kAlign * kAlign; }
 
-std::string shape_str(const std::vector<int64_t>& s) {
-  std::string r = "[";
-  for (size_t i = 0; i < s.size(); ++i) r += (i ? ", " : "") + std::to_string(s[i]);
-  return r + "]";
-}
-
 std::string mib(size_t b) { return std::to_string(b >> 20) + " MiB"; }
 
 }  // namespace
@@ -29,7 +23,7 @@ void DeviceWeights::add_group(const std::string& name, const WeightKeys& keys) {
     const HostTensor& h = lookup_(key);
     if (h.shape != shape)
       throw Error("checkpoint tensor '" + key + "' has shape " + h.shape_str() + ", the architecture needs " +
-                  shape_str(shape));
+                  shape_string(shape));
     if (h.dtype != DType::F32 && h.dtype != DType::F16 && h.dtype != DType::BF16 && h.dtype != DType::F64)
       throw Error("checkpoint tensor '" + key + "' has dtype " + dtype_name(h.dtype) + "; floats are needed");
     g.tensors.push_back({key, &h});

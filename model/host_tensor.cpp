@@ -13,13 +13,7 @@ int64_t HostTensor::numel() const {
   return n;
 }
 
-std::string HostTensor::shape_str() const {
-  std::ostringstream os;
-  os << '[';
-  for (size_t i = 0; i < shape.size(); ++i) os << (i ? ", " : "") << shape[i];
-  os << ']';
-  return os.str();
-}
+std::string HostTensor::shape_str() const { return shape_string(shape); }
 
 std::vector<float> HostTensor::to_float() const {
   const size_t n = size_t(numel());

@@ -41,11 +41,8 @@ HostTensor host_floats(std::vector<int64_t> shape, std::vector<float> v) {
 }
 
 void check_shape(const HostTensor& t, const std::vector<int64_t>& want, const char* name) {
-  if (t.shape != want) {
-    std::string w = "[";
-    for (size_t i = 0; i < want.size(); ++i) w += (i ? ", " : "") + std::to_string(want[i]);
-    throw Error(std::string("input '") + name + "' has shape " + t.shape_str() + ", expected " + w + "]");
-  }
+  if (t.shape != want)
+    throw Error(std::string("input '") + name + "' has shape " + t.shape_str() + ", expected " + shape_string(want));
 }
 
 }  // namespace

@@ -147,13 +147,7 @@ int64_t DeviceTensor::numel() const {
   return n;
 }
 
-std::string DeviceTensor::shape_str() const {
-  std::ostringstream os;
-  os << '[';
-  for (size_t i = 0; i < shape.size(); ++i) os << (i ? ", " : "") << shape[i];
-  os << ']';
-  return os.str();
-}
+std::string DeviceTensor::shape_str() const { return shape_string(shape); }
 
 DeviceTensor DeviceTensor::create(Context& ctx, std::vector<int64_t> shape, DType dtype, const std::string& label) {
   DeviceTensor t;

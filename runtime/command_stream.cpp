@@ -31,15 +31,6 @@ bool conflicts(const Access& a, const Access& b) {
   return a.buffer == b.buffer && a.begin < b.end && b.begin < a.end && (a.write || b.write);
 }
 
-VkDescriptorType descriptor_type(BindingKind k) {
-  switch (k) {
-    case BindingKind::StorageBuffer: return VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-    case BindingKind::UniformBuffer: return VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER;
-    case BindingKind::UniformTexelBuffer: return VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
-    case BindingKind::StorageTexelBuffer: return VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER;
-  }
-  return VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-}
 
 }  // namespace
 
@@ -147,7 +138,7 @@ void CommandStream::submit_and_wait() {
   for (auto& op : ops_) {
     if (!op.kernel) continue;
     ++sets;
-    for (auto& [slot, decl] : op.kernel->interface().bindings) ++counts[descriptor_type(decl.kind)];
+    for (auto& [slot, decl] : op.kernel->interface().bindings) ++counts[descriptor_type_of(decl.kind)];
   }
   VkDescriptorPool dpool = VK_NULL_HANDLE;
   VkQueryPool qpool = VK_NULL_HANDLE;
@@ -188,7 +179,7 @@ void CommandStream::submit_and_wait() {
           w.dstSet = dsets[s];
           w.dstBinding = slot;
           w.descriptorCount = 1;
-          w.descriptorType = descriptor_type(decl.kind);
+          w.descriptorType = descriptor_type_of(decl.kind);
           if (decl.kind == BindingKind::StorageBuffer) {
             buf_infos.push_back({b.buffer->handle(), b.offset, b.range});
             w.pBufferInfo = &buf_infos.back();

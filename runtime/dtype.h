@@ -2,7 +2,9 @@
 // Element types shared by host tensors (model/) and device tensors (runtime/).
 #include <cstddef>
 #include <cstdint>
+#include <string>
 #include <string_view>
+#include <vector>
 
 namespace r3 {
 
@@ -15,5 +17,8 @@ bool dtype_from_name(std::string_view name, DType* out);
 float half_to_float(uint16_t h);
 uint16_t float_to_half(float f);               // round to nearest even
 float bfloat16_to_float(uint16_t b);
+
+// "[1, 3, 64, 80]"
+std::string shape_string(const std::vector<int64_t>& shape);
 
 }  // namespace r3

@@ -31,15 +31,6 @@ std::string SpecConstants::key() const {
   return k;
 }
 
-static VkDescriptorType descriptor_type(BindingKind k) {
-  switch (k) {
-    case BindingKind::StorageBuffer: return VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-    case BindingKind::UniformBuffer: return VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER;
-    case BindingKind::UniformTexelBuffer: return VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
-    case BindingKind::StorageTexelBuffer: return VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER;
-  }
-  return VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
-}
 
 Kernel::Kernel(Context& ctx, const std::string& shader, const SpecConstants& spec) : ctx_(ctx), name_(shader) {
   auto t0 = std::chrono::steady_clock::now();
@@ -63,7 +54,7 @@ Kernel::Kernel(Context& ctx, const std::string& shader, const SpecConstants& spe
     for (auto& [b, info] : iface_.bindings) {
       VkDescriptorSetLayoutBinding x{};
       x.binding = b;
-      x.descriptorType = descriptor_type(info.kind);
+      x.descriptorType = descriptor_type_of(info.kind);
       x.descriptorCount = 1;
       x.stageFlags = VK_SHADER_STAGE_COMPUTE_BIT;
       lb.push_back(x);

@@ -38,6 +38,16 @@ const char* binding_kind_name(BindingKind k) {
   return "?";
 }
 
+VkDescriptorType descriptor_type_of(BindingKind k) {
+  switch (k) {
+    case BindingKind::StorageBuffer: return VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+    case BindingKind::UniformBuffer: return VK_DESCRIPTOR_TYPE_UNIFORM_BUFFER;
+    case BindingKind::UniformTexelBuffer: return VK_DESCRIPTOR_TYPE_UNIFORM_TEXEL_BUFFER;
+    case BindingKind::StorageTexelBuffer: return VK_DESCRIPTOR_TYPE_STORAGE_TEXEL_BUFFER;
+  }
+  return VK_DESCRIPTOR_TYPE_STORAGE_BUFFER;
+}
+
 ShaderInterface reflect_spirv(std::span<const uint32_t> code, const std::string& name) {
   auto fail = [&](const std::string& why) { return Error("shader " + name + ": " + why); };
   if (code.size() < 5 || code[0] != 0x07230203u) throw fail("not a SPIR-V module");

@@ -2,6 +2,8 @@
 // Just enough SPIR-V reflection to validate what the host binds against what a
 // compute shader declares: descriptor bindings (kind, set, read/write), the
 // push-constant block size and the specialization constant ids.
+#include <vulkan/vulkan.h>
+
 #include <cstdint>
 #include <map>
 #include <set>
@@ -12,6 +14,7 @@ namespace r3 {
 
 enum class BindingKind { StorageBuffer, UniformBuffer, UniformTexelBuffer, StorageTexelBuffer };
 const char* binding_kind_name(BindingKind k);
+VkDescriptorType descriptor_type_of(BindingKind k);
 
 struct ShaderBinding {
   BindingKind kind = BindingKind::StorageBuffer;

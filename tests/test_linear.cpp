@@ -1,7 +1,11 @@
 // GEMM / Linear kernel against a naive double-precision reference.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <tuple>
 
 #include "runtime/ops/linear.h"
 #include "tests/support/golden.h"
@@ -63,7 +67,100 @@ INSTANTIATE_TEST_SUITE_P(
                       LinearCase{17, 3, 127, false, false, false}, LinearCase{61, 127, 3, true, true, false},
                       LinearCase{127, 61, 17, true, false, true}, LinearCase{20, 769, 64, true, true, true},
                       LinearCase{63, 96, 768, true, false, false}, LinearCase{768, 64, 96, true, true, false},
-                      LinearCase{5, 7, 768, false, true, true}));
+                      LinearCase{5, 7, 768, false, true, true}, LinearCase{196, 61, 64, true, true, true}));
+
+// Packed-weight path (host packing, as at model load) on odd shapes, every
+// fusion combination, K both multiple of 4 and not.
+struct PackedCase {
+  int64_t M, N, K;
+  bool bias, gelu, residual;
+  int tile_m = 0, tile_n = 0;  // 0: by device
+};
+
+class PackedLinearTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<PackedCase> {};
+
+TEST_P(PackedLinearTest, MatchesReference) {
+  auto c = GetParam();
+  auto x = r3::test::random_floats(size_t(c.M * c.K), 11);
+  auto w = r3::test::random_floats(size_t(c.N * c.K), 12, -0.1f, 0.1f);
+  auto b = r3::test::random_floats(size_t(c.N), 13);
+  auto r = r3::test::random_floats(size_t(c.M * c.N), 14);
+  auto dx = r3::test::upload({c.M, c.K}, x);
+  auto pw = ops::upload_packed_linear_weight(ctx(), w, c.N, c.K);
+  auto db = r3::test::upload({c.N}, b), dr = r3::test::upload({c.M, c.N}, r);
+  auto dy = r3::test::poisoned({c.M, c.N});
+  CommandStream cs(ctx());
+  ops::LinearOptions opt;
+  opt.bias = c.bias ? &db : nullptr;
+  opt.activation = c.gelu ? ops::Activation::Gelu : ops::Activation::None;
+  opt.residual = c.residual ? &dr : nullptr;
+  opt.tile_m = c.tile_m, opt.tile_n = c.tile_n;
+  ops::record_linear(cs, ctx(), dx, pw, dy, opt);
+  cs.submit_and_wait();
+  auto ref = linear_ref(x, w, c.bias ? &b : nullptr, c.gelu, c.residual ? &r : nullptr, c.M, c.N, c.K);
+  auto cmp = compare(dy.download(), ref);
+  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Shapes, PackedLinearTest,
+    ::testing::Values(PackedCase{1, 1, 1, true, false, false}, PackedCase{3, 17, 61, true, true, true},
+                      PackedCase{17, 3, 127, false, false, false}, PackedCase{61, 127, 3, true, true, false},
+                      PackedCase{127, 61, 17, true, false, true}, PackedCase{20, 769, 64, true, true, true},
+                      PackedCase{63, 96, 768, true, false, false}, PackedCase{196, 48, 256, true, true, false},
+                      PackedCase{768, 40, 128, false, false, true}, PackedCase{5, 769, 127, false, true, true},
+                      // Tiles other devices use (and odd row tiles), tested here on whatever device runs.
+                      PackedCase{61, 127, 64, true, true, true, 8, 8}, PackedCase{17, 33, 20, true, false, true, 4, 4},
+                      PackedCase{63, 61, 36, true, false, false, 7, 16}));
+
+TEST_F(PackedLinearTest, DevicePackMatchesHostPack) {
+  for (auto [N, K] : {std::pair<int64_t, int64_t>{17, 61}, {64, 128}, {1, 3}}) {
+    auto w = r3::test::random_floats(size_t(N * K), 31);
+    auto dw = r3::test::upload({N, K}, w);
+    CommandStream cs(ctx());
+    auto pw = ops::record_pack_linear_weight(cs, ctx(), dw);
+    cs.submit_and_wait();
+    EXPECT_EQ(pw.n, N);
+    EXPECT_EQ(pw.k, K);
+    EXPECT_EQ(pw.packed.download(), ops::pack_linear_weight(w, N, K)) << N << "x" << K;
+  }
+}
+
+TEST(LinearWeightPack, LayoutAndRoundTrip) {
+  const int64_t N = 19, K = 10;  // NP = 32, K4 = 3 (two zero floats of K padding)
+  std::vector<float> w(size_t(N * K));
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t k = 0; k < K; ++k) w[size_t(n * K + k)] = float(1 + n * 100 + k);
+  auto p = ops::pack_linear_weight(w, N, K);
+  ASSERT_EQ(ops::linear_packed_columns(N), 32);
+  ASSERT_EQ(int64_t(p.size()), ops::linear_packed_size(N, K));
+  ASSERT_EQ(int64_t(p.size()), 3 * 32 * 4);
+  // Texel (k/4)*NP + n holds W[n, 4(k/4) .. 4(k/4)+3]; everything else is zero.
+  size_t nonzero = 0;
+  for (int64_t t = 0; t < 3 * 32; ++t)
+    for (int c = 0; c < 4; ++c) {
+      const int64_t n = t % 32, k = (t / 32) * 4 + c;
+      const float expect = n < N && k < K ? w[size_t(n * K + k)] : 0.f;
+      EXPECT_EQ(p[size_t(t * 4 + c)], expect) << "texel " << t << " lane " << c;
+      nonzero += p[size_t(t * 4 + c)] != 0.f;
+    }
+  EXPECT_EQ(nonzero, size_t(N * K));
+  EXPECT_EQ(ops::unpack_linear_weight(p, N, K), w);
+  EXPECT_THROW(ops::pack_linear_weight(w, N, K + 1), Error);
+  EXPECT_THROW(ops::unpack_linear_weight(std::vector<float>(7), N, K), Error);
+}
+
+TEST_F(PackedLinearTest, RejectsMismatchedShapes) {
+  auto dx = r3::test::upload({4, 8}, std::vector<float>(32, 1.f));
+  auto pw = ops::upload_packed_linear_weight(ctx(), std::vector<float>(21, 1.f), 3, 7);
+  auto dy = r3::test::poisoned({4, 3});
+  CommandStream cs(ctx());
+  EXPECT_THROW(ops::record_linear(cs, ctx(), dx, pw, dy), Error);  // K 8 vs 7
+  auto dx9 = r3::test::upload({4, 9}, std::vector<float>(36, 1.f));
+  auto bad = pw;
+  bad.k = 9;  // shapes agree, but the packed tensor is too small for K = 9
+  EXPECT_THROW(ops::record_linear(cs, ctx(), dx9, bad, dy), Error);
+}
 
 TEST_F(LinearTest, GeluMatchesErfOverWideRange) {
   // Identity weight: y = gelu(x) exactly exercises every branch of the erf approximation.
@@ -99,6 +196,40 @@ TEST_F(LinearTest, RejectsMismatchedShapes) {
   auto dy = r3::test::poisoned({4, 3});
   CommandStream cs(ctx());
   EXPECT_THROW(ops::record_linear(cs, ctx(), dx, dw, dy), Error);
+}
+
+}  // namespace
+
+namespace {
+
+// Timing of tiled-kernel variants (run with --gtest_also_run_disabled_tests).
+TEST_F(PackedLinearTest, DISABLED_TimeVariants) {
+  for (auto [M, K, N] : {std::tuple<int64_t, int64_t, int64_t>{768, 1024, 1024}, {196, 1024, 3072}}) {
+    auto x = r3::test::random_floats(size_t(M * K), 1);
+    auto w = r3::test::random_floats(size_t(N * K), 2, -0.1f, 0.1f);
+    auto dx = r3::test::upload({M, K}, x), dw = r3::test::upload({N, K}, w);
+    auto pw = ops::upload_packed_linear_weight(ctx(), w, N, K);
+    auto dy = r3::test::poisoned({M, N});
+    struct V { const char* name; bool packed; int tm, tn, il; };
+    for (V v : {V{"raw", false, 0, 16, 0}, V{"raw-il", false, 0, 16, 1}, V{"packed", true, 0, 16, 0},
+                V{"packed-il", true, 0, 16, 1}, V{"packed 8x16 il", true, 8, 16, 1}, V{"packed 16x8 il", true, 16, 8, 1},
+                V{"packed 24x16 il", true, 24, 16, 1}}) {
+      ops::LinearOptions o;
+      o.tile_m = v.tm, o.tile_n = v.tn, o.interleave = v.il;
+      std::vector<double> ms;
+      for (int rep = 0; rep < 4; ++rep) {
+        CommandStream cs(ctx());
+        if (v.packed) ops::record_linear(cs, ctx(), dx, pw, dy, o);
+        else ops::record_linear(cs, ctx(), dx, dw, dy, o);
+        auto t0 = std::chrono::steady_clock::now();
+        cs.submit_and_wait();
+        ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      }
+      std::sort(ms.begin() + 1, ms.end());
+      std::printf("%4ldx%4ldx%4ld %-18s %8.2f ms %6.1f GFLOP/s\n", long(M), long(K), long(N), v.name, ms[2],
+                  2.0 * M * N * K / ms[2] * 1e-6);
+    }
+  }
 }
 
 }  // namespace

@@ -1,32 +1,169 @@
 #include "runtime/ops/linear.h"
 
 #include "runtime/ops/op_util.h"
+#include "runtime/ops/param_format.h"
 
 namespace r3::ops {
+
+int64_t linear_packed_columns(int64_t N) { return (N + kLinearPackAlign - 1) / kLinearPackAlign * kLinearPackAlign; }
+int64_t linear_packed_size(int64_t N, int64_t K) { return (K + 3) / 4 * linear_packed_columns(N) * 4; }
+
+std::vector<float> pack_linear_weight(std::span<const float> w, int64_t N, int64_t K) {
+  require(N >= 1 && K >= 1 && int64_t(w.size()) == N * K, "linear weight pack",
+          "weight has " + std::to_string(w.size()) + " values, not N*K = " + std::to_string(N) + "*" + std::to_string(K));
+  const int64_t NP = linear_packed_columns(N), K4 = (K + 3) / 4;
+  std::vector<float> packed(size_t(K4 * NP * 4), 0.0f);
+  for (int64_t n = 0; n < N; ++n) {
+    const float* row = w.data() + n * K;
+    for (int64_t k = 0; k < K; ++k) packed[size_t(((k / 4) * NP + n) * 4 + k % 4)] = row[k];
+  }
+  return packed;
+}
+
+std::vector<float> unpack_linear_weight(std::span<const float> packed, int64_t N, int64_t K) {
+  require(N >= 1 && K >= 1 && int64_t(packed.size()) == linear_packed_size(N, K), "linear weight unpack",
+          "packed weight has " + std::to_string(packed.size()) + " values, not " +
+              std::to_string(linear_packed_size(N, K)) + " for N=" + std::to_string(N) + ", K=" + std::to_string(K));
+  const int64_t NP = linear_packed_columns(N);
+  std::vector<float> w(size_t(N * K));
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t k = 0; k < K; ++k) w[size_t(n * K + k)] = packed[size_t(((k / 4) * NP + n) * 4 + k % 4)];
+  return w;
+}
+
+PackedLinearWeight upload_packed_linear_weight(Context& ctx, std::span<const float> w, int64_t N, int64_t K,
+                                               const std::string& label) {
+  PackedLinearWeight pw;
+  pw.n = N, pw.k = K;
+  auto packed = pack_linear_weight(w, N, K);
+  pw.packed = DeviceTensor::create(ctx, {(K + 3) / 4, linear_packed_columns(N), 4}, DType::F32, label);
+  pw.packed.upload(packed);
+  return pw;
+}
+
+PackedLinearWeight record_pack_linear_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
+                                             const std::string& label) {
+  const std::string op = "linear weight pack";
+  require(w.shape.size() == 2 && w.numel() >= 1, op, "weight must be [N, K], got " + w.shape_str());
+  require(is_param_dtype(w), op, "weights must be float32 or float16");
+  PackedLinearWeight pw;
+  pw.n = w.shape[0], pw.k = w.shape[1];
+  const int64_t total = linear_packed_size(pw.n, pw.k);
+  require(total < (int64_t(1) << 31), op, "weight " + w.shape_str() + " too large for 32-bit indexing");
+  pw.packed = DeviceTensor::create(ctx, {(pw.k + 3) / 4, linear_packed_columns(pw.n), 4}, DType::F32, label);
+  SpecConstants sc;
+  sc.set(0, 64);
+  const Kernel& k = ctx.kernels().get("linear_weight_pack", sc);
+  struct { int32_t N, K, NP, total; } push{int32_t(pw.n), int32_t(pw.k), int32_t(linear_packed_columns(pw.n)),
+                                           int32_t(total)};
+  cs.dispatch(k, {bind(w, param_texel_format(w)), bind(pw.packed)}, push, linear_groups(ctx, total, 64),
+              "linear weight pack " + w.shape_str());
+  return pw;
+}
+
+namespace {
+
+// Validates x, y and the options against N, K; returns M.
+int64_t check_linear(const DeviceTensor& x, int64_t N, int64_t K, const DeviceTensor& y, const LinearOptions& opt) {
+  const std::string op = "linear";
+  require(!x.shape.empty() && x.shape.back() == K, op, "input " + x.shape_str() + " does not end in K=" + std::to_string(K));
+  const int64_t M = x.numel() / K;
+  require(M >= 1, op, "empty input " + x.shape_str());
+  require(y.numel() == M * N && y.shape.back() == N, op,
+          "output " + y.shape_str() + " is not [" + std::to_string(M) + ", " + std::to_string(N) + "]");
+  require(!opt.bias || opt.bias->numel() == N, op, "bias must have " + std::to_string(N) + " values");
+  require(!opt.residual || opt.residual->numel() == M * N, op, "residual must be [M, N]");
+  require(x.dtype == DType::F32 && y.dtype == DType::F32 && (!opt.residual || opt.residual->dtype == DType::F32), op,
+          "float32 activations only");
+  require(is_param_dtype(opt.bias), op, "bias must be float32 or float16");
+  require(M * K < (int64_t(1) << 31) && M * N < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  require(opt.tile_m >= 0 && opt.tile_m <= 32 && (opt.tile_n == 0 || opt.tile_n == 4 || opt.tile_n == 8 || opt.tile_n == 16),
+          op, "register tile " + std::to_string(opt.tile_m) + " x " + std::to_string(opt.tile_n) +
+                  " must be up to 32 rows by 4, 8 or 16 columns");
+  return M;
+}
+
+// Rows per invocation on CPU devices: the candidate with the least estimated
+// cost, padded rows * (1 + 2/TM) (the second term: X/W fetches per
+// multiply-add), so 196 tokens get 14 (exact) and 768 get 16.
+int pick_tile_m(int64_t M) {
+  int best = 16;
+  double best_cost = 1e300;
+  for (int t : {16, 14, 12, 8, 4}) {
+    const double cost = double((M + t - 1) / t * t) * (1.0 + 2.0 / t);
+    if (cost < best_cost - 1e-9) best = t, best_cost = cost;
+  }
+  return best;
+}
+
+// The tiled kernel; w_packed selects the W layout (wn: its texel columns).
+void record_tiled(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& wt, bool w_packed,
+                  int64_t wn, int64_t M, int64_t N, int64_t K, const DeviceTensor& y, const LinearOptions& opt) {
+  const bool cpu = ctx.info().is_cpu();
+  int tm = opt.tile_m ? opt.tile_m : cpu ? pick_tile_m(M) : 8;
+  int tn = opt.tile_n ? opt.tile_n : cpu ? (N <= 4 ? 4 : N <= 8 ? 8 : 16) : 8;
+  const bool vec_x = K % 4 == 0 && x.offset % 16 == 0;
+  // Measured on lavapipe: interleaved columns ~1.7-2.2x faster with the packed
+  // layout, slower with the PyTorch layout (whose rows are K floats apart anyway).
+  const bool interleave = opt.interleave >= 0 ? opt.interleave == 1 : w_packed && N >= 8 * tn;
+  SpecConstants sc;
+  sc.set(0, 64).set(1, tm).set(2, tn).set(3, vec_x ? 1 : 0).set(4, w_packed ? 1 : 0).set(5, interleave ? 1 : 0)
+      .set(6, opt.activation == Activation::Gelu ? 1 : 0);
+  const Kernel& k = ctx.kernels().get("gemm_tiled", sc);
+  const int64_t tiles_n = interleave ? ceil_div(N, 8 * tn) : ceil_div(N, tn);
+  const int64_t tiles = int64_t(ceil_div(M, tm)) * tiles_n * (interleave ? 8 : 1);
+  require(tiles < (int64_t(1) << 31), "linear", "too many tiles");
+  struct { int32_t M, N, K, tiles_n, tiles, wn, has_bias, has_residual; } push{
+      int32_t(M), int32_t(N), int32_t(K), int32_t(tiles_n), int32_t(tiles), int32_t(wn),
+      opt.bias ? 1 : 0, opt.residual ? 1 : 0};
+  cs.dispatch(k,
+              {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(wt, param_texel_format(wt, true)),
+               bind_optional(ctx, opt.bias, param_texel_format(opt.bias)), bind_optional(ctx, opt.residual), bind(y)},
+              push, linear_groups(ctx, tiles, 64),
+              std::string(w_packed ? "linear(packed) " : "linear ") + std::to_string(M) + "x" + std::to_string(N) + "x" +
+                  std::to_string(K));
+}
+
+}  // namespace
 
 void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
                    const DeviceTensor& y, const LinearOptions& opt) {
   const std::string op = "linear";
   require(w.shape.size() == 2, op, "weight must be [N, K], got " + w.shape_str());
   const int64_t N = w.shape[0], K = w.shape[1];
-  require(!x.shape.empty() && x.shape.back() == K, op, "input " + x.shape_str() + " does not end in K=" + std::to_string(K));
-  const int64_t M = x.numel() / K;
-  require(y.numel() == M * N && y.shape.back() == N, op, "output " + y.shape_str() + " is not [" + std::to_string(M) + ", " + std::to_string(N) + "]");
-  require(!opt.bias || opt.bias->numel() == N, op, "bias must have " + std::to_string(N) + " values");
-  require(!opt.residual || opt.residual->numel() == M * N, op, "residual must be [M, N]");
-  require(x.dtype == DType::F32 && w.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 tensors only");
-  const bool vec4 = K % 4 == 0 && x.offset % 16 == 0 && w.offset % 16 == 0;
+  const int64_t M = check_linear(x, N, K, y, opt);
+  require(w.dtype == DType::F32, op, "float32 weight only (pack float16 weights)");
+  require(N * K < (int64_t(1) << 31), op, "weight too large for 32-bit indexing");
+  // PyTorch layout read as RGBA texels by the tiled kernel (~30% slower than packed).
+  if (K % 4 == 0 && x.offset % 16 == 0 && w.offset % 16 == 0 && (opt.tile_n == 0 || opt.tile_n % 4 == 0)) {
+    record_tiled(cs, ctx, x, w, false, N, M, N, K, y, opt);
+    return;
+  }
+  // Fallback: small tiles, R32F loads.
+  const int tm = opt.tile_m ? opt.tile_m : 4, tn = opt.tile_n ? opt.tile_n : 4;
   SpecConstants sc;
-  sc.set(0, 64).set(1, opt.tile_m).set(2, opt.tile_n).set(3, vec4 ? 1 : 0).set(4, opt.bias ? 1 : 0)
+  sc.set(0, 64).set(1, tm).set(2, tn).set(3, 0).set(4, opt.bias ? 1 : 0)
       .set(5, opt.activation == Activation::Gelu ? 1 : 0).set(6, opt.residual ? 1 : 0);
   const Kernel& k = ctx.kernels().get("gemm", sc);
-  struct { int32_t M, N, K, tiles_n; } push{int32_t(M), int32_t(N), int32_t(K), int32_t(ceil_div(N, opt.tile_n))};
-  const int64_t tiles = int64_t(ceil_div(M, opt.tile_m)) * push.tiles_n;
-  const VkFormat in_fmt = vec4 ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
+  struct { int32_t M, N, K, tiles_n; } push{int32_t(M), int32_t(N), int32_t(K), int32_t(ceil_div(N, tn))};
+  const int64_t tiles = int64_t(ceil_div(M, tm)) * push.tiles_n;
   cs.dispatch(k,
-              {bind(x, in_fmt), bind(w, in_fmt), bind_optional(ctx, opt.bias), bind_optional(ctx, opt.residual),
-               bind(y)},
+              {bind(x, VK_FORMAT_R32_SFLOAT), bind(w, VK_FORMAT_R32_SFLOAT),
+               bind_optional(ctx, opt.bias, param_texel_format(opt.bias)), bind_optional(ctx, opt.residual), bind(y)},
               push, linear_groups(ctx, tiles, 64), "linear " + std::to_string(M) + "x" + std::to_string(N) + "x" + std::to_string(K));
+}
+
+void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedLinearWeight& w,
+                   const DeviceTensor& y, const LinearOptions& opt) {
+  const std::string op = "linear";
+  require(w.packed.valid() && w.n >= 1 && w.k >= 1 && w.packed.numel() == linear_packed_size(w.n, w.k), op,
+          "packed weight " + w.packed.shape_str() + " is not the packed layout of [" + std::to_string(w.n) + ", " +
+              std::to_string(w.k) + "]");
+  require(is_param_dtype(w.packed), op, "packed weight must be float32 or float16");
+  require(w.packed.offset % 16 == 0, op, "packed weight must start 16-byte aligned");
+  require(w.packed.numel() < (int64_t(1) << 31), op, "packed weight too large for 32-bit indexing");
+  const int64_t M = check_linear(x, w.n, w.k, y, opt);
+  record_tiled(cs, ctx, x, w.packed, true, linear_packed_columns(w.n), M, w.n, w.k, y, opt);
 }
 
 }  // namespace r3::ops

@@ -1,6 +1,12 @@
 #pragma once
 // Linear layer as GEMM: y = x W^T (+ b), optional exact GELU, optional residual
-// add, with W in PyTorch Linear layout [out, in].
+// add, with W in PyTorch Linear layout [out, in] or pre-packed for the tiled
+// kernel (the fast path: pack once, at weight upload).
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
 #include "runtime/command_stream.h"
 
 namespace r3::ops {
@@ -11,11 +17,51 @@ struct LinearOptions {
   const DeviceTensor* bias = nullptr;      // [N]
   Activation activation = Activation::None;
   const DeviceTensor* residual = nullptr;  // [M, N], added after the activation
-  int tile_m = 4, tile_n = 4;              // register tile per invocation
+  // Register tile per invocation (rows x columns); 0 picks by device (CPU
+  // devices: 16 columns and 12..16 rows chosen to tile M exactly where possible;
+  // other devices 8 x 8). Columns: 4, 8 or 16.
+  int tile_m = 0, tile_n = 0;
+  int interleave = -1;  // tiled kernel column order (see gemm_tiled.comp): -1 by shape, 0 / 1 forced
 };
 
-// x: [..., K] (M = numel / K rows), w: [N, K], y: [..., N] with M rows.
+// Packed Linear weight layout, [K4][NP][4] with K4 = ceil(K/4) and NP = N
+// rounded up to kLinearPackAlign, zero padded: float index (k4*NP + n)*4 + c
+// holds W[n, 4*k4 + c], i.e. RGBA texel k4*NP + n holds W[n, 4k4 .. 4k4+3], so
+// invocations computing adjacent columns read adjacent texels.
+constexpr int64_t kLinearPackAlign = 16;
+int64_t linear_packed_columns(int64_t N);                  // NP
+int64_t linear_packed_size(int64_t N, int64_t K);          // K4 * NP * 4 floats
+
+// Host-side packing of w [N, K] (row-major, PyTorch layout) into the layout above.
+std::vector<float> pack_linear_weight(std::span<const float> w, int64_t N, int64_t K);
+// Its inverse (drops the padding): for tests and debugging.
+std::vector<float> unpack_linear_weight(std::span<const float> packed, int64_t N, int64_t K);
+
+// A weight in the packed layout on the device: `packed` holds
+// linear_packed_size(n, k) values, float32 or float16, shape {K4, NP, 4}.
+struct PackedLinearWeight {
+  DeviceTensor packed;
+  int64_t n = 0, k = 0;
+};
+
+// Uploads a host weight w [N, K] (PyTorch layout) packed, as float32.
+PackedLinearWeight upload_packed_linear_weight(Context& ctx, std::span<const float> w, int64_t N, int64_t K,
+                                               const std::string& label = "linear weight (packed)");
+
+// Records the packing of a device weight w [N, K] (float32 or float16) into a
+// new float32 tensor (same layout as pack_linear_weight). For tests and small
+// weights; the model packs on the host to avoid a second device copy.
+PackedLinearWeight record_pack_linear_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
+                                             const std::string& label = "linear weight (packed)");
+
+// x: [..., K] (M = numel / K rows), w: [N, K], y: [..., N] with M rows. Any
+// shape; K % 4 == 0 with 16-byte aligned x / w uses the tiled kernel, else the
+// small-tile fallback. FLOPs: 2 * M * N * K.
 void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+                   const DeviceTensor& y, const LinearOptions& opt = {});
+
+// The same with a packed weight (fastest; any M, N, K).
+void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedLinearWeight& w,
                    const DeviceTensor& y, const LinearOptions& opt = {});
 
 }  // namespace r3::ops

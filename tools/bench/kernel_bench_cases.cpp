@@ -12,15 +12,19 @@
 namespace r3::bench {
 namespace {
 
-DeviceTensor filled(Context& ctx, std::vector<int64_t> shape, float scale, const char* label) {
-  auto t = DeviceTensor::create(ctx, std::move(shape), DType::F32, label);
-  std::vector<float> v(static_cast<size_t>(t.numel()));
+std::vector<float> filled_values(int64_t n, float scale) {
+  std::vector<float> v(static_cast<size_t>(n));
   uint32_t s = 12345;
   for (auto& x : v) {
     s = s * 1664525u + 1013904223u;
     x = scale * (float(s >> 8) / float(1 << 24) - 0.5f);
   }
-  t.upload(v);
+  return v;
+}
+
+DeviceTensor filled(Context& ctx, std::vector<int64_t> shape, float scale, const char* label) {
+  auto t = DeviceTensor::create(ctx, std::move(shape), DType::F32, label);
+  t.upload(filled_values(t.numel(), scale));
   return t;
 }
 
@@ -31,7 +35,9 @@ KernelBenchCase linear_case(int64_t M, int64_t K, int64_t N, bool gelu = false) 
   c.flops = 2.0 * double(M) * double(N) * double(K);
   c.setup = [=](Context& ctx) {
     auto x = std::make_shared<DeviceTensor>(filled(ctx, {M, K}, 1.f, "x"));
-    auto w = std::make_shared<DeviceTensor>(filled(ctx, {N, K}, 0.05f, "w"));
+    // Packed on the host, as the model uploads Linear weights.
+    auto w = std::make_shared<ops::PackedLinearWeight>(
+        ops::upload_packed_linear_weight(ctx, filled_values(N * K, 0.05f), N, K, "w (packed)"));
     auto b = std::make_shared<DeviceTensor>(filled(ctx, {N}, 1.f, "b"));
     auto y = std::make_shared<DeviceTensor>(DeviceTensor::create(ctx, {M, N}, DType::F32, "y"));
     return std::function<void(CommandStream&)>([&ctx, x, w, b, y, gelu](CommandStream& cs) {

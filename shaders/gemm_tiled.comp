@@ -1,0 +1,106 @@
+#version 450
+// Y[M,N] = X[M,K] W^T (+ bias[N]) (then GELU) (+ R[M,N]), large register tiles.
+// Each invocation computes TM rows x TN columns; per step of 4 along K it loads
+// TM RGBA texels of X and TN RGBA texels of W (TM + TN fetches for 4*TM*TN
+// multiply-adds). All loads go through texel buffers (the fast path on lavapipe).
+//
+// W layouts (W_PACKED):
+// - 1: packed [K4][NP][4], K4 = ceil(K/4), NP = N rounded up to 16, zero filled:
+//   texel k4*NP + n holds W[n, 4k4 .. 4k4+3]. Adjacent invocations (adjacent
+//   column tiles) read neighbouring texels.
+// - 0: PyTorch layout [N, K] read as RGBA texels n*K4 + k4 (needs K % 4 == 0).
+// X: VEC_X=1 reads RGBA texels (K % 4 == 0, 16-byte aligned), VEC_X=0 reads
+// R32F texels with the K tail zeroed (only with the packed W, whose K tail is 0).
+#extension GL_EXT_control_flow_attributes : enable
+#include "common.glsl"
+
+layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
+layout(constant_id = 1) const int TM = 16;
+layout(constant_id = 2) const int TN = 16;
+layout(constant_id = 3) const int VEC_X = 1;
+layout(constant_id = 4) const int W_PACKED = 1;
+// 1: the 8 invocations of a subgroup share one block of 8*TN columns, lane l
+// taking columns l, l+8, ... (one W fetch of the subgroup covers 8 adjacent
+// texels); 0: each invocation takes TN adjacent columns.
+layout(constant_id = 5) const int INTERLEAVE = 1;
+// Exact GELU after the bias: specialized (TM*TN inlined copies of the erf would
+// cost every variant JIT time), bias and residual are push-constant flags.
+layout(constant_id = 6) const int ACT = 0;
+
+layout(binding = 0) uniform samplerBuffer X;     // [M, K]
+layout(binding = 1) uniform samplerBuffer W;     // see above, RGBA
+layout(binding = 2) uniform samplerBuffer B;     // [N] R32F
+layout(binding = 3) uniform samplerBuffer R;     // [M, N] R32F residual
+layout(binding = 4) writeonly buffer Y { float y[]; };
+
+layout(push_constant) uniform Params {
+  int M, N, K;
+  int tiles_n;   // ceil(N / TN)
+  int tiles;     // tiles_n * ceil(M / TM)
+  int wn;        // W texel columns: NP (packed) or N (PyTorch layout)
+  // Epilogue flags (push constants, not specialization: fewer JIT-compiled variants).
+  int has_bias, has_residual;
+} p;
+
+void main() {
+  int tile = int(gl_GlobalInvocationID.x) + int(gl_GlobalInvocationID.y) * int(gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  if (tile >= p.tiles) return;
+  int m0, n0, nstep;
+  if (INTERLEAVE == 1) {
+    int g = tile >> 3;   // p.tiles_n counts blocks of 8*TN columns here
+    m0 = (g / p.tiles_n) * TM;
+    n0 = (g % p.tiles_n) * (8 * TN) + (tile & 7);
+    nstep = 8;
+  } else {
+    m0 = (tile / p.tiles_n) * TM;
+    n0 = (tile % p.tiles_n) * TN;
+    nstep = 1;
+  }
+  int K4 = (p.K + 3) >> 2;
+
+  // Rows / columns past the edge are clamped (valid memory), their results dropped.
+  int xbase[TM];
+  int wbase[TN];
+  [[unroll]] for (int i = 0; i < TM; ++i) xbase[i] = min(m0 + i, p.M - 1) * (VEC_X == 1 ? K4 : p.K);
+  [[unroll]] for (int j = 0; j < TN; ++j) wbase[j] = W_PACKED == 1 ? min(n0 + j * nstep, p.wn - 1) : min(n0 + j * nstep, p.N - 1) * K4;
+  int wstep = W_PACKED == 1 ? p.wn : 1;
+
+  float acc[TM][TN];
+  [[unroll]] for (int i = 0; i < TM; ++i)
+    [[unroll]] for (int j = 0; j < TN; ++j) acc[i][j] = 0.0;
+
+  int woff = 0;
+  for (int k4 = 0; k4 < K4; ++k4, woff += wstep) {
+    vec4 xv[TM];
+    if (VEC_X == 1) {
+      [[unroll]] for (int i = 0; i < TM; ++i) xv[i] = texelFetch(X, xbase[i] + k4);
+    } else {
+      int k = 4 * k4;
+      bvec4 ok = lessThan(ivec4(k, k + 1, k + 2, k + 3), ivec4(p.K));
+      ivec4 kk = min(ivec4(k, k + 1, k + 2, k + 3), ivec4(p.K - 1));
+      [[unroll]] for (int i = 0; i < TM; ++i) {
+        vec4 v = vec4(texelFetch(X, xbase[i] + kk.x).x, texelFetch(X, xbase[i] + kk.y).x,
+                      texelFetch(X, xbase[i] + kk.z).x, texelFetch(X, xbase[i] + kk.w).x);
+        xv[i] = mix(vec4(0.0), v, ok);
+      }
+    }
+    [[unroll]] for (int j = 0; j < TN; ++j) {
+      vec4 wv = texelFetch(W, wbase[j] + woff);
+      [[unroll]] for (int i = 0; i < TM; ++i) acc[i][j] += dot(xv[i], wv);
+    }
+  }
+
+  [[unroll]] for (int j = 0; j < TN; ++j) {
+    int n = n0 + j * nstep;
+    if (n >= p.N) break;
+    float b = p.has_bias != 0 ? texelFetch(B, n).x : 0.0;
+    [[unroll]] for (int i = 0; i < TM; ++i) {
+      int m = m0 + i;
+      if (m >= p.M) break;
+      float v = acc[i][j] + b;
+      if (ACT == 1) v = r3_gelu(v);
+      if (p.has_residual != 0) v += texelFetch(R, m * p.N + n).x;
+      y[m * p.N + n] = v;
+    }
+  }
+}

@@ -10,7 +10,17 @@ namespace {
 constexpr size_t kAlign = 256;
 constexpr size_t kChunk = size_t(256) << 20;
 
-size_t padded_f32_bytes(const HostTensor& h) { return (size_t(h.numel()) * 4 + kAlign - 1) / kAlign * kAlign; }
+bool is_linear_weight(const std::string& key, const HostTensor& h) {
+  return h.shape.size() == 2 && key.size() > 7 && key.compare(key.size() - 7, 7, ".weight") == 0;
+}
+
+size_t device_floats(const std::string& key, const HostTensor& h) {
+  return is_linear_weight(key, h) ? size_t(ops::linear_packed_size(h.shape[0], h.shape[1])) : size_t(h.numel());
+}
+
+size_t padded_f32_bytes(const std::string& key, const HostTensor& h) {
+  return (device_floats(key, h) * 4 + kAlign - 1) / kAlign * kAlign;
+}
 
 std::string mib(size_t b) { return std::to_string(b >> 20) + " MiB"; }
 
@@ -27,7 +37,7 @@ void DeviceWeights::add_group(const std::string& name, const WeightKeys& keys) {
     if (h.dtype != DType::F32 && h.dtype != DType::F16 && h.dtype != DType::BF16 && h.dtype != DType::F64)
       throw Error("checkpoint tensor '" + key + "' has dtype " + dtype_name(h.dtype) + "; floats are needed");
     g.tensors.push_back({key, &h});
-    g.bytes += padded_f32_bytes(h);
+    g.bytes += padded_f32_bytes(key, h);
     group_of_[key] = name;
   }
 }
@@ -38,7 +48,7 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
     while (i < g.tensors.size()) {
       size_t j = i, size = 0;
       while (j < g.tensors.size()) {
-        size_t b = padded_f32_bytes(*g.tensors[j].second);
+        size_t b = padded_f32_bytes(g.tensors[j].first, *g.tensors[j].second);
         if (j > i && size + b > kChunk) break;
         size += b;
         ++j;
@@ -47,20 +57,33 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
       g.buffers.push_back(buf);
       size_t off = 0;
       for (size_t k = i; k < j; ++k) {
+        const std::string& key = g.tensors[k].first;
         const HostTensor& h = *g.tensors[k].second;
         DeviceTensor t;
         t.buffer = buf;
         t.offset = off;
-        t.shape = h.shape;
         t.dtype = DType::F32;
-        if (h.dtype == DType::F32) {
-          buf->upload(h.data, h.nbytes, off);
+        if (is_linear_weight(key, h)) {
+          const int64_t N = h.shape[0], K = h.shape[1];
+          std::vector<float> packed;
+          if (h.dtype == DType::F32)
+            packed = ops::pack_linear_weight(h.view<float>(), N, K);
+          else
+            packed = ops::pack_linear_weight(h.to_float(), N, K);
+          buf->upload(packed.data(), packed.size() * 4, off);
+          t.shape = {(K + 3) / 4, ops::linear_packed_columns(N), 4};
+          resident_linear_[key] = ops::PackedLinearWeight{t, N, K};
         } else {
-          auto f = h.to_float();
-          buf->upload(f.data(), f.size() * 4, off);
+          t.shape = h.shape;
+          if (h.dtype == DType::F32) {
+            buf->upload(h.data, h.nbytes, off);
+          } else {
+            auto f = h.to_float();
+            buf->upload(f.data(), f.size() * 4, off);
+          }
+          resident_[key] = std::move(t);
         }
-        off += padded_f32_bytes(h);
-        resident_[g.tensors[k].first] = std::move(t);
+        off += padded_f32_bytes(key, h);
       }
       i = j;
     }
@@ -75,7 +98,10 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
 }
 
 void DeviceWeights::evict(const std::string& name, Group& g) {
-  for (auto& [key, h] : g.tensors) resident_.erase(key);
+  for (auto& [key, h] : g.tensors) {
+    resident_.erase(key);
+    resident_linear_.erase(key);
+  }
   g.buffers.clear();
   g.resident = false;
   lru_.remove(name);
@@ -123,6 +149,14 @@ const DeviceTensor& DeviceWeights::get(const std::string& key) const {
   auto g = group_of_.find(key);
   if (g == group_of_.end()) throw Error("weight '" + key + "' is not part of the architecture");
   throw Error("weight '" + key + "' of stage '" + g->second + "' is not resident on the device");
+}
+
+const ops::PackedLinearWeight& DeviceWeights::linear(const std::string& key) const {
+  auto it = resident_linear_.find(key);
+  if (it != resident_linear_.end()) return it->second;
+  auto g = group_of_.find(key);
+  if (g == group_of_.end()) throw Error("weight '" + key + "' is not part of the architecture");
+  throw Error("linear weight '" + key + "' of stage '" + g->second + "' is not resident on the device");
 }
 
 size_t DeviceWeights::group_bytes(const std::string& group) const {

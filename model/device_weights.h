@@ -5,6 +5,9 @@
 // tensor a 256-byte aligned range), and evicted (least recently used first)
 // when another stage needs the memory: full-size checkpoints exceed small
 // device heaps (lavapipe: 2 GiB) but every single stage fits.
+// Linear weights (every 2-D ".weight") are repacked on the host while they are
+// uploaded, into the layout of the tiled GEMM (ops::pack_linear_weight), so
+// the device holds one copy and reads it at full speed.
 #include <functional>
 #include <list>
 #include <map>
@@ -14,6 +17,7 @@
 
 #include "model/host_tensor.h"
 #include "runtime/buffer.h"
+#include "runtime/ops/linear.h"
 
 namespace r3 {
 
@@ -39,6 +43,7 @@ class DeviceWeights {
   void release_all();
 
   const DeviceTensor& get(const std::string& key) const;  // throws if absent or not resident
+  const ops::PackedLinearWeight& linear(const std::string& key) const;  // a packed Linear weight
   size_t group_bytes(const std::string& group) const;
   size_t total_bytes() const;       // all groups
   size_t resident_bytes() const;
@@ -47,7 +52,7 @@ class DeviceWeights {
 
  private:
   struct Group {
-    std::vector<std::pair<std::string, const HostTensor*>> tensors;
+    std::vector<std::pair<std::string, const HostTensor*>> tensors;  // checkpoint key, source
     size_t bytes = 0;
     bool resident = false;
     std::vector<std::shared_ptr<Buffer>> buffers;
@@ -60,6 +65,7 @@ class DeviceWeights {
   std::map<std::string, Group> groups_;
   std::map<std::string, std::string> group_of_;    // key -> group (first registration wins)
   std::map<std::string, DeviceTensor> resident_;   // key -> tensor
+  std::map<std::string, ops::PackedLinearWeight> resident_linear_;  // packed Linear weights
   std::list<std::string> lru_;                     // resident groups, most recent at the back
   size_t uploads_ = 0;
 };

@@ -115,12 +115,12 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
   if (int(decout.size()) != cfg.dec_depth + 1)
     throw Error("head: expected " + std::to_string(cfg.dec_depth + 1) + " decoder outputs");
   if (cfg.head == HeadKind::Linear) {
-    const auto& pw = w.get(prefix + "proj.weight");
-    auto feat = ws.get("head_linear", {g.rows(), pw.shape[0]});
+    const auto& pw = w.linear(prefix + "proj.weight");
+    auto feat = ws.get("head_linear", {g.rows(), pw.n});
     ops::LinearOptions o;
     o.bias = &w.get(prefix + "proj.bias");
     ops::record_linear(cs, ctx, decout.back(), pw, feat, o);
-    ops::record_pixel_shuffle(cs, ctx, feat.view(0, {B, g.tokens(), pw.shape[0]}), head_raw, int(P));
+    ops::record_pixel_shuffle(cs, ctx, feat.view(0, {B, g.tokens(), pw.n}), head_raw, int(P));
     return;
   }
   DptContext d{cs, ctx, ws, w, B};

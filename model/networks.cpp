@@ -163,8 +163,8 @@ TensorMap Dust3rNetwork::forward_encoded(const DeviceTensor& enc1, const DeviceT
   CommandStream cs(ctx_);
   std::vector<DeviceTensor> dec1{enc1}, dec2{enc2};
   auto f1 = new_tensor(ctx_, {M, Cd}, "dec1_embed"), f2 = new_tensor(ctx_, {M, Cd}, "dec2_embed");
-  ops::record_linear(cs, ctx_, enc1, weights_.get("decoder_embed.weight"), f1, with_bias(weights_, "decoder_embed."));
-  ops::record_linear(cs, ctx_, enc2, weights_.get("decoder_embed.weight"), f2, with_bias(weights_, "decoder_embed."));
+  ops::record_linear(cs, ctx_, enc1, weights_.linear("decoder_embed.weight"), f1, with_bias(weights_, "decoder_embed."));
+  ops::record_linear(cs, ctx_, enc2, weights_.linear("decoder_embed.weight"), f2, with_bias(weights_, "decoder_embed."));
   const BlockShape shape{cfg_.dec_dim, cfg_.dec_heads, cfg_.rope_base};
   DeviceTensor x1 = f1, x2 = f2;
   for (int64_t i = 0; i < D; ++i) {
@@ -267,7 +267,7 @@ ReferenceSide Regist3RNetwork::reference_side(const HostTensor& img_ref, const H
   weights_.require({kReferenceDecoder});
   stage_begin();
   side.layers.push_back(new_tensor(ctx_, {M, Cd}, "ref_layer_0"));
-  ops::record_linear(cs, ctx_, side.enc, weights_.get("decoder_embed_ref.weight"), side.layers[0],
+  ops::record_linear(cs, ctx_, side.enc, weights_.linear("decoder_embed_ref.weight"), side.layers[0],
                      with_bias(weights_, "decoder_embed_ref."));
   const BlockShape shape{cfg_.dec_dim, cfg_.dec_heads, cfg_.rope_base};
   for (int j = 0; j + 1 < cfg_.dec_depth; ++j) {
@@ -333,7 +333,7 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
   }
   std::vector<DeviceTensor> dec{enc};
   auto t = new_tensor(ctx_, {M, Cd}, "dec_embed");
-  ops::record_linear(cs, ctx_, enc, weights_.get("decoder_embed.weight"), t, with_bias(weights_, "decoder_embed."));
+  ops::record_linear(cs, ctx_, enc, weights_.linear("decoder_embed.weight"), t, with_bias(weights_, "decoder_embed."));
   const BlockShape shape{cfg_.dec_dim, cfg_.dec_heads, cfg_.rope_base};
   for (int64_t i = 0; i < D; ++i) {
     auto o = new_tensor(ctx_, {M, Cd}, "dec_" + std::to_string(i + 1));

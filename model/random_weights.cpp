@@ -1,7 +1,6 @@
 #include "model/random_weights.h"
 
 #include <cmath>
-#include <random>
 
 #include "model/networks.h"
 
@@ -22,7 +21,8 @@ const HostTensor& RandomWeights::get(const std::string& key) {
   std::vector<float> v(static_cast<size_t>(n));
   uint32_t h = seed_;
   for (char ch : key) h = h * 16777619u ^ uint8_t(ch);
-  std::mt19937 rng(h);
+  // xorshift64*: a full-size model has ~800 M values, mt19937 + a distribution is too slow.
+  uint64_t state = 0x9E3779B97F4A7C15ull ^ h;
   const bool is_norm = key.find("norm") != std::string::npos && shape.size() == 1;
   const bool is_bias = key.size() > 4 && key.compare(key.size() - 4, 4, "bias") == 0;
   if (is_norm && !is_bias) {
@@ -30,8 +30,13 @@ const HostTensor& RandomWeights::get(const std::string& key) {
   } else {
     int64_t fan_in = shape.size() >= 2 ? n / shape[0] : 1;
     float a = is_bias ? 0.02f : 1.0f / std::sqrt(float(std::max<int64_t>(fan_in, 1)));
-    std::uniform_real_distribution<float> d(-a, a);
-    for (auto& x : v) x = d(rng);
+    for (auto& x : v) {
+      state ^= state >> 12;
+      state ^= state << 25;
+      state ^= state >> 27;
+      const uint32_t r = uint32_t((state * 2685821657736338717ull) >> 40);  // 24 bits
+      x = a * (float(r) * (2.0f / 16777216.0f) - 1.0f);
+    }
   }
   return cache_.emplace(key, HostTensor::from_floats(shape, std::move(v))).first->second;
 }

@@ -90,17 +90,21 @@ void main() {
     }
   }
 
-  [[unroll]] for (int j = 0; j < TN; ++j) {
-    int n = n0 + j * nstep;
-    if (n >= p.N) break;
-    float b = p.has_bias != 0 ? texelFetch(B, n).x : 0.0;
-    [[unroll]] for (int i = 0; i < TM; ++i) {
-      int m = m0 + i;
-      if (m >= p.M) break;
-      float v = acc[i][j] + b;
-      if (ACT == 1) v = r3_gelu(v);
-      if (p.has_residual != 0) v += texelFetch(R, m * p.N + n).x;
-      y[m * p.N + n] = v;
-    }
+  // Epilogue over a flat copy of the tile in a loop that is not unrolled: one
+  // inlined bias/GELU/residual/store instead of TM*TN (the erf is long; fully
+  // unrolled, a 24x16 GELU variant took ~10 s to JIT on lavapipe). The copy
+  // uses constant indices only, so the accumulators stay in registers above.
+  float outv[TM * TN];
+  [[unroll]] for (int i = 0; i < TM; ++i)
+    [[unroll]] for (int j = 0; j < TN; ++j) outv[i * TN + j] = acc[i][j];
+  [[dont_unroll]] for (int e = 0; e < TM * TN; ++e) {
+    int i = e / TN, j = e - (e / TN) * TN;
+    int m = m0 + i, n = n0 + j * nstep;
+    if (m >= p.M || n >= p.N) continue;
+    float v = outv[e];
+    if (p.has_bias != 0) v += texelFetch(B, n).x;
+    if (ACT == 1) v = r3_gelu(v);
+    if (p.has_residual != 0) v += texelFetch(R, m * p.N + n).x;
+    y[m * p.N + n] = v;
   }
 }

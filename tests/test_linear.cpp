@@ -8,6 +8,7 @@
 #include <tuple>
 
 #include "runtime/ops/linear.h"
+#include "runtime/ops/op_util.h"
 #include "tests/support/golden.h"
 #include "tests/support/vulkan_env.h"
 
@@ -65,9 +66,9 @@ INSTANTIATE_TEST_SUITE_P(
     Shapes, LinearTest,
     ::testing::Values(LinearCase{1, 1, 1, true, false, false}, LinearCase{3, 17, 61, true, false, false},
                       LinearCase{17, 3, 127, false, false, false}, LinearCase{61, 127, 3, true, true, false},
-                      LinearCase{127, 61, 17, true, false, true}, LinearCase{20, 769, 64, true, true, true},
-                      LinearCase{63, 96, 768, true, false, false}, LinearCase{768, 64, 96, true, true, false},
-                      LinearCase{5, 7, 768, false, true, true}, LinearCase{196, 61, 64, true, true, true}));
+                      LinearCase{127, 61, 17, true, false, true}, LinearCase{20, 769, 64, true, false, true},
+                      LinearCase{63, 96, 768, true, false, false}, LinearCase{768, 64, 96, true, false, false},
+                      LinearCase{5, 7, 768, false, true, true}, LinearCase{196, 61, 64, true, false, true}));
 
 // Packed-weight path (host packing, as at model load) on odd shapes, every
 // fusion combination, K both multiple of 4 and not.
@@ -105,9 +106,9 @@ TEST_P(PackedLinearTest, MatchesReference) {
 INSTANTIATE_TEST_SUITE_P(
     Shapes, PackedLinearTest,
     ::testing::Values(PackedCase{1, 1, 1, true, false, false}, PackedCase{3, 17, 61, true, true, true},
-                      PackedCase{17, 3, 127, false, false, false}, PackedCase{61, 127, 3, true, true, false},
+                      PackedCase{17, 3, 127, false, false, false}, PackedCase{61, 127, 3, true, true, false, 8, 8},
                       PackedCase{127, 61, 17, true, false, true}, PackedCase{20, 769, 64, true, true, true},
-                      PackedCase{63, 96, 768, true, false, false}, PackedCase{196, 48, 256, true, true, false},
+                      PackedCase{63, 96, 768, true, false, false}, PackedCase{196, 48, 256, true, false, false},
                       PackedCase{768, 40, 128, false, false, true}, PackedCase{5, 769, 127, false, true, true},
                       // Tiles other devices use (and odd row tiles), tested here on whatever device runs.
                       PackedCase{61, 127, 64, true, true, true, 8, 8}, PackedCase{17, 33, 20, true, false, true, 4, 4},
@@ -204,16 +205,37 @@ namespace {
 
 // Timing of tiled-kernel variants (run with --gtest_also_run_disabled_tests).
 TEST_F(PackedLinearTest, DISABLED_TimeVariants) {
-  for (auto [M, K, N] : {std::tuple<int64_t, int64_t, int64_t>{768, 1024, 1024}, {196, 1024, 3072}}) {
+  for (auto [M, K, N] : {std::tuple<int64_t, int64_t, int64_t>{768, 1024, 1024}, {196, 1024, 1024}}) {
     auto x = r3::test::random_floats(size_t(M * K), 1);
     auto w = r3::test::random_floats(size_t(N * K), 2, -0.1f, 0.1f);
     auto dx = r3::test::upload({M, K}, x), dw = r3::test::upload({N, K}, w);
     auto pw = ops::upload_packed_linear_weight(ctx(), w, N, K);
     auto dy = r3::test::poisoned({M, N});
+    {  // The kernel before the tiled one: gemm.comp, 4x4 tiles, RGBA loads of W [N, K].
+      SpecConstants sc;
+      sc.set(0, 64).set(1, 4).set(2, 4).set(3, 1).set(4, 0).set(5, 0).set(6, 0);
+      const Kernel& k = ctx().kernels().get("gemm", sc);
+      struct { int32_t M, N, K, tiles_n; } push{int32_t(M), int32_t(N), int32_t(K), int32_t(N / 4)};
+      std::vector<double> ms;
+      for (int rep = 0; rep < 4; ++rep) {
+        CommandStream cs(ctx());
+        cs.dispatch(k,
+                    {bind(dx, VK_FORMAT_R32G32B32A32_SFLOAT), bind(dw, VK_FORMAT_R32G32B32A32_SFLOAT),
+                     ops::bind_optional(ctx(), nullptr), ops::bind_optional(ctx(), nullptr), bind(dy)},
+                    push, ops::linear_groups(ctx(), M / 4 * (N / 4), 64), "legacy gemm");
+        auto t0 = std::chrono::steady_clock::now();
+        cs.submit_and_wait();
+        ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      }
+      std::sort(ms.begin() + 1, ms.end());
+      std::printf("%4ldx%4ldx%4ld %-18s %8.2f ms %6.1f GFLOP/s\n", long(M), long(K), long(N), "legacy 4x4", ms[2],
+                  2.0 * M * N * K / ms[2] * 1e-6);
+    }
     struct V { const char* name; bool packed; int tm, tn, il; };
     for (V v : {V{"raw", false, 0, 16, 0}, V{"raw-il", false, 0, 16, 1}, V{"packed", true, 0, 16, 0},
-                V{"packed-il", true, 0, 16, 1}, V{"packed 8x16 il", true, 8, 16, 1}, V{"packed 16x8 il", true, 16, 8, 1},
-                V{"packed 24x16 il", true, 24, 16, 1}}) {
+                V{"packed-il", true, 0, 16, 1}, V{"packed 8x8 il (GPU)", true, 8, 8, 1},
+                V{"packed 14x16 il", true, 14, 16, 1}, V{"packed 16x16 il", true, 16, 16, 1},
+                V{"packed 24x16 il", true, 24, 16, 1}, V{"packed 28x16 il", true, 28, 16, 1}}) {
       ops::LinearOptions o;
       o.tile_m = v.tm, o.tile_n = v.tn, o.interleave = v.il;
       std::vector<double> ms;

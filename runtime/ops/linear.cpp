@@ -85,11 +85,13 @@ int64_t check_linear(const DeviceTensor& x, int64_t N, int64_t K, const DeviceTe
 
 // Rows per invocation on CPU devices: the candidate with the least estimated
 // cost, padded rows * (1 + 2/TM) (the second term: X/W fetches per
-// multiply-add), so 196 tokens get 14 (exact) and 768 get 16.
+// multiply-add), so 196 tokens get 28 (exact) and 768 get 24. Measured on
+// lavapipe (packed, 16 columns): 24 and 28 rows ~5-10% faster than 16, 8 rows
+// ~25% slower.
 int pick_tile_m(int64_t M) {
   int best = 16;
   double best_cost = 1e300;
-  for (int t : {16, 14, 12, 8, 4}) {
+  for (int t : {28, 24, 16, 14, 12, 8, 4}) {
     const double cost = double((M + t - 1) / t * t) * (1.0 + 2.0 / t);
     if (cost < best_cost - 1e-9) best = t, best_cost = cost;
   }
@@ -106,20 +108,23 @@ void record_tiled(CommandStream& cs, Context& ctx, const DeviceTensor& x, const 
   // Measured on lavapipe: interleaved columns ~1.7-2.2x faster with the packed
   // layout, slower with the PyTorch layout (whose rows are K floats apart anyway).
   const bool interleave = opt.interleave >= 0 ? opt.interleave == 1 : w_packed && N >= 8 * tn;
-  SpecConstants sc;
-  sc.set(0, 64).set(1, tm).set(2, tn).set(3, vec_x ? 1 : 0).set(4, w_packed ? 1 : 0).set(5, interleave ? 1 : 0)
-      .set(6, opt.activation == Activation::Gelu ? 1 : 0);
-  const Kernel& k = ctx.kernels().get("gemm_tiled", sc);
   const int64_t tiles_n = interleave ? ceil_div(N, 8 * tn) : ceil_div(N, tn);
   const int64_t tiles = int64_t(ceil_div(M, tm)) * tiles_n * (interleave ? 8 : 1);
   require(tiles < (int64_t(1) << 31), "linear", "too many tiles");
+  // Groups of 64 (a multiple of the subgroup size 8 that the interleaved order
+  // assumes); groups of 16 for small dispatches measured no better on lavapipe.
+  const int local = 64;
+  SpecConstants sc;
+  sc.set(0, local).set(1, tm).set(2, tn).set(3, vec_x ? 1 : 0).set(4, w_packed ? 1 : 0).set(5, interleave ? 1 : 0)
+      .set(6, opt.activation == Activation::Gelu ? 1 : 0);
+  const Kernel& k = ctx.kernels().get("gemm_tiled", sc);
   struct { int32_t M, N, K, tiles_n, tiles, wn, has_bias, has_residual; } push{
       int32_t(M), int32_t(N), int32_t(K), int32_t(tiles_n), int32_t(tiles), int32_t(wn),
       opt.bias ? 1 : 0, opt.residual ? 1 : 0};
   cs.dispatch(k,
               {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(wt, param_texel_format(wt, true)),
                bind_optional(ctx, opt.bias, param_texel_format(opt.bias)), bind_optional(ctx, opt.residual), bind(y)},
-              push, linear_groups(ctx, tiles, 64),
+              push, linear_groups(ctx, tiles, uint32_t(local)),
               std::string(w_packed ? "linear(packed) " : "linear ") + std::to_string(M) + "x" + std::to_string(N) + "x" +
                   std::to_string(K));
 }

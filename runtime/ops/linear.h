@@ -18,8 +18,9 @@ struct LinearOptions {
   Activation activation = Activation::None;
   const DeviceTensor* residual = nullptr;  // [M, N], added after the activation
   // Register tile per invocation (rows x columns); 0 picks by device (CPU
-  // devices: 16 columns and 12..16 rows chosen to tile M exactly where possible;
-  // other devices 8 x 8). Columns: 4, 8 or 16.
+  // devices: 16 columns and 4..28 rows chosen to tile M with little padding,
+  // e.g. 28 for 196 tokens, 24 for 768; other devices 8 x 8). Rows: 1..32,
+  // columns: 4, 8 or 16.
   int tile_m = 0, tile_n = 0;
   int interleave = -1;  // tiled kernel column order (see gemm_tiled.comp): -1 by shape, 0 / 1 forced
 };

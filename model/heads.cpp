@@ -111,6 +111,21 @@ struct DptContext {
 void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
                  const NetworkConfig& cfg, const TokenGrid& g, const std::vector<DeviceTensor>& decout,
                  const DeviceTensor& head_raw) {
+  if (cfg.head == HeadKind::Dpt && g.batch > 1) {
+    // One sample at a time: the full-resolution DPT activations of a whole batch
+    // (8 x 128 x 384 x 512 floats = 805 MB per tensor at 512x384) would not fit
+    // small heaps, and the convolutions gain nothing from batching.
+    const int64_t N = g.tokens();
+    const TokenGrid one{1, g.h, g.w};
+    const int64_t per_raw = head_raw.numel() / g.batch;
+    for (int64_t b = 0; b < g.batch; ++b) {
+      std::vector<DeviceTensor> dec;
+      for (auto& t : decout) dec.push_back(t.view(b * N * t.shape.back(), {N, t.shape.back()}));
+      record_head(cs, ctx, ws, w, prefix, cfg, one, dec,
+                  head_raw.view(b * per_raw, {1, head_raw.shape[1], head_raw.shape[2], head_raw.shape[3]}));
+    }
+    return;
+  }
   const int64_t B = g.batch, h = g.h, wd = g.w, P = cfg.patch_size;
   if (int(decout.size()) != cfg.dec_depth + 1)
     throw Error("head: expected " + std::to_string(cfg.dec_depth + 1) + " decoder outputs");

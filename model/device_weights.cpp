@@ -115,8 +115,11 @@ void DeviceWeights::require(const std::vector<std::string>& names, size_t reserv
     if (!it->second.resident) need += it->second.bytes;
   }
   const size_t budget = ctx_.heap_budget();
-  // Evict least recently used groups not needed now until the new ones fit.
-  for (auto it = lru_.begin(); it != lru_.end() && ctx_.allocated_bytes() + need + reserve_bytes > budget;) {
+  // When the whole model cannot stay resident, stages take turns anyway: keep
+  // only what this stage needs, so its activations get the rest of the heap.
+  const bool thrashing = total_bytes() + reserve_bytes > budget;
+  // Otherwise evict least recently used groups not needed now until the new ones fit.
+  for (auto it = lru_.begin(); it != lru_.end() && (thrashing || ctx_.allocated_bytes() + need + reserve_bytes > budget);) {
     std::string victim = *it++;
     if (std::find(names.begin(), names.end(), victim) != names.end()) continue;
     evict(victim, groups_[victim]);

@@ -320,16 +320,25 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
   stage_begin();
   CommandStream cs(ctx_);
   // Gather the batch: target features and each reference layer, sample by sample.
-  auto enc = new_tensor(ctx_, {M, Ce}, "enc");
+  // Per-sample tensors already laid out back to back in one buffer (a batch's
+  // own reference side, features encoded as a batch) are used in place;
+  // anything else is copied into a batch tensor.
+  auto gather = [&](const std::vector<DeviceTensor>& parts, int64_t C, const char* label) -> DeviceTensor {
+    bool contiguous = true;
+    for (int64_t b = 0; b < B && contiguous; ++b)
+      contiguous = parts[size_t(b)].buffer == parts[0].buffer &&
+                   parts[size_t(b)].offset == parts[0].offset + VkDeviceSize(b * N * C) * 4;
+    if (contiguous) return parts[0].view(0, {M, C});
+    auto t = new_tensor(ctx_, {M, C}, label);
+    for (int64_t b = 0; b < B; ++b) cs.copy(parts[size_t(b)], t.view(b * N * C, {N, C}));
+    return t;
+  };
+  auto enc = gather(targets, Ce, "enc");
   std::vector<DeviceTensor> R;
-  for (int64_t b = 0; b < B; ++b) cs.copy(targets[size_t(b)], enc.view(b * N * Ce, {N, Ce}));
   for (int64_t i = 0; i < D; ++i) {
-    if (B == 1) {
-      R.push_back(refs[0]->layers[size_t(i)]);
-      continue;
-    }
-    R.push_back(new_tensor(ctx_, {M, Cd}, "ref_layer_batch"));
-    for (int64_t b = 0; b < B; ++b) cs.copy(refs[size_t(b)]->layers[size_t(i)], R.back().view(b * N * Cd, {N, Cd}));
+    std::vector<DeviceTensor> layer;
+    for (auto* r : refs) layer.push_back(r->layers[size_t(i)]);
+    R.push_back(gather(layer, Cd, "ref_layer_batch"));
   }
   std::vector<DeviceTensor> dec{enc};
   auto t = new_tensor(ctx_, {M, Cd}, "dec_embed");

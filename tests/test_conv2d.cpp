@@ -54,15 +54,6 @@ std::vector<float> conv2d_ref(const ConvCase& c, const std::vector<float>& x, co
 
 class Conv2dTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<ConvCase> {};
 
-// A float16 device tensor of `values`; `values` is rounded in place to what it holds.
-DeviceTensor upload_f16(const std::vector<int64_t>& shape, std::vector<float>& values) {
-  std::vector<uint16_t> h(values.size());
-  for (size_t i = 0; i < values.size(); ++i) h[i] = float_to_half(values[i]), values[i] = half_to_float(h[i]);
-  DeviceTensor t = DeviceTensor::create(r3::test::context(), shape, DType::F16, "f16 param");
-  t.upload_bytes(h.data(), h.size() * 2);
-  return t;
-}
-
 TEST_P(Conv2dTest, MatchesReference) {
   const ConvCase c = GetParam();
   const int64_t Ho = ops::conv2d_output_size(c.H, c.kh, c.stride, c.pad);
@@ -193,7 +184,7 @@ TEST_F(Conv2dTest, Float16WeightsAndBias) {
   auto w = r3::test::random_floats(size_t(c.Cout * c.Cin * 9), 92, -0.3f, 0.3f);
   auto b = r3::test::random_floats(size_t(c.Cout), 93);
   auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x);
-  auto dw = upload_f16({c.Cout, c.Cin, 3, 3}, w), db = upload_f16({c.Cout}, b);
+  auto dw = r3::test::upload_f16({c.Cout, c.Cin, 3, 3}, w), db = r3::test::upload_f16({c.Cout}, b);
   auto dy = r3::test::poisoned({c.B, c.Cout, c.H, c.W});
   CommandStream cs(ctx());
   ops::record_conv2d(cs, ctx(), dx, dw, &db, dy, {1, 1, false, nullptr});

@@ -28,15 +28,6 @@ void PrintTo(const ConvTCase& c, std::ostream* os) {
 
 class ConvTransposeTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<ConvTCase> {};
 
-// A float16 device tensor of `values`; `values` is rounded in place to what it holds.
-DeviceTensor upload_f16(const std::vector<int64_t>& shape, std::vector<float>& values) {
-  std::vector<uint16_t> h(values.size());
-  for (size_t i = 0; i < values.size(); ++i) h[i] = float_to_half(values[i]), values[i] = half_to_float(h[i]);
-  DeviceTensor t = DeviceTensor::create(r3::test::context(), shape, DType::F16, "f16 param");
-  t.upload_bytes(h.data(), h.size() * 2);
-  return t;
-}
-
 TEST_P(ConvTransposeTest, MatchesReference) {
   const ConvTCase c = GetParam();
   const int64_t Ho = c.H * c.s, Wo = c.W * c.s;
@@ -44,8 +35,8 @@ TEST_P(ConvTransposeTest, MatchesReference) {
   auto w = r3::test::random_floats(size_t(c.Cin * c.Cout * c.s * c.s), 32, -0.3f, 0.3f);
   auto b = r3::test::random_floats(size_t(c.Cout), 33);
   auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x);
-  auto dw = c.f16 ? upload_f16({c.Cin, c.Cout, c.s, c.s}, w) : r3::test::upload({c.Cin, c.Cout, c.s, c.s}, w);
-  auto db = c.f16 ? upload_f16({c.Cout}, b) : r3::test::upload({c.Cout}, b);
+  auto dw = c.f16 ? r3::test::upload_f16({c.Cin, c.Cout, c.s, c.s}, w) : r3::test::upload({c.Cin, c.Cout, c.s, c.s}, w);
+  auto db = c.f16 ? r3::test::upload_f16({c.Cout}, b) : r3::test::upload({c.Cout}, b);
   auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
   CommandStream cs(ctx());
   ops::record_conv_transpose(cs, ctx(), dx, dw, c.bias ? &db : nullptr, dy, c.s);

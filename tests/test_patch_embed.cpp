@@ -26,15 +26,6 @@ void PrintTo(const PatchCase& c, std::ostream* os) {
 
 class PatchEmbedTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<PatchCase> {};
 
-// A float16 device tensor of `values`; `values` is rounded in place to what it holds.
-DeviceTensor upload_f16(const std::vector<int64_t>& shape, std::vector<float>& values) {
-  std::vector<uint16_t> h(values.size());
-  for (size_t i = 0; i < values.size(); ++i) h[i] = float_to_half(values[i]), values[i] = half_to_float(h[i]);
-  DeviceTensor t = DeviceTensor::create(r3::test::context(), shape, DType::F16, "f16 param");
-  t.upload_bytes(h.data(), h.size() * 2);
-  return t;
-}
-
 TEST_P(PatchEmbedTest, MatchesReference) {
   const PatchCase c = GetParam();
   const int64_t P = c.patch, h = c.H / P, w = c.W / P, N = h * w;
@@ -42,8 +33,8 @@ TEST_P(PatchEmbedTest, MatchesReference) {
   auto wt = r3::test::random_floats(size_t(c.C * c.Cin * P * P), 42, -0.1f, 0.1f);
   auto b = r3::test::random_floats(size_t(c.C), 43);
   auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x);
-  auto dw = c.f16 ? upload_f16({c.C, c.Cin, P, P}, wt) : r3::test::upload({c.C, c.Cin, P, P}, wt);
-  auto db = c.f16 ? upload_f16({c.C}, b) : r3::test::upload({c.C}, b);
+  auto dw = c.f16 ? r3::test::upload_f16({c.C, c.Cin, P, P}, wt) : r3::test::upload({c.C, c.Cin, P, P}, wt);
+  auto db = c.f16 ? r3::test::upload_f16({c.C}, b) : r3::test::upload({c.C}, b);
   auto dy = r3::test::poisoned({c.B, N, c.C});
   CommandStream cs(ctx());
   ops::record_patch_embed(cs, ctx(), dx, dw, db, dy, c.patch);

@@ -74,4 +74,15 @@ DeviceTensor poisoned(const std::vector<int64_t>& shape, const char* label) {
   return t;
 }
 
+DeviceTensor upload_f16(const std::vector<int64_t>& shape, std::vector<float>& values) {
+  std::vector<uint16_t> h(values.size());
+  for (size_t i = 0; i < values.size(); ++i) {
+    h[i] = float_to_half(values[i]);
+    values[i] = half_to_float(h[i]);
+  }
+  DeviceTensor t = DeviceTensor::create(context(), shape, DType::F16, "f16 param");
+  t.upload_bytes(h.data(), h.size() * 2);
+  return t;
+}
+
 }  // namespace r3::test

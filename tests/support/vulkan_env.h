@@ -29,5 +29,7 @@ std::vector<float> random_floats(size_t n, uint32_t seed, float lo = -1.f, float
 // A device tensor from host values, and an output tensor poisoned with NaN.
 DeviceTensor upload(const std::vector<int64_t>& shape, const std::vector<float>& values, const char* label = "input");
 DeviceTensor poisoned(const std::vector<int64_t>& shape, const char* label = "output");
+// A float16 device tensor of `values`; `values` is rounded in place to what it holds.
+DeviceTensor upload_f16(const std::vector<int64_t>& shape, std::vector<float>& values);
 
 }  // namespace r3::test

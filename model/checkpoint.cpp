@@ -6,7 +6,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "model/pth_file.h"
 #include "model/safetensors.h"
 

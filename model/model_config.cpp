@@ -9,7 +9,7 @@
 #include <cstdlib>
 #include <nlohmann/json.hpp>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 namespace {

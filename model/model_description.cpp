@@ -3,7 +3,7 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 namespace {

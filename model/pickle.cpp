@@ -6,7 +6,7 @@
 #include <cstring>
 #include <unordered_map>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3::pickle {
 namespace {

@@ -2,7 +2,7 @@
 
 #include <cstring>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "model/pickle.h"
 
 namespace r3 {

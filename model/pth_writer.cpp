@@ -5,7 +5,7 @@
 #include <filesystem>
 #include <map>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "model/pth_zip.h"
 
 namespace r3 {

@@ -3,7 +3,7 @@
 #include <array>
 #include <cstring>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "model/file_map.h"
 
 namespace r3 {

@@ -7,7 +7,7 @@
 #include <sstream>
 #include <vector>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 

@@ -5,7 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 

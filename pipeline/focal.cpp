@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 

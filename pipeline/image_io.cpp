@@ -9,7 +9,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 namespace fs = std::filesystem;

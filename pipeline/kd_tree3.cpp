@@ -5,7 +5,7 @@
 #include <numeric>
 #include <string>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 namespace {

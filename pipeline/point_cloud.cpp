@@ -5,7 +5,7 @@
 #include <string>
 #include <unordered_set>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 

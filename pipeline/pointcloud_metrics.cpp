@@ -7,7 +7,7 @@
 #include <thread>
 #include <vector>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "pipeline/kd_tree3.h"
 
 namespace r3 {

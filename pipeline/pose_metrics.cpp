@@ -4,7 +4,7 @@
 #include <cmath>
 #include <string>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 

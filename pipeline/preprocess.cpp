@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <string>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "pipeline/image_io.h"
 #include "pipeline/pil_resample.h"
 

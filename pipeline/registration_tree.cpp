@@ -9,7 +9,7 @@
 #include <queue>
 #include <utility>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 namespace {

@@ -6,7 +6,7 @@
 #include <Eigen/LU>
 #include <Eigen/SVD>
 
-#include "model/error.h"
+#include "runtime/error.h"
 
 namespace r3 {
 

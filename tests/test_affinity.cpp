@@ -5,7 +5,7 @@
 #include <cmath>
 #include <random>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "model/safetensors.h"
 #include "pipeline/affinity.h"
 #include "pipeline/registration_tree.h"

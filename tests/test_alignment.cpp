@@ -9,7 +9,7 @@
 #include <Eigen/LU>
 #include <Eigen/Eigenvalues>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "model/pointmap_normalization.h"
 #include "pipeline/similarity_alignment.h"
 

@@ -17,7 +17,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "pipeline/colmap_reader.h"
 #include "pipeline/export_cameras_json.h"
 #include "pipeline/export_colmap.h"

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <random>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "model/safetensors.h"
 #include "pipeline/focal.h"
 #include "tests/support/golden.h"

@@ -8,7 +8,7 @@
 
 #include <Eigen/Geometry>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "pipeline/kd_tree3.h"
 #include "pipeline/pointcloud_metrics.h"
 #include "pipeline/pose_metrics.h"

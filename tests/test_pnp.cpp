@@ -5,7 +5,7 @@
 #include <random>
 #include <vector>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "model/safetensors.h"
 #include "pipeline/pnp.h"
 #include "pipeline/pose_metrics.h"

@@ -11,7 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "model/safetensors.h"
 #include "pipeline/image_io.h"
 #include "pipeline/pil_resample.h"

@@ -9,7 +9,7 @@
 #include <random>
 #include <set>
 
-#include "model/error.h"
+#include "runtime/error.h"
 #include "model/safetensors.h"
 #include "pipeline/registration_tree.h"
 #include "tests/support/golden.h"

@@ -1,2 +1,0 @@
-#pragma once
-#include "runtime/error.h"

@@ -1,6 +1,8 @@
 #include "model/device_weights.h"
 
 #include <algorithm>
+#include <chrono>
+#include <cstring>
 
 #include "runtime/context.h"
 
@@ -10,21 +12,77 @@ namespace {
 constexpr size_t kAlign = 256;
 constexpr size_t kChunk = size_t(256) << 20;
 
-bool is_linear_weight(const std::string& key, const HostTensor& h) {
-  return h.shape.size() == 2 && key.size() > 7 && key.compare(key.size() - 7, 7, ".weight") == 0;
+bool is_weight_key(const std::string& key) {
+  return key.size() > 7 && key.compare(key.size() - 7, 7, ".weight") == 0;
 }
-
-size_t device_floats(const std::string& key, const HostTensor& h) {
-  return is_linear_weight(key, h) ? size_t(ops::linear_packed_size(h.shape[0], h.shape[1])) : size_t(h.numel());
-}
-
-size_t padded_f32_bytes(const std::string& key, const HostTensor& h) {
-  return (device_floats(key, h) * 4 + kAlign - 1) / kAlign * kAlign;
-}
+// A Linear weight [out, in]: packed for the tiled GEMM.
+bool is_linear_weight(const std::string& key, const HostTensor& h) { return h.shape.size() == 2 && is_weight_key(key); }
 
 std::string mib(size_t b) { return std::to_string(b >> 20) + " MiB"; }
 
+// Values of `h` as float32 (a view when they already are).
+std::span<const float> as_floats(const HostTensor& h, std::vector<float>& tmp) {
+  if (h.dtype == DType::F32) return h.view<float>();
+  tmp = h.to_float();
+  return tmp;
+}
+
 }  // namespace
+
+const char* weight_storage_name(WeightStorage s) { return s == WeightStorage::F16 ? "f16" : "f32"; }
+
+WeightStorage parse_weight_storage(const std::string& name, const Context& ctx) {
+  if (name == "f32") return WeightStorage::F32;
+  if (name == "f16") {
+    if (!ctx.info().f16_texel_buffers)
+      throw Error("--weights f16: device '" + ctx.info().name + "' cannot read float16 texel buffers; use --weights f32");
+    return WeightStorage::F16;
+  }
+  if (name == "auto") return ctx.info().f16_texel_buffers ? WeightStorage::F16 : WeightStorage::F32;
+  throw Error("--weights must be auto, f32 or f16, got '" + name + "'");
+}
+
+DeviceWeights::DeviceWeights(Context& ctx, WeightLookup lookup, WeightStorage storage)
+    : ctx_(ctx), lookup_(std::move(lookup)), storage_(storage) {}
+
+DType DeviceWeights::stored_dtype(const std::string& key, const HostTensor& h) const {
+  return storage_ == WeightStorage::F16 && h.shape.size() >= 2 && is_weight_key(key) ? DType::F16 : DType::F32;
+}
+
+size_t DeviceWeights::stored_bytes(const std::string& key, const HostTensor& h) const {
+  const size_t n = is_linear_weight(key, h) ? size_t(ops::linear_packed_size(h.shape[0], h.shape[1])) : size_t(h.numel());
+  return n * dtype_size(stored_dtype(key, h));
+}
+
+size_t DeviceWeights::device_bytes(const std::string& key, const HostTensor& h) const {
+  return (stored_bytes(key, h) + kAlign - 1) / kAlign * kAlign;
+}
+
+void DeviceWeights::stage(const std::string& key, const HostTensor& h, std::byte* dst) const {
+  const bool half = stored_dtype(key, h) == DType::F16;
+  std::vector<float> tmp;
+  if (is_linear_weight(key, h)) {
+    const int64_t N = h.shape[0], K = h.shape[1];
+    if (half && h.dtype == DType::F16) {
+      ops::pack_linear_weight_into(h.view<uint16_t>().data(), N, K, reinterpret_cast<uint16_t*>(dst));
+    } else if (!half) {
+      ops::pack_linear_weight_into(as_floats(h, tmp).data(), N, K, reinterpret_cast<float*>(dst));
+    } else {
+      auto packed = ops::pack_linear_weight(as_floats(h, tmp), N, K);
+      floats_to_halves(packed.data(), reinterpret_cast<uint16_t*>(dst), packed.size());
+    }
+    return;
+  }
+  if (half && h.dtype == DType::F16) {
+    std::memcpy(dst, h.data, h.nbytes);
+  } else if (!half) {
+    auto f = as_floats(h, tmp);
+    std::memcpy(dst, f.data(), f.size() * 4);
+  } else {
+    auto f = as_floats(h, tmp);
+    floats_to_halves(f.data(), reinterpret_cast<uint16_t*>(dst), f.size());
+  }
+}
 
 void DeviceWeights::add_group(const std::string& name, const WeightKeys& keys) {
   Group& g = groups_[name];
@@ -37,63 +95,65 @@ void DeviceWeights::add_group(const std::string& name, const WeightKeys& keys) {
     if (h.dtype != DType::F32 && h.dtype != DType::F16 && h.dtype != DType::BF16 && h.dtype != DType::F64)
       throw Error("checkpoint tensor '" + key + "' has dtype " + dtype_name(h.dtype) + "; floats are needed");
     g.tensors.push_back({key, &h});
-    g.bytes += padded_f32_bytes(key, h);
+    g.bytes += device_bytes(key, h);
     group_of_[key] = name;
   }
 }
 
 void DeviceWeights::upload(const std::string& name, Group& g) {
+  const auto t0 = std::chrono::steady_clock::now();
   size_t i = 0;
   try {
     while (i < g.tensors.size()) {
       size_t j = i, size = 0;
       while (j < g.tensors.size()) {
-        size_t b = padded_f32_bytes(g.tensors[j].first, *g.tensors[j].second);
+        size_t b = device_bytes(g.tensors[j].first, *g.tensors[j].second);
         if (j > i && size + b > kChunk) break;
         size += b;
         ++j;
       }
       auto buf = Buffer::create(ctx_, size, name + " weights");
       g.buffers.push_back(buf);
-      size_t off = 0;
-      for (size_t k = i; k < j; ++k) {
+      // Packed and converted straight into mapped memory where the device
+      // memory is host-visible (one pass), else through a reused staging copy.
+      std::byte* dst = buf->mapped_data();
+      if (!dst) {
+        if (staging_.size() < size) staging_.resize(size);
+        dst = staging_.data();
+      }
+      for (size_t k = i, off = 0; k < j; ++k) {
         const std::string& key = g.tensors[k].first;
         const HostTensor& h = *g.tensors[k].second;
+        stage(key, h, dst + off);
+        const size_t used = stored_bytes(key, h), padded = device_bytes(key, h);
+        std::memset(dst + off + used, 0, padded - used);
         DeviceTensor t;
         t.buffer = buf;
         t.offset = off;
-        t.dtype = DType::F32;
+        t.dtype = stored_dtype(key, h);
         if (is_linear_weight(key, h)) {
           const int64_t N = h.shape[0], K = h.shape[1];
-          std::vector<float> packed;
-          if (h.dtype == DType::F32)
-            packed = ops::pack_linear_weight(h.view<float>(), N, K);
-          else
-            packed = ops::pack_linear_weight(h.to_float(), N, K);
-          buf->upload(packed.data(), packed.size() * 4, off);
           t.shape = {(K + 3) / 4, ops::linear_packed_columns(N), 4};
           resident_linear_[key] = ops::PackedLinearWeight{t, N, K};
         } else {
           t.shape = h.shape;
-          if (h.dtype == DType::F32) {
-            buf->upload(h.data, h.nbytes, off);
-          } else {
-            auto f = h.to_float();
-            buf->upload(f.data(), f.size() * 4, off);
-          }
           resident_[key] = std::move(t);
         }
-        off += padded_f32_bytes(key, h);
+        off += padded;
       }
+      if (!buf->mapped_data()) buf->upload(dst, size, 0);
       i = j;
     }
   } catch (const Error& e) {
     evict(name, g);
-    throw Error("stage '" + name + "' needs " + mib(g.bytes) + " of weights on the device: " + e.what() +
-                " (try --weights f16 or a smaller --batch)");
+    std::string hint = storage_ == WeightStorage::F32 ? "--weights f16 or a smaller --batch" : "a smaller --batch or --size";
+    throw Error("stage '" + name + "' needs " + mib(g.bytes) + " of weights (" + weight_storage_name(storage_) +
+                ") on the device, " + mib(ctx_.allocated_bytes()) + " of " + mib(ctx_.heap_budget()) +
+                " in use: " + e.what() + " (try " + hint + ")");
   }
   g.resident = true;
   ++uploads_;
+  upload_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   lru_.push_back(name);
 }
 

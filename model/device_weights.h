@@ -1,5 +1,5 @@
 #pragma once
-// Weights on the device as float32, organised in residency groups (one per
+// Weights on the device, organised in residency groups (one per
 // network stage: "target encoder", "reference encoder", ...). A group is
 // uploaded when a stage requires it, packed into a few large buffers (each
 // tensor a 256-byte aligned range), and evicted (least recently used first)
@@ -8,6 +8,9 @@
 // Linear weights (every 2-D ".weight") are repacked on the host while they are
 // uploaded, into the layout of the tiled GEMM (ops::pack_linear_weight), so
 // the device holds one copy and reads it at full speed.
+// Storage: float32, or float16 for the large weight matrices and filters
+// (every ".weight" with 2 or more dims; biases, norms and embeddings stay
+// float32): half the memory, accumulation stays float32 in every kernel.
 #include <functional>
 #include <list>
 #include <map>
@@ -27,9 +30,16 @@ class Context;
 using WeightLookup = std::function<const HostTensor&(const std::string& key)>;
 using WeightKeys = std::vector<std::pair<std::string, std::vector<int64_t>>>;
 
+enum class WeightStorage { F32, F16 };
+const char* weight_storage_name(WeightStorage s);  // "f32" / "f16"
+// "f32", "f16" or "auto" (f16 where the device reads float16 texel buffers,
+// else f32); anything else is an error naming the value.
+WeightStorage parse_weight_storage(const std::string& name, const Context& ctx);
+
 class DeviceWeights {
  public:
-  DeviceWeights(Context& ctx, WeightLookup lookup) : ctx_(ctx), lookup_(std::move(lookup)) {}
+  DeviceWeights(Context& ctx, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
+  WeightStorage storage() const { return storage_; }
 
   // Registers a group; every key is looked up and its shape checked now, so a
   // bad checkpoint fails before any device work. Nothing is uploaded yet.
@@ -48,6 +58,7 @@ class DeviceWeights {
   size_t total_bytes() const;       // all groups
   size_t resident_bytes() const;
   size_t upload_count() const { return uploads_; }
+  double upload_seconds() const { return upload_seconds_; }  // packing, conversion and copies
   std::vector<std::string> groups() const;
 
  private:
@@ -57,17 +68,24 @@ class DeviceWeights {
     bool resident = false;
     std::vector<std::shared_ptr<Buffer>> buffers;
   };
+  DType stored_dtype(const std::string& key, const HostTensor& h) const;
+  size_t stored_bytes(const std::string& key, const HostTensor& h) const;
+  size_t device_bytes(const std::string& key, const HostTensor& h) const;  // padded to the alignment
+  void stage(const std::string& key, const HostTensor& h, std::byte* dst) const;
   void upload(const std::string& name, Group& g);
   void evict(const std::string& name, Group& g);
 
   Context& ctx_;
   WeightLookup lookup_;
+  WeightStorage storage_;
   std::map<std::string, Group> groups_;
   std::map<std::string, std::string> group_of_;    // key -> group (first registration wins)
   std::map<std::string, DeviceTensor> resident_;   // key -> tensor
   std::map<std::string, ops::PackedLinearWeight> resident_linear_;  // packed Linear weights
   std::list<std::string> lru_;                     // resident groups, most recent at the back
   size_t uploads_ = 0;
+  double upload_seconds_ = 0;
+  std::vector<std::byte> staging_;  // for devices without host-visible memory
 };
 
 }  // namespace r3

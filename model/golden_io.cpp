@@ -20,9 +20,10 @@ std::vector<std::string> forward_tensor_order(const NetworkConfig& cfg) {
   return order;
 }
 
-std::unique_ptr<NetworkBase> make_network(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup) {
-  if (cfg.kind == NetworkKind::Regist3R) return std::make_unique<Regist3RNetwork>(ctx, cfg, std::move(lookup));
-  return std::make_unique<Dust3rNetwork>(ctx, cfg, std::move(lookup));
+std::unique_ptr<NetworkBase> make_network(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup,
+                                          WeightStorage storage) {
+  if (cfg.kind == NetworkKind::Regist3R) return std::make_unique<Regist3RNetwork>(ctx, cfg, std::move(lookup), storage);
+  return std::make_unique<Dust3rNetwork>(ctx, cfg, std::move(lookup), storage);
 }
 
 TensorMap run_forward(NetworkBase& net, const SafetensorsFile& in, bool intermediates) {

@@ -17,6 +17,7 @@ std::vector<std::string> forward_tensor_order(const NetworkConfig& cfg);
 TensorMap run_forward(NetworkBase& net, const SafetensorsFile& inputs, bool intermediates);
 
 // Builds the network for a checkpoint's kind.
-std::unique_ptr<NetworkBase> make_network(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup);
+std::unique_ptr<NetworkBase> make_network(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup,
+                                          WeightStorage storage = WeightStorage::F32);
 
 }  // namespace r3

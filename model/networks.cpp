@@ -86,8 +86,8 @@ KeyList network_weight_keys(const NetworkConfig& cfg) {
   return all;
 }
 
-NetworkBase::NetworkBase(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup)
-    : ctx_(ctx), cfg_(cfg), weights_(ctx, std::move(lookup)), ws_(ctx) {
+NetworkBase::NetworkBase(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage)
+    : ctx_(ctx), cfg_(cfg), weights_(ctx, std::move(lookup), storage), ws_(ctx) {
   if (cfg.enc_dim % cfg.enc_heads || cfg.dec_dim % cfg.dec_heads)
     throw Error("model dims are not divisible by the head counts");
   if (cfg.head == HeadKind::Dpt && cfg.dec_depth <= 9)
@@ -110,6 +110,13 @@ DeviceTensor NetworkBase::upload_image(const HostTensor& img, const char* label)
   return DeviceTensor::from_floats(ctx_, img.shape, v, label);
 }
 
+void NetworkBase::require_stage(const std::vector<std::string>& groups) {
+  // Room for the activations still to come: a workspace that has reached its
+  // size (from earlier calls) needs little more, a fresh one up to 384 MiB.
+  const size_t want = size_t(384) << 20, floor = size_t(64) << 20, have = ws_.bytes();
+  weights_.require(groups, std::max(floor, have >= want ? floor : want - have));
+}
+
 void NetworkBase::stage_begin() { stage_start_ = std::chrono::steady_clock::now(); }
 
 void NetworkBase::stage_end(CommandStream& cs, const std::string& stage) {
@@ -124,7 +131,7 @@ DeviceTensor NetworkBase::encode(const DeviceTensor& img) {
   if (img.shape.size() != 4 || img.shape[1] != 3) throw Error("encode: image must be [B, 3, H, W], got " + img.shape_str());
   auto g = grid(img.shape[0], img.shape[2], img.shape[3]);
   auto out = new_tensor(ctx_, {g.rows(), cfg_.enc_dim}, "encoder features");
-  weights_.require({kTargetEncoder});
+  require_stage({kTargetEncoder});
   stage_begin();
   CommandStream cs(ctx_);
   record_encoder(cs, ctx_, ws_, weights_, EncoderNames::target(), cfg_, g, img, out);
@@ -135,8 +142,8 @@ DeviceTensor NetworkBase::encode(const DeviceTensor& img) {
 
 // ---------------------------------------------------------------- DUSt3R
 
-Dust3rNetwork::Dust3rNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup)
-    : NetworkBase(ctx, cfg, std::move(lookup)) {
+Dust3rNetwork::Dust3rNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage)
+    : NetworkBase(ctx, cfg, std::move(lookup), storage) {
   if (cfg.kind != NetworkKind::DUSt3R) throw Error("not a DUSt3R configuration");
 }
 
@@ -158,7 +165,7 @@ TensorMap Dust3rNetwork::forward_encoded(const DeviceTensor& enc1, const DeviceT
                                          bool intermediates) {
   const int64_t M = g.rows(), Cd = cfg_.dec_dim, D = cfg_.dec_depth;
   const int64_t H = g.h * cfg_.patch_size, W = g.w * cfg_.patch_size;
-  weights_.require({kTargetDecoder, kHead});
+  require_stage({kTargetDecoder, kHead});
   stage_begin();
   CommandStream cs(ctx_);
   std::vector<DeviceTensor> dec1{enc1}, dec2{enc2};
@@ -225,8 +232,8 @@ ReferenceSide ReferenceSide::sample(int64_t i) const {
   return s;
 }
 
-Regist3RNetwork::Regist3RNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup)
-    : NetworkBase(ctx, cfg, std::move(lookup)) {
+Regist3RNetwork::Regist3RNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage)
+    : NetworkBase(ctx, cfg, std::move(lookup), storage) {
   if (cfg.kind != NetworkKind::Regist3R) throw Error("not a Regist3R configuration");
 }
 
@@ -258,13 +265,13 @@ ReferenceSide Regist3RNetwork::reference_side(const HostTensor& img_ref, const H
   side.input = DeviceTensor::from_floats(ctx_, {B, 7, H, W}, in7, "ref_input_normalized");
   const int64_t M = g.rows(), Cd = cfg_.dec_dim;
   side.enc = new_tensor(ctx_, {M, cfg_.enc_dim}, "enc_ref");
-  weights_.require({kReferenceEncoder});
+  require_stage({kReferenceEncoder});
   stage_begin();
   CommandStream cs(ctx_);
   record_encoder(cs, ctx_, ws_, weights_, EncoderNames::reference(), cfg_, g, side.input, side.enc);
   stage_end(cs, kReferenceEncoder);
   cs.submit_and_wait();
-  weights_.require({kReferenceDecoder});
+  require_stage({kReferenceDecoder});
   stage_begin();
   side.layers.push_back(new_tensor(ctx_, {M, Cd}, "ref_layer_0"));
   ops::record_linear(cs, ctx_, side.enc, weights_.linear("decoder_embed_ref.weight"), side.layers[0],
@@ -316,7 +323,7 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
       throw Error("register_targets: reference sides must be single samples of the same size");
     if (targets[size_t(b)].numel() != N * Ce) throw Error("register_targets: target features of the wrong size");
   }
-  weights_.require({kTargetDecoder, kHead});
+  require_stage({kTargetDecoder, kHead});
   stage_begin();
   CommandStream cs(ctx_);
   // Gather the batch: target features and each reference layer, sample by sample.

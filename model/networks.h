@@ -30,7 +30,7 @@ HostTensor download_host(const DeviceTensor& t, std::vector<int64_t> shape);
 
 class NetworkBase {
  public:
-  NetworkBase(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup);
+  NetworkBase(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
   const NetworkConfig& config() const { return cfg_; }
   Context& context() { return ctx_; }
   size_t weight_bytes() const { return weights_.total_bytes(); }
@@ -55,6 +55,7 @@ class NetworkBase {
   std::map<std::string, double>& stage_ms() { return stage_ms_; }
 
  protected:
+  void require_stage(const std::vector<std::string>& groups);  // weights of a stage resident
   void stage_begin();
   void stage_end(CommandStream& cs, const std::string& stage);  // submits when timing
 
@@ -69,7 +70,7 @@ class NetworkBase {
 
 class Dust3rNetwork : public NetworkBase {
  public:
-  Dust3rNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup);
+  Dust3rNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
   // img1, img2: [B,3,H,W]. Outputs pts3d_1, conf_1, pts3d_2, conf_2; with
   // `intermediates` also enc_1, enc_2, dec1_i, dec2_i, head_raw_1, head_raw_2.
   TensorMap forward(const HostTensor& img1, const HostTensor& img2, bool intermediates = false);
@@ -92,7 +93,7 @@ struct ReferenceSide {
 
 class Regist3RNetwork : public NetworkBase {
  public:
-  Regist3RNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup);
+  Regist3RNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
 
   // img_ref [B,3,H,W], pts_ref [B,H,W,3] (world frame), conf_ref [B,H,W], img [B,3,H,W].
   // Outputs pts3d [B,H,W,3] (world frame), conf [B,H,W]; with `intermediates`

@@ -3,6 +3,10 @@
 #include <cstring>
 #include <sstream>
 
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
 #include "runtime/context.h"
 #include "runtime/vk_check.h"
 
@@ -49,6 +53,22 @@ struct Staging {
   }
 };
 
+// Unified memory (lavapipe: plain host memory) is first touched when a buffer
+// is written. With 4 KiB pages that costs ~1.4 s per 256 MiB on our VMs (page
+// faults), with transparent huge pages ~40 ms: ask for them on the 2 MiB
+// aligned interior of large mappings. Advice only; failures are ignored.
+void advise_huge_pages(void* p, VkDeviceSize bytes) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  constexpr uintptr_t kHuge = uintptr_t(2) << 20;
+  if (bytes < 2 * kHuge) return;
+  const uintptr_t begin = (reinterpret_cast<uintptr_t>(p) + kHuge - 1) & ~(kHuge - 1);
+  const uintptr_t end = (reinterpret_cast<uintptr_t>(p) + bytes) & ~(kHuge - 1);
+  if (end > begin) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+#else
+  (void)p, (void)bytes;
+#endif
+}
+
 }  // namespace
 
 std::shared_ptr<Buffer> Buffer::create(Context& ctx, VkDeviceSize bytes, const std::string& label) {
@@ -82,7 +102,10 @@ std::shared_ptr<Buffer> Buffer::create(Context& ctx, VkDeviceSize bytes, const s
   ctx.note_alloc(req.size);
   R3_VK(vkBindBufferMemory(dev, b->buffer_, b->memory_, 0));
   b->size_ = bytes;
-  if (ctx.device_memory_host_visible()) R3_VK(vkMapMemory(dev, b->memory_, 0, VK_WHOLE_SIZE, 0, &b->mapped_));
+  if (ctx.device_memory_host_visible()) {
+    R3_VK(vkMapMemory(dev, b->memory_, 0, VK_WHOLE_SIZE, 0, &b->mapped_));
+    advise_huge_pages(b->mapped_, bytes);
+  }
   return b;
 }
 

@@ -31,6 +31,9 @@ class Buffer {
   const std::string& label() const { return label_; }
   Context& context() const { return ctx_; }
   bool host_visible() const { return mapped_ != nullptr; }
+  // The persistent mapping (host-visible memory only, else nullptr): large
+  // uploads can be written in place instead of through a copy.
+  std::byte* mapped_data() const { return static_cast<std::byte*>(mapped_); }
 
   void upload(const void* src, VkDeviceSize bytes, VkDeviceSize offset = 0);
   void download(void* dst, VkDeviceSize bytes, VkDeviceSize offset = 0) const;

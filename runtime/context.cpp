@@ -152,6 +152,12 @@ DeviceInfo query_device(VkPhysicalDevice pd, uint32_t index) {
   d.storage_16bit = s16.storageBuffer16BitAccess;
   d.shader_int16 = f2.features.shaderInt16;
   d.cooperative_matrix = has_ext("VK_KHR_cooperative_matrix");
+  d.f16_texel_buffers = true;
+  for (VkFormat f : {VK_FORMAT_R16_SFLOAT, VK_FORMAT_R16G16B16A16_SFLOAT}) {
+    VkFormatProperties fp{};
+    vkGetPhysicalDeviceFormatProperties(pd, f, &fp);
+    d.f16_texel_buffers = d.f16_texel_buffers && (fp.bufferFeatures & VK_FORMAT_FEATURE_UNIFORM_TEXEL_BUFFER_BIT);
+  }
   d.timestamp_period_ns = L.timestampPeriod;
 
   uint32_t nq = 0;
@@ -228,7 +234,8 @@ std::string DeviceInfo::summary() const {
      << max_workgroup_size[0] << "x" << max_workgroup_size[1] << "x" << max_workgroup_size[2] << "); shared memory "
      << human_bytes(max_shared_memory) << "\n"
      << "    fp16 arithmetic " << (shader_float16 ? "yes" : "no") << ", 16-bit storage "
-     << (storage_16bit ? "yes" : "no") << ", cooperative matrix " << (cooperative_matrix ? "yes" : "no")
+     << (storage_16bit ? "yes" : "no") << ", f16 texel buffers " << (f16_texel_buffers ? "yes" : "no")
+     << ", cooperative matrix " << (cooperative_matrix ? "yes" : "no")
      << ", timestamps " << (timestamps ? "yes" : "no") << "\n"
      << "    max storage binding " << human_bytes(max_storage_buffer_range) << ", max texel buffer "
      << max_texel_buffer_elements << " texels, max allocation " << human_bytes(max_allocation_size)
@@ -457,7 +464,8 @@ void Context::note_free(VkDeviceSize bytes) { allocated_ -= bytes; }
 VkDeviceSize Context::heap_budget() const {
   VkPhysicalDeviceMemoryProperties mp;
   vkGetPhysicalDeviceMemoryProperties(physical_, &mp);
-  return mp.memoryHeaps[mp.memoryTypes[device_memory_type_].heapIndex].size;
+  const VkDeviceSize heap = mp.memoryHeaps[mp.memoryTypes[device_memory_type_].heapIndex].size;
+  return memory_limit_ ? std::min(heap, memory_limit_) : heap;
 }
 
 const std::shared_ptr<Buffer>& Context::dummy_buffer() {

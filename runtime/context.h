@@ -40,6 +40,8 @@ struct DeviceInfo {
   VkDeviceSize max_allocation_size = 0;
   bool shader_float16 = false, storage_16bit = false, shader_int16 = false;
   bool cooperative_matrix = false;  // VK_KHR_cooperative_matrix
+  // R16F and RGBA16F uniform texel buffers: how float16 weights are read.
+  bool f16_texel_buffers = false;
   bool timestamps = false;
   float timestamp_period_ns = 0;
   std::vector<MemoryHeapInfo> heaps;
@@ -94,7 +96,10 @@ class Context {
   VkDeviceSize allocated_bytes() const { return allocated_; }
   VkDeviceSize peak_allocated_bytes() const { return peak_; }
   void reset_peak() { peak_ = allocated_.load(); }
-  VkDeviceSize heap_budget() const;  // size of the heap new buffers come from
+  VkDeviceSize heap_budget() const;  // size of the heap new buffers come from (or the limit below)
+  // Caps the device memory this context may allocate (0: the heap size): to
+  // run as a smaller device would, and to test out-of-memory paths.
+  void set_memory_limit(VkDeviceSize bytes) { memory_limit_ = bytes; }
 
   // Validation messages (warnings and errors) seen since creation.
   size_t validation_message_count() const;
@@ -108,6 +113,7 @@ class Context {
   void run_one_shot(const std::function<void(VkCommandBuffer)>& record);
 
  private:
+  VkDeviceSize memory_limit_ = 0;
   static VKAPI_ATTR VkBool32 VKAPI_CALL debug_callback(VkDebugUtilsMessageSeverityFlagBitsEXT severity,
                                                        VkDebugUtilsMessageTypeFlagsEXT types,
                                                        const VkDebugUtilsMessengerCallbackDataEXT* data, void* user);

@@ -17,6 +17,9 @@ bool dtype_from_name(std::string_view name, DType* out);
 float half_to_float(uint16_t h);
 uint16_t float_to_half(float f);               // round to nearest even
 float bfloat16_to_float(uint16_t b);
+// Bulk float32 -> float16 (round to nearest even, as float_to_half), with the
+// x86 F16C instructions where the CPU has them: model weights are converted at load.
+void floats_to_halves(const float* in, uint16_t* out, size_t n);
 
 // "[1, 3, 64, 80]"
 std::string shape_string(const std::vector<int64_t>& shape);

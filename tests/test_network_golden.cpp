@@ -1,11 +1,14 @@
 // Network parity with the official PyTorch outputs on every golden model case:
-// all outputs and every intermediate within 1e-4 relative (both measures).
+// all outputs and every intermediate within 1e-4 relative (both measures) with
+// float32 weights, within 1e-2 with float16 weight storage (the bar for making
+// f16 the default, issue #6).
 #include <gtest/gtest.h>
 
 #include <filesystem>
 
 #include "model/golden_io.h"
 #include "model/network_from_checkpoint.h"
+#include "model/networks.h"
 #include "tests/support/golden.h"
 #include "tests/support/vulkan_env.h"
 
@@ -48,6 +51,43 @@ TEST_P(NetworkGolden, MatchesOfficialOutputs) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Cases, NetworkGolden,
+                         ::testing::Values("regist3r_tiny", "regist3r_tiny_portrait_b2", "regist3r_realhead_fp16",
+                                           "dust3r_tiny", "dust3r_tiny_linear"));
+
+// Float16 weight storage: every tensor within 1e-2 by both measures, on every
+// case; the weights really are stored as f16 (half the bytes of the matrices).
+class NetworkGoldenF16 : public r3::test::VulkanTest, public ::testing::WithParamInterface<std::string> {};
+
+TEST_P(NetworkGoldenF16, WithinOnePercent) {
+  R3_REQUIRE_GOLDEN(dir, GetParam());
+  auto model = load_model(dir + "/model.pth");
+  auto inputs = SafetensorsFile::open(dir + "/inputs.safetensors");
+  auto expected = SafetensorsFile::open(dir + "/expected.safetensors");
+  auto net16 = make_network(ctx(), model.config, model.lookup(), WeightStorage::F16);
+  auto net32 = make_network(ctx(), model.config, model.lookup(), WeightStorage::F32);
+  ASSERT_EQ(net16->weights().storage(), WeightStorage::F16);
+  EXPECT_LT(double(net16->weight_bytes()), 0.75 * double(net32->weight_bytes()));
+  auto out = run_forward(*net16, inputs, /*intermediates=*/true);
+  double worst = 0;
+  for (auto& name : forward_tensor_order(model.config)) {
+    if (!expected.has(name) || !out.count(name)) continue;
+    auto cmp = r3::test::compare(out.at(name).to_float(), expected.at(name).to_float());
+    worst = std::max({worst, cmp.rel, cmp.rel_centered});
+  }
+  std::printf("[ f16     ] %s: worst relative error %.3g\n", GetParam().c_str(), worst);
+  expect_matches(out, expected, model.config, 1e-2);
+  // Not silently fp32: rounding fp32 weights must show in the outputs, and a
+  // checkpoint stored in fp16 must give exactly the fp32-storage outputs.
+  bool f16_checkpoint = true;
+  for (auto& [key, shape] : network_weight_keys(model.config))
+    if (shape.size() >= 2 && key.ends_with(".weight")) f16_checkpoint = f16_checkpoint && model.lookup()(key).dtype == DType::F16;
+  auto out32 = run_forward(*net32, inputs, false);
+  bool differs = false;
+  for (auto& [name, t] : out32) differs = differs || t.to_float() != out.at(name).to_float();
+  EXPECT_EQ(differs, !f16_checkpoint);
+}
+
+INSTANTIATE_TEST_SUITE_P(Cases, NetworkGoldenF16,
                          ::testing::Values("regist3r_tiny", "regist3r_tiny_portrait_b2", "regist3r_realhead_fp16",
                                            "dust3r_tiny", "dust3r_tiny_linear"));
 

@@ -10,6 +10,7 @@
 #include "runtime/context.h"
 #include "tools/args.h"
 #include "tools/command.h"
+#include "tools/host_memory.h"
 
 namespace r3::tools {
 namespace {
@@ -18,7 +19,7 @@ const char* kUsage =
     "usage: regist3r reconstruct --images DIR|FILE... --dust3r MODEL [--regist3r MODEL] --output DIR\n"
     "         [--size 512|224] [--tree mst|spt] [--compress K] [--root I] [--batch N]\n"
     "         [--conf-feedback aware|constant] [--focal F] [--min-conf C] [--max-points N]\n"
-    "         [--no-consistent-shape] [--overwrite] [--quiet] [--device D]\n"
+    "         [--no-consistent-shape] [--overwrite] [--quiet] [--device D] [--weights auto|f32|f16]\n"
     "  --images     a folder (files in code-point order) or image files (jpg, png, webp, tif, bmp)\n"
     "  --dust3r     DUSt3R checkpoint (.pth, .safetensors or Hugging Face folder): affinity + bootstrap\n"
     "  --regist3r   Regist3R checkpoint; without it every image is registered with the DUSt3R-dagger\n"
@@ -30,12 +31,14 @@ const char* kUsage =
     "  --conf-feedback  aware (c/(1+c), default) or constant (ones: the paper's ablation)\n"
     "  --focal      focal length in pixels at the processed resolution (default: Weiszfeld estimate)\n"
     "  --min-conf   raw confidence threshold for PnP and the exported points (default 6)\n"
-    "  --max-points subsample the exported point cloud (default: all)\n";
+    "  --max-points subsample the exported point cloud (default: all)\n"
+    "  --weights    device storage of the weight matrices: auto (default: f16 where the device reads\n"
+    "               float16 texel buffers), f32 (the reference computation) or f16; accumulation is fp32\n";
 
 int run_reconstruct(const std::vector<std::string>& argv) {
   Args a(argv, {"help", "overwrite", "quiet", "no-consistent-shape"},
          {"images", "dust3r", "regist3r", "output", "size", "tree", "compress", "root", "batch", "conf-feedback",
-          "focal", "min-conf", "max-points", "device"});
+          "focal", "min-conf", "max-points", "device", "weights"});
   if (a.flag("help")) {
     std::printf("%s", kUsage);
     return 0;
@@ -87,9 +90,11 @@ int run_reconstruct(const std::vector<std::string>& argv) {
   ContextOptions copt;
   copt.device = a.get_or("device", "");
   Context ctx(copt);
-  Dust3rNetwork dust3r(ctx, dust3r_model.config, dust3r_model.lookup());
+  const WeightStorage storage = parse_weight_storage(a.get_or("weights", "auto"), ctx);
+  Dust3rNetwork dust3r(ctx, dust3r_model.config, dust3r_model.lookup(), storage);
   std::unique_ptr<Regist3RNetwork> regist3r;
-  if (regist3r_model) regist3r = std::make_unique<Regist3RNetwork>(ctx, regist3r_model->config, regist3r_model->lookup());
+  if (regist3r_model)
+    regist3r = std::make_unique<Regist3RNetwork>(ctx, regist3r_model->config, regist3r_model->lookup(), storage);
 
   auto rec = reconstruct(paths, dust3r, regist3r.get(), opt, progress);
 
@@ -108,6 +113,7 @@ int run_reconstruct(const std::vector<std::string>& argv) {
                  {"batch", std::to_string(opt.batch)},
                  {"conf_feedback", fb},
                  {"min_conf", a.get_or("min-conf", "6")},
+                 {"weights", weight_storage_name(storage)},
                  {"device", ctx.info().name}};
   write_reconstruction(rec, output, oo);
   progress.end();
@@ -119,10 +125,12 @@ int run_reconstruct(const std::vector<std::string>& argv) {
     std::fprintf(stderr, "\n%-14s %10s\n", "stage", "seconds");
     for (auto& t : progress.times()) std::fprintf(stderr, "%-14s %10.2f\n", t.stage.c_str(), t.seconds);
     std::fprintf(stderr, "%-14s %10.2f\n", "total", total);
-    std::fprintf(stderr, "\n%zu images, root %d (%s), focal %.2f px%s, %d PnP failure(s); device %s, peak device memory %.0f MiB\n",
+    std::fprintf(stderr, "\n%zu images, root %d (%s), focal %.2f px%s, %d PnP failure(s); %.1f views/min\n",
                  rec.images.size(), rec.tree.root, rec.images[size_t(rec.tree.root)].name.c_str(), rec.focal_px,
-                 rec.focal_estimated ? " (estimated)" : "", failed, ctx.info().name.c_str(),
-                 double(ctx.peak_allocated_bytes()) / double(1 << 20));
+                 rec.focal_estimated ? " (estimated)" : "", failed, 60.0 * double(rec.images.size()) / total);
+    std::fprintf(stderr, "device %s, %s weights; peak device memory %.0f MiB of %.0f MiB, peak host RSS %.0f MiB\n",
+                 ctx.info().name.c_str(), weight_storage_name(storage), double(ctx.peak_allocated_bytes()) / double(1 << 20),
+                 double(ctx.heap_budget()) / double(1 << 20), double(peak_rss_bytes()) / double(1 << 20));
     if (rec.flops_saved > 0)
       std::fprintf(stderr, "work saved against the official pipeline: %.1f GFLOP (encoding once, reusing reference sides)\n",
                    rec.flops_saved * 1e-9);

@@ -1,5 +1,7 @@
 #include "runtime/ops/linear.h"
 
+#include <algorithm>
+
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/param_format.h"
 
@@ -8,15 +10,33 @@ namespace r3::ops {
 int64_t linear_packed_columns(int64_t N) { return (N + kLinearPackAlign - 1) / kLinearPackAlign * kLinearPackAlign; }
 int64_t linear_packed_size(int64_t N, int64_t K) { return (K + 3) / 4 * linear_packed_columns(N) * 4; }
 
+template <class T>
+void pack_linear_weight_into(const T* w, int64_t N, int64_t K, T* out) {
+  const int64_t NP = linear_packed_columns(N), K4 = (K + 3) / 4;
+  std::fill(out, out + K4 * NP * 4, T(0));
+  // Blocks of 16 rows: reads stay sequential per row and each k4 writes one
+  // contiguous run of 16 texels (a full model packs in ~1 s instead of ~10).
+  constexpr int64_t kRows = 16;
+  for (int64_t n0 = 0; n0 < N; n0 += kRows) {
+    const int64_t n1 = std::min(N, n0 + kRows);
+    for (int64_t k4 = 0; k4 < K4; ++k4) {
+      const int64_t k0 = 4 * k4, kc = std::min<int64_t>(4, K - k0);
+      T* dst = out + (k4 * NP + n0) * 4;
+      for (int64_t n = n0; n < n1; ++n, dst += 4) {
+        const T* src = w + n * K + k0;
+        for (int64_t c = 0; c < kc; ++c) dst[c] = src[c];
+      }
+    }
+  }
+}
+template void pack_linear_weight_into<float>(const float*, int64_t, int64_t, float*);
+template void pack_linear_weight_into<uint16_t>(const uint16_t*, int64_t, int64_t, uint16_t*);
+
 std::vector<float> pack_linear_weight(std::span<const float> w, int64_t N, int64_t K) {
   require(N >= 1 && K >= 1 && int64_t(w.size()) == N * K, "linear weight pack",
           "weight has " + std::to_string(w.size()) + " values, not N*K = " + std::to_string(N) + "*" + std::to_string(K));
-  const int64_t NP = linear_packed_columns(N), K4 = (K + 3) / 4;
-  std::vector<float> packed(size_t(K4 * NP * 4), 0.0f);
-  for (int64_t n = 0; n < N; ++n) {
-    const float* row = w.data() + n * K;
-    for (int64_t k = 0; k < K; ++k) packed[size_t(((k / 4) * NP + n) * 4 + k % 4)] = row[k];
-  }
+  std::vector<float> packed(size_t(linear_packed_size(N, K)));
+  pack_linear_weight_into(w.data(), N, K, packed.data());
   return packed;
 }
 
@@ -32,12 +52,19 @@ std::vector<float> unpack_linear_weight(std::span<const float> packed, int64_t N
 }
 
 PackedLinearWeight upload_packed_linear_weight(Context& ctx, std::span<const float> w, int64_t N, int64_t K,
-                                               const std::string& label) {
+                                               const std::string& label, DType storage) {
+  require(storage == DType::F32 || storage == DType::F16, "linear weight upload", "storage must be F32 or F16");
   PackedLinearWeight pw;
   pw.n = N, pw.k = K;
   auto packed = pack_linear_weight(w, N, K);
-  pw.packed = DeviceTensor::create(ctx, {(K + 3) / 4, linear_packed_columns(N), 4}, DType::F32, label);
-  pw.packed.upload(packed);
+  pw.packed = DeviceTensor::create(ctx, {(K + 3) / 4, linear_packed_columns(N), 4}, storage, label);
+  if (storage == DType::F32) {
+    pw.packed.upload(packed);
+  } else {
+    std::vector<uint16_t> h(packed.size());
+    floats_to_halves(packed.data(), h.data(), h.size());
+    pw.packed.upload_bytes(h.data(), h.size() * 2);
+  }
   return pw;
 }
 

@@ -35,6 +35,10 @@ int64_t linear_packed_size(int64_t N, int64_t K);          // K4 * NP * 4 floats
 
 // Host-side packing of w [N, K] (row-major, PyTorch layout) into the layout above.
 std::vector<float> pack_linear_weight(std::span<const float> w, int64_t N, int64_t K);
+// The same into `out` (linear_packed_size(N, K) elements, padding zeroed), for
+// float32 or raw float16 bits (uint16_t): packing moves values, never converts.
+template <class T>
+void pack_linear_weight_into(const T* w, int64_t N, int64_t K, T* out);
 // Its inverse (drops the padding): for tests and debugging.
 std::vector<float> unpack_linear_weight(std::span<const float> packed, int64_t N, int64_t K);
 
@@ -45,9 +49,11 @@ struct PackedLinearWeight {
   int64_t n = 0, k = 0;
 };
 
-// Uploads a host weight w [N, K] (PyTorch layout) packed, as float32.
+// Uploads a host weight w [N, K] (PyTorch layout) packed, stored as `storage`
+// (F32, or F16 rounded to nearest even).
 PackedLinearWeight upload_packed_linear_weight(Context& ctx, std::span<const float> w, int64_t N, int64_t K,
-                                               const std::string& label = "linear weight (packed)");
+                                               const std::string& label = "linear weight (packed)",
+                                               DType storage = DType::F32);
 
 // Records the packing of a device weight w [N, K] (float32 or float16) into a
 // new float32 tensor (same layout as pack_linear_weight). For tests and small

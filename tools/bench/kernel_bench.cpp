@@ -23,11 +23,11 @@ int run_kernel_bench(const std::vector<std::string>& argv) {
   opt.device = args.get_or("device", "");
   Context ctx(opt);
   const auto& info = ctx.info();
-  std::printf("device: %s (%s), driver %s %s, Vulkan %s; fp32 storage, fp32 accumulation; median of %d runs\n",
+  std::printf("device: %s (%s), driver %s %s, Vulkan %s; fp32 activations and weights (f16 where marked), fp32 accumulation; median of %d runs\n",
               info.name.c_str(), info.type_name().c_str(), info.driver_name.c_str(), info.driver_info.c_str(),
               info.api_version_str().c_str(), reps);
   if (!info.timestamps) std::printf("note: no timestamp support; times are submit-to-fence wall times\n");
-  std::printf("%-14s %-18s %10s %10s %10s\n", "kernel", "shape", "median ms", "GFLOP/s", "GB/s");
+  std::printf("%-20s %-18s %10s %10s %10s\n", "kernel", "shape", "median ms", "GFLOP/s", "GB/s");
   int run = 0;
   for (auto& c : kernel_bench_cases()) {
     if (!std::regex_search(c.name + " " + c.shape, filter)) continue;
@@ -52,7 +52,7 @@ int run_kernel_bench(const std::vector<std::string>& argv) {
     char gf[32] = "-", gb[32] = "-";
     if (c.flops > 0) std::snprintf(gf, sizeof gf, "%.1f", c.flops / (med * 1e6));
     if (c.bytes > 0) std::snprintf(gb, sizeof gb, "%.1f", c.bytes / (med * 1e6));
-    std::printf("%-14s %-18s %10.2f %10s %10s\n", c.name.c_str(), c.shape.c_str(), med, gf, gb);
+    std::printf("%-20s %-18s %10.2f %10s %10s\n", c.name.c_str(), c.shape.c_str(), med, gf, gb);
     std::fflush(stdout);
   }
   if (!run) {

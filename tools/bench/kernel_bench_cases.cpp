@@ -28,16 +28,16 @@ DeviceTensor filled(Context& ctx, std::vector<int64_t> shape, float scale, const
   return t;
 }
 
-KernelBenchCase linear_case(int64_t M, int64_t K, int64_t N, bool gelu = false) {
+KernelBenchCase linear_case(int64_t M, int64_t K, int64_t N, bool gelu = false, DType storage = DType::F32) {
   KernelBenchCase c;
-  c.name = gelu ? "linear+gelu" : "linear";
+  c.name = std::string(gelu ? "linear+gelu" : "linear") + (storage == DType::F16 ? "(f16 w)" : "");
   c.shape = std::to_string(M) + "x" + std::to_string(K) + "x" + std::to_string(N);
   c.flops = 2.0 * double(M) * double(N) * double(K);
   c.setup = [=](Context& ctx) {
     auto x = std::make_shared<DeviceTensor>(filled(ctx, {M, K}, 1.f, "x"));
     // Packed on the host, as the model uploads Linear weights.
     auto w = std::make_shared<ops::PackedLinearWeight>(
-        ops::upload_packed_linear_weight(ctx, filled_values(N * K, 0.05f), N, K, "w (packed)"));
+        ops::upload_packed_linear_weight(ctx, filled_values(N * K, 0.05f), N, K, "w (packed)", storage));
     auto b = std::make_shared<DeviceTensor>(filled(ctx, {N}, 1.f, "b"));
     auto y = std::make_shared<DeviceTensor>(DeviceTensor::create(ctx, {M, N}, DType::F32, "y"));
     return std::function<void(CommandStream&)>([&ctx, x, w, b, y, gelu](CommandStream& cs) {
@@ -170,6 +170,12 @@ std::vector<KernelBenchCase> kernel_bench_cases() {
     cases.push_back(linear_case(M, 768, 3072, true));   // decoder fc1 + GELU
     cases.push_back(linear_case(M, 3072, 768));         // decoder fc2
     cases.push_back(linear_case(M, 1024, 768));         // decoder_embed
+  }
+  // Float16 weight storage (--weights f16), fp32 accumulation.
+  for (int64_t M : {768, 196}) {
+    cases.push_back(linear_case(M, 1024, 3072, false, DType::F16));
+    cases.push_back(linear_case(M, 1024, 4096, true, DType::F16));
+    cases.push_back(linear_case(M, 4096, 1024, false, DType::F16));
   }
   cases.push_back(attention_case(16, 768, 64));  // encoder self-attention at 512x384
   cases.push_back(attention_case(12, 768, 64));  // decoder

@@ -12,6 +12,7 @@
 #include "runtime/context.h"
 #include "tools/args.h"
 #include "tools/bench/bench.h"
+#include "tools/host_memory.h"
 
 namespace r3::bench {
 namespace {
@@ -31,14 +32,16 @@ double mib(double b) { return b / double(1 << 20); }
 }  // namespace
 
 int run_model_bench(const std::vector<std::string>& argv) {
-  tools::Args args(argv, {"help", "random"}, {"arch", "size", "batch", "model", "device", "reps"});
+  tools::Args args(argv, {"help", "random"}, {"arch", "size", "batch", "model", "device", "reps", "weights"});
   if (args.flag("help")) {
     std::printf(
         "usage: regist3r bench model --arch regist3r|dust3r [--size HxW] [--batch B] (--model MODEL | --random)\n"
-        "                            [--device D] [--reps N]\n"
+        "                            [--device D] [--reps N] [--weights auto|f32|f16]\n"
         "  --random builds the official full-size architecture (ViT-L/16 encoder 24x1024x16 heads, ViT-B decoder\n"
         "  12x768x12 heads, DPT head 256/128/[96,192,384,768]) with random weights. Prints the time, FLOPs and\n"
-        "  GFLOP/s per stage and per pair, and the peak device memory. Default size 512x384 (HxW = 384x512).\n");
+        "  GFLOP/s per stage and per pair, and the peak device memory. Default size 512x384 (HxW = 384x512).\n"
+        "  --weights: device storage of the weight matrices (auto: f16 where the device reads float16 texel\n"
+        "  buffers, as `reconstruct` does; accumulation is fp32 either way).\n");
     return 0;
   }
   const std::string arch = args.get_or("arch", "regist3r");
@@ -56,6 +59,7 @@ int run_model_bench(const std::vector<std::string>& argv) {
   opt.device = args.get_or("device", "");
   Context ctx(opt);
   const auto& info = ctx.info();
+  const WeightStorage storage = parse_weight_storage(args.get_or("weights", "auto"), ctx);
 
   NetworkConfig cfg;
   std::unique_ptr<RandomWeights> random;
@@ -72,8 +76,9 @@ int run_model_bench(const std::vector<std::string>& argv) {
     if (cfg.kind != kind) throw Error(*args.get("model") + " is not a " + arch + " checkpoint");
     lookup = loaded->lookup();
   }
-  std::printf("device: %s (%s), driver %s %s; fp32 weights and activations, fp32 accumulation\n",
-              info.name.c_str(), info.type_name().c_str(), info.driver_name.c_str(), info.driver_info.c_str());
+  std::printf("device: %s (%s), driver %s %s; %s weight matrices, fp32 activations and accumulation\n",
+              info.name.c_str(), info.type_name().c_str(), info.driver_name.c_str(), info.driver_info.c_str(),
+              weight_storage_name(storage));
   std::printf("model: %s %s, enc %dx%d/%d heads, dec %dx%d/%d heads, %s head; size %dx%d (WxH), batch %d\n",
               arch.c_str(), args.flag("random") ? "(random weights)" : args.get("model")->c_str(), cfg.enc_depth,
               cfg.enc_dim, cfg.enc_heads, cfg.dec_depth, cfg.dec_dim, cfg.dec_heads,
@@ -87,18 +92,18 @@ int run_model_bench(const std::vector<std::string>& argv) {
   std::unique_ptr<NetworkBase> net;
   auto t0 = std::chrono::steady_clock::now();
   if (kind == NetworkKind::Regist3R) {
-    net = std::make_unique<Regist3RNetwork>(ctx, cfg, lookup);
+    net = std::make_unique<Regist3RNetwork>(ctx, cfg, lookup, storage);
     stage_flop = {{"target encoder", fl.target_encoder * B}, {"reference encoder", fl.reference_encoder * B},
                   {"reference decoder", fl.reference_decoder * B}, {"target decoder", fl.target_decoder * B},
                   {"head", fl.head * B}};
   } else {
-    net = std::make_unique<Dust3rNetwork>(ctx, cfg, lookup);
+    net = std::make_unique<Dust3rNetwork>(ctx, cfg, lookup, storage);
     stage_flop = {{"target encoder", 2 * fl.target_encoder * B}, {"decoders", 2 * fl.target_decoder * B},
                   {"heads", 2 * fl.head * B}};
   }
   double build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-  std::printf("weights: %.0f MiB fp32 in %zu stage groups (checked in %.0f ms)\n", mib(double(net->weight_bytes())),
-              net->weights().groups().size(), build_ms);
+  std::printf("weights: %.0f MiB on the device (%s) in %zu stage groups (checked in %.0f ms)\n",
+              mib(double(net->weight_bytes())), weight_storage_name(storage), net->weights().groups().size(), build_ms);
   std::fflush(stdout);
 
   net->set_stage_timing(true);
@@ -121,11 +126,14 @@ int run_model_bench(const std::vector<std::string>& argv) {
     std::printf("%-20s %12.1f %12.1f %10.1f\n", stage.c_str(), ms, f * 1e-9, ms > 0 ? f / (ms * 1e6) : 0.0);
   }
   std::printf("%-20s %12.1f %12.1f %10.1f\n", "all stages", compute_ms, flops * 1e-9, flops / (compute_ms * 1e6));
-  std::printf("\nper pair: %.2f s wall (last of %d runs; includes %zu weight uploads in total), %.2f s in stages\n",
-              totals.back() / 1e3 / B, reps, net->weights().upload_count(), compute_ms / 1e3 / B);
+  std::printf("\nper pair: %.2f s wall (last of %d runs), %.2f s in stages; %zu weight uploads in all runs, %.1f s\n",
+              totals.back() / 1e3 / B, reps, compute_ms / 1e3 / B, net->weights().upload_count(),
+              net->weights().upload_seconds());
   std::printf("device memory: peak %.0f MiB of a %.0f MiB heap (weights resident now %.0f MiB, activations workspace %.0f MiB)\n",
               mib(double(ctx.peak_allocated_bytes())), mib(double(ctx.heap_budget())),
               mib(double(net->weights().resident_bytes())), mib(double(net->workspace_bytes())));
+  std::printf("host memory: peak RSS %.0f MiB (on unified-memory devices it includes the device memory)\n",
+              mib(double(peak_rss_bytes())));
   return 0;
 }
 

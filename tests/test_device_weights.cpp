@@ -1,0 +1,158 @@
+// DeviceWeights: what is stored on the device in each storage mode (packed
+// Linear layout, float16 for weight matrices and filters only), residency
+// groups under a small memory limit, and the out-of-memory error.
+#include <gtest/gtest.h>
+
+#include <map>
+
+#include "model/device_weights.h"
+#include "runtime/ops/linear.h"
+#include "tests/support/vulkan_env.h"
+
+using namespace r3;
+
+namespace {
+
+std::vector<uint16_t> halves_of(const std::vector<float>& v) {
+  std::vector<uint16_t> h(v.size());
+  for (size_t i = 0; i < v.size(); ++i) h[i] = float_to_half(v[i]);
+  return h;
+}
+
+std::vector<float> rounded_to_half(const std::vector<float>& v) {
+  std::vector<float> r;
+  for (uint16_t h : halves_of(v)) r.push_back(half_to_float(h));
+  return r;
+}
+
+class DeviceWeightsTest : public r3::test::VulkanTest {
+ protected:
+  void SetUp() override {
+    VulkanTest::SetUp();
+    add("enc.fc.weight", {5, 7}, 1);        // Linear [out, in]: packed
+    add("enc.fc.bias", {5}, 2);
+    add("enc.norm.weight", {7}, 3);         // 1-D weight: stays fp32
+    add("head.conv.weight", {4, 3, 3, 3}, 4);  // filter: f16 in f16 mode
+    add("head.pos_embed", {1, 6, 7}, 5);    // not a ".weight": stays fp32
+    auto v = r3::test::random_floats(3 * 6, 6);
+    half_source = v;
+    auto h = halves_of(v);
+    tensors["head.proj.weight"] = HostTensor::from_vector(DType::F16, {3, 6}, h);  // an fp16 checkpoint tensor
+    values["head.proj.weight"] = rounded_to_half(v);
+  }
+  void TearDown() override {
+    ctx().set_memory_limit(0);
+    VulkanTest::TearDown();
+  }
+  void add(const std::string& key, std::vector<int64_t> shape, uint32_t seed) {
+    int64_t n = 1;
+    for (auto d : shape) n *= d;
+    auto v = r3::test::random_floats(size_t(n), seed);
+    values[key] = v;
+    tensors[key] = HostTensor::from_floats(shape, v);
+  }
+  WeightLookup lookup() {
+    return [this](const std::string& key) -> const HostTensor& {
+      auto it = tensors.find(key);
+      if (it == tensors.end()) throw Error("no tensor '" + key + "'");
+      return it->second;
+    };
+  }
+  WeightKeys keys(const std::vector<std::string>& names) {
+    WeightKeys k;
+    for (auto& n : names) k.push_back({n, tensors.at(n).shape});
+    return k;
+  }
+  std::map<std::string, HostTensor> tensors;
+  std::map<std::string, std::vector<float>> values;
+  std::vector<float> half_source;
+};
+
+TEST_F(DeviceWeightsTest, Float32StorageIsExact) {
+  DeviceWeights w(ctx(), lookup(), WeightStorage::F32);
+  w.add_group("encoder", keys({"enc.fc.weight", "enc.fc.bias", "enc.norm.weight"}));
+  w.add_group("head", keys({"head.conv.weight", "head.pos_embed", "head.proj.weight"}));
+  w.require_all();
+  const auto& fc = w.linear("enc.fc.weight");
+  EXPECT_EQ(fc.packed.dtype, DType::F32);
+  EXPECT_EQ(ops::unpack_linear_weight(fc.packed.download(), 5, 7), values["enc.fc.weight"]);
+  for (const char* k : {"enc.fc.bias", "enc.norm.weight", "head.conv.weight", "head.pos_embed"}) {
+    EXPECT_EQ(w.get(k).dtype, DType::F32) << k;
+    EXPECT_EQ(w.get(k).download(), values[k]) << k;
+  }
+  EXPECT_EQ(ops::unpack_linear_weight(w.linear("head.proj.weight").packed.download(), 3, 6), values["head.proj.weight"]);
+  EXPECT_THROW(w.get("enc.fc.weight"), Error);  // a Linear weight lives packed only
+}
+
+TEST_F(DeviceWeightsTest, Float16StorageForMatricesAndFilters) {
+  DeviceWeights w32(ctx(), lookup(), WeightStorage::F32), w16(ctx(), lookup(), WeightStorage::F16);
+  for (auto* w : {&w32, &w16}) {
+    w->add_group("encoder", keys({"enc.fc.weight", "enc.fc.bias", "enc.norm.weight"}));
+    w->add_group("head", keys({"head.conv.weight", "head.pos_embed", "head.proj.weight"}));
+  }
+  EXPECT_LT(w16.total_bytes(), w32.total_bytes());
+  w16.require_all();
+  const auto& fc = w16.linear("enc.fc.weight");
+  EXPECT_EQ(fc.packed.dtype, DType::F16);
+  // Rounded to nearest even, packed the same way.
+  EXPECT_EQ(ops::unpack_linear_weight(fc.packed.download(), 5, 7), rounded_to_half(values["enc.fc.weight"]));
+  EXPECT_NE(ops::unpack_linear_weight(fc.packed.download(), 5, 7), values["enc.fc.weight"]);
+  EXPECT_EQ(w16.get("head.conv.weight").dtype, DType::F16);
+  EXPECT_EQ(w16.get("head.conv.weight").download(), rounded_to_half(values["head.conv.weight"]));
+  for (const char* k : {"enc.fc.bias", "enc.norm.weight", "head.pos_embed"}) {
+    EXPECT_EQ(w16.get(k).dtype, DType::F32) << k;
+    EXPECT_EQ(w16.get(k).download(), values[k]) << k;
+  }
+  // An fp16 checkpoint tensor keeps its exact bits.
+  std::vector<uint16_t> raw(size_t(ops::linear_packed_size(3, 6)));
+  const auto& proj = w16.linear("head.proj.weight");
+  proj.packed.buffer->download(raw.data(), raw.size() * 2, proj.packed.offset);
+  std::vector<uint16_t> expect(raw.size());
+  ops::pack_linear_weight_into(halves_of(half_source).data(), 3, 6, expect.data());
+  EXPECT_EQ(raw, expect);
+}
+
+TEST_F(DeviceWeightsTest, ParsesStorageNames) {
+  EXPECT_EQ(parse_weight_storage("f32", ctx()), WeightStorage::F32);
+  EXPECT_EQ(parse_weight_storage("auto", ctx()),
+            ctx().info().f16_texel_buffers ? WeightStorage::F16 : WeightStorage::F32);
+  try {
+    parse_weight_storage("fp8", ctx());
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("'fp8'"), std::string::npos) << e.what();
+  }
+}
+
+// Two groups of ~1 MiB each under a limit that holds one at a time: stages
+// take turns (evicting the other), and a group that can never fit is an
+// error naming the stage, its bytes and what would help.
+TEST_F(DeviceWeightsTest, StagesTakeTurnsUnderAMemoryLimitAndOverflowIsNamed) {
+  tensors.clear();
+  add("a.fc.weight", {512, 512}, 7);  // 1 MiB fp32
+  add("b.fc.weight", {512, 512}, 8);
+  add("big.fc.weight", {2048, 1024}, 9);  // 8 MiB fp32
+  DeviceWeights w(ctx(), lookup(), WeightStorage::F32);
+  w.add_group("stage a", keys({"a.fc.weight"}));
+  w.add_group("stage b", keys({"b.fc.weight"}));
+  w.add_group("stage big", keys({"big.fc.weight"}));
+  ctx().set_memory_limit(ctx().allocated_bytes() + (size_t(3) << 20) / 2 + (size_t(1) << 20));
+  w.require({"stage a"}, size_t(1) << 20);
+  w.require({"stage b"}, size_t(1) << 20);
+  EXPECT_THROW(w.linear("a.fc.weight"), Error);  // evicted
+  EXPECT_EQ(ops::unpack_linear_weight(w.linear("b.fc.weight").packed.download(), 512, 512), values["b.fc.weight"]);
+  w.require({"stage a"}, size_t(1) << 20);
+  EXPECT_EQ(ops::unpack_linear_weight(w.linear("a.fc.weight").packed.download(), 512, 512), values["a.fc.weight"]);
+  EXPECT_EQ(w.upload_count(), 3u);
+  try {
+    w.require({"stage big"}, 0);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("stage 'stage big' needs 8 MiB"), std::string::npos) << m;
+    EXPECT_NE(m.find("--weights f16"), std::string::npos) << m;
+  }
+  EXPECT_THROW(w.linear("big.fc.weight"), Error);  // nothing half-resident
+}
+
+}  // namespace

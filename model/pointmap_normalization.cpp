@@ -1,5 +1,6 @@
 #include "model/pointmap_normalization.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -14,19 +15,58 @@ void check_xyz(std::span<const float> xyz, const char* what) {
 }
 }  // namespace
 
+float strided_sum_float32(const float* data, size_t stride, size_t n) {
+  // PyTorch's CPU sum of one strided float32 row (aten/src/ATen/native/cpu/
+  // SumKernel.cpp: cascade_sum takes the scalar path for a non-unit stride, and
+  // row_sum runs four interleaved accumulators, element i feeding lane i % 4).
+  // Each lane is a cascade: `step` elements go into level 0, which is then
+  // added into level 1 and cleared; level j is carried into level j + 1 only
+  // when the rows so far are a multiple of step^(j+1). All additions are
+  // float32, in this exact order (PyTorch sums in float for float tensors).
+  constexpr int kLanes = 4, kLevels = 4;
+  const size_t rows = n / kLanes;  // complete groups of four
+  int ceil_log2 = 1;               // ceil(log2(rows)), 1 for rows <= 2 (PyTorch's CeilLog2)
+  if (rows > 2) {
+    ceil_log2 = 0;
+    while ((size_t(1) << ceil_log2) < rows) ++ceil_log2;
+  }
+  const int power = std::max(4, ceil_log2 / kLevels);
+  const size_t step = size_t(1) << power, mask = step - 1;
+  float level[kLevels][kLanes] = {};
+  auto at = [&](size_t row, int lane) { return data[(row * kLanes + size_t(lane)) * stride]; };
+  size_t row = 0;
+  while (row + step <= rows) {
+    for (size_t k = 0; k < step; ++k, ++row)
+      for (int l = 0; l < kLanes; ++l) level[0][l] += at(row, l);
+    for (int j = 1; j < kLevels; ++j) {
+      for (int l = 0; l < kLanes; ++l) {
+        level[j][l] += level[j - 1][l];
+        level[j - 1][l] = 0;
+      }
+      if ((row & (mask << (j * power))) != 0) break;
+    }
+  }
+  for (; row < rows; ++row)
+    for (int l = 0; l < kLanes; ++l) level[0][l] += at(row, l);
+  for (int j = 1; j < kLevels; ++j)
+    for (int l = 0; l < kLanes; ++l) level[0][l] += level[j][l];
+  float sum = level[0][0];
+  for (size_t i = rows * kLanes; i < n; ++i) sum += data[i * stride];  // the tail joins lane 0 first
+  for (int l = 1; l < kLanes; ++l) sum += level[0][l];
+  return sum;
+}
+
 PointmapNormalization compute_pointmap_normalization(std::span<const float> xyz) {
   check_xyz(xyz, "compute_pointmap_normalization");
   const size_t n = xyz.size() / 3;
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  for (size_t i = 0; i < n; ++i) {
-    Eigen::Vector3d p(xyz[i * 3], xyz[i * 3 + 1], xyz[i * 3 + 2]);
-    if (!p.allFinite())
-      throw Error("compute_pointmap_normalization: non-finite point at pixel " + std::to_string(i));
-    sum += p;
-  }
-  const Eigen::Vector3d mean = sum / double(n);
-  // The reference subtracts the float32 mean; do the same so s matches it.
-  const Eigen::Vector3f mean_f = mean.cast<float>();
+  for (size_t i = 0; i < xyz.size(); ++i)
+    if (!std::isfinite(xyz[i]))
+      throw Error("compute_pointmap_normalization: non-finite point at pixel " + std::to_string(i / 3));
+  // The mean is rounded exactly as the official float32 CPU run rounds it
+  // (strided_sum_float32), not correctly rounded: see the header for why the
+  // last bit matters.
+  Eigen::Vector3f mean_f;
+  for (int c = 0; c < 3; ++c) mean_f[c] = strided_sum_float32(xyz.data() + c, 3, n) / float(n);
   double dist = 0;
   for (size_t i = 0; i < n; ++i) {
     Eigen::Vector3d d(double(xyz[i * 3] - mean_f.x()), double(xyz[i * 3 + 1] - mean_f.y()),

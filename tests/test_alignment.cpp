@@ -266,6 +266,48 @@ TEST(PointmapNormalization, MatchesNaiveReference) {
   for (size_t i = 0; i < P.size(); ++i) ASSERT_NEAR(back[i], P[i], 1e-5 * (std::abs(P[i]) + s)) << i;
 }
 
+// The float32 summation order of PyTorch's CPU sum over a strided row, written
+// out by hand for n = 4 * 49 + 3: four lanes (element i feeds lane i % 4); each
+// lane sums runs of 16 of its elements from zero and chains the runs
+// ((S0 + S1) + S2), its last partial run (one element) is added to that chain;
+// the 3 tail elements join lane 0, then lanes 1, 2, 3 are added in turn.
+TEST(PointmapNormalization, StridedSumFollowsTheReferenceOrder) {
+  const size_t n = 4 * 49 + 3, stride = 3;
+  int order_sensitive = 0;
+  for (uint32_t seed = 0; seed < 20; ++seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(-1.f, 1.f);
+    std::vector<float> xyz(n * stride);
+    for (size_t i = 0; i < xyz.size(); ++i) xyz[i] = u(rng) * (i % 7 == 0 ? 3e4f : 1.f);
+    const float* x = xyz.data() + 1;  // the y channel
+    auto at = [&](size_t i) { return x[i * stride]; };
+    float lane[4];
+    for (size_t l = 0; l < 4; ++l) {
+      float chain = 0;
+      for (size_t run = 0; run < 3; ++run) {
+        float s = 0;
+        for (size_t r = run * 16; r < run * 16 + 16; ++r) s += at(r * 4 + l);
+        chain += s;
+      }
+      lane[l] = at(48 * 4 + l) + chain;
+    }
+    float want = lane[0];
+    for (size_t i = 49 * 4; i < n; ++i) want += at(i);
+    for (size_t l = 1; l < 4; ++l) want += lane[l];
+    const float got = strided_sum_float32(x, stride, n);
+    EXPECT_EQ(got, want) << "seed " << seed;
+    float running = 0;
+    double exact = 0;
+    for (size_t i = 0; i < n; ++i) running += at(i), exact += at(i);
+    order_sensitive += running != want;
+    EXPECT_NEAR(got, exact, 1e-5 * 3e4);
+    // The normalisation mean is this sum over the pixel count.
+    EXPECT_EQ(compute_pointmap_normalization(xyz).mean.y(), got / float(n)) << "seed " << seed;
+  }
+  // The data are order sensitive: a plain running sum mostly rounds differently.
+  EXPECT_GE(order_sensitive, 10);
+}
+
 TEST(PointmapNormalization, BatchedIsPerSample) {
   std::mt19937 rng(8);
   const size_t npix = 200;

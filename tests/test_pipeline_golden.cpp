@@ -1,17 +1,28 @@
-// End to end through the CLI against the official pipeline (pipeline_tiny):
-// 8 real images at 224, tiny DUSt3R + Regist3R weights; per image pts3d and
-// conf within 1e-4 relative, the registration parents exact.
+// The official pipeline (pipeline_tiny): 8 real images at 224, tiny DUSt3R +
+// Regist3R weights.
+// - End to end through the CLI: the registration parents exact, per image
+//   pts3d within 1e-4 (both measures), conf within 1e-4 wherever the parent's
+//   pointmap is resolved in float32 (see below).
+// - Step by step: every Regist3R step, fed the official parent outputs, gives
+//   the official child's pts3d and conf within 1e-4 (both measures), at every
+//   depth.
 #include <gtest/gtest.h>
 
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "model/network_from_checkpoint.h"
+#include "model/networks.h"
+#include "model/pointmap_normalization.h"
 #include "model/safetensors.h"
+#include "pipeline/preprocess.h"
 #include "tests/support/golden.h"
+#include "tests/support/vulkan_env.h"
 
 namespace fs = std::filesystem;
 using namespace r3;
@@ -27,12 +38,27 @@ class PipelineGolden : public ::testing::TestWithParam<PipelineCase> {};
 
 std::string quote(const std::string& s) { return "'" + s + "'"; }
 
+std::string case_key(const PipelineCase& c) { return std::string("224/") + c.tree + "/k" + std::to_string(c.compress) + "/"; }
+
+// How many float32 steps of its coordinates a pointmap's spread spans: its
+// mean distance to its centroid over the float spacing at its largest
+// coordinate. The random tiny networks shrink the spread at every level (in
+// this case about 7e5 steps for the root, 2e4 at depth 1, 500 at depth 2, 12
+// at depth 3), until the normalised reference pointmap a child is registered
+// from is float32 rounding pattern, which no two implementations share.
+double float_steps_of_spread(std::span<const float> xyz) {
+  const auto norm = compute_pointmap_normalization(xyz);
+  float largest = 0;
+  for (float v : xyz) largest = std::max(largest, std::abs(v));
+  return double(norm.scale) / double(std::nextafter(largest, INFINITY) - largest);
+}
+
 TEST_P(PipelineGolden, MatchesOfficialInference) {
   R3_REQUIRE_GOLDEN(dir, "pipeline_tiny");
   R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
   R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
   const auto c = GetParam();
-  const std::string key = std::string("224/") + c.tree + "/k" + std::to_string(c.compress) + "/";
+  const std::string key = case_key(c);
   auto out = fs::temp_directory_path() / ("r3_pipe_" + std::string(c.tree) + std::to_string(c.compress) + "_" +
                                           std::to_string(::getpid()));
   fs::remove_all(out);
@@ -66,19 +92,82 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
     auto cp = r3::test::compare({pts.data() + i * per, per}, {epts.data() + i * per, per});
     auto cc = r3::test::compare({conf.data() + i * per_c, per_c}, {econf.data() + i * per_c, per_c});
     EXPECT_TRUE(cp.within(1e-4)) << "pts3d of image " << i << ": " << cp.str();
-    // Known deviation (see README, "Parity"): the confidence of images registered
-    // from a parent at depth >= 2 differs from the official run (1e-5 at depth 3,
-    // 4e-4 at depth 4) although every pointmap matches to 1e-7 and a single
-    // step fed the official parent outputs shows the same difference. Until it
-    // is explained, deeper confidences are held to 1e-3 (plain relative error).
-    const int depth = scene.at("depth").view<int32_t>()[i];
-    if (depth <= 2)
+    // A child's confidence follows its parent's pointmap to the last bit once
+    // that pointmap spans few float steps: a one-ulp change of the
+    // normalisation mean moves the depth-3 confidence by 1.2e-5 (2.4e-3 of
+    // its spread), and every pointmap here differs from the official one by
+    // 1-3 ulps, however exact each step is (PipelineSteps checks that).
+    // Where the parent spans >= 1e4 steps (the root and depth 1 here) the
+    // confidence must match to 1e-4; deeper, only to 1e-3 of its magnitude.
+    const int p = parent[i];
+    const double steps = p < 0 ? INFINITY : float_steps_of_spread({epts.data() + size_t(p) * per, per});
+    if (steps >= 1e4)
       EXPECT_TRUE(cc.within(1e-4)) << "conf of image " << i << ": " << cc.str();
     else
-      EXPECT_TRUE(cc.finite && cc.rel <= 1e-3) << "conf of image " << i << " (depth " << depth << "): " << cc.str();
+      EXPECT_TRUE(cc.finite && cc.rel <= 1e-3)
+          << "conf of image " << i << " (parent spread " << steps << " float steps): " << cc.str();
   }
   fs::remove_all(out);
 }
+
+// Every Regist3R step of the official run, fed the official parent outputs
+// (pts3d, and conf as c/(1+c), ones for the root), reproduces the official
+// child: this holds at every depth, where the end-to-end comparison cannot.
+class PipelineSteps : public r3::test::VulkanTest, public ::testing::WithParamInterface<PipelineCase> {};
+
+TEST_P(PipelineSteps, EveryStepFedTheOfficialParentMatches) {
+  R3_REQUIRE_GOLDEN(dir, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const auto c = GetParam();
+  const std::string key = case_key(c);
+  auto info = nlohmann::json::parse(std::ifstream(dir + "/case.json"));
+  std::vector<std::string> paths;
+  for (auto& name : info["images"]) paths.push_back(dir + "/" + name.get<std::string>());
+  const auto images = load_images(paths, 224, /*consistent_shape=*/true);
+  auto expected = SafetensorsFile::open(dir + "/expected.safetensors");
+  auto index = expected.at(key + "index").view<int32_t>();
+  auto ref_index = expected.at(key + "ref_index").view<int32_t>();
+  const auto epts = expected.at(key + "pts3d").to_float(), econf = expected.at(key + "conf").to_float();
+  const int n = int(index.size());
+  ASSERT_EQ(int(images.size()), n);
+  const int64_t H = images[0].height, W = images[0].width, HW = H * W;
+  std::vector<int> parent_of(size_t(n), -1);
+  for (int k = 0; k < n; ++k)
+    if (ref_index[size_t(k)] != index[size_t(k)]) parent_of[size_t(index[size_t(k)])] = ref_index[size_t(k)];
+
+  // One batch: every registered image with its official parent.
+  std::vector<float> img_ref, pts_ref, conf_ref, img;
+  std::vector<int> children;
+  for (int v = 0; v < n; ++v) {
+    const int p = parent_of[size_t(v)];
+    if (p < 0) continue;
+    children.push_back(v);
+    img_ref.insert(img_ref.end(), images[size_t(p)].chw.begin(), images[size_t(p)].chw.end());
+    img.insert(img.end(), images[size_t(v)].chw.begin(), images[size_t(v)].chw.end());
+    pts_ref.insert(pts_ref.end(), epts.begin() + p * HW * 3, epts.begin() + (p + 1) * HW * 3);
+    std::vector<float> fed(size_t(HW), 1.0f);  // the root feeds ones
+    if (parent_of[size_t(p)] >= 0) fed = confidence_feedback({econf.data() + p * HW, size_t(HW)});
+    conf_ref.insert(conf_ref.end(), fed.begin(), fed.end());
+  }
+  ASSERT_EQ(int(children.size()), n - 1);
+  const int64_t B = int64_t(children.size());
+  auto model = load_model(regist3r);
+  Regist3RNetwork net(ctx(), model.config, model.lookup());
+  auto out = net.forward(HostTensor::from_floats({B, 3, H, W}, img_ref), HostTensor::from_floats({B, H, W, 3}, pts_ref),
+                         HostTensor::from_floats({B, H, W}, conf_ref), HostTensor::from_floats({B, 3, H, W}, img));
+  const auto pts = out.at("pts3d").to_float(), conf = out.at("conf").to_float();
+  for (int64_t b = 0; b < B; ++b) {
+    const int v = children[size_t(b)];
+    auto cp = r3::test::compare({pts.data() + b * HW * 3, size_t(HW * 3)}, {epts.data() + v * HW * 3, size_t(HW * 3)});
+    auto cc = r3::test::compare({conf.data() + b * HW, size_t(HW)}, {econf.data() + v * HW, size_t(HW)});
+    EXPECT_TRUE(cp.within(1e-4)) << "pts3d of image " << v << " from " << parent_of[size_t(v)] << ": " << cp.str();
+    EXPECT_TRUE(cc.within(1e-4)) << "conf of image " << v << " from " << parent_of[size_t(v)] << ": " << cc.str();
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Trees, PipelineSteps,
+                         ::testing::Values(PipelineCase{"MST", 0}, PipelineCase{"MST", 1}, PipelineCase{"SPT", 0}),
+                         [](const auto& info) { return std::string(info.param.tree) + "_k" + std::to_string(info.param.compress); });
 
 INSTANTIATE_TEST_SUITE_P(Trees, PipelineGolden,
                          ::testing::Values(PipelineCase{"MST", 0}, PipelineCase{"MST", 1}, PipelineCase{"SPT", 0}),

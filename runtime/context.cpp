@@ -96,7 +96,52 @@ VkInstance create_instance(bool validation, bool* debug_utils) {
   return inst;
 }
 
-DeviceInfo query_device(VkPhysicalDevice pd, uint32_t index) {
+// VK_KHR_cooperative_matrix arrived in Vulkan headers 1.3.255; Debian 12 ships
+// 1.3.239, so the one structure and entry point needed are declared here
+// (values from the Vulkan registry).
+#ifndef VK_KHR_cooperative_matrix
+struct VkCooperativeMatrixPropertiesKHR {
+  VkStructureType sType;
+  void* pNext;
+  uint32_t MSize, NSize, KSize;
+  uint32_t AType, BType, CType, ResultType;  // VkComponentTypeKHR
+  VkBool32 saturatingAccumulation;
+  uint32_t scope;  // VkScopeKHR
+};
+typedef VkResult(VKAPI_PTR* PFN_vkGetPhysicalDeviceCooperativeMatrixPropertiesKHR)(
+    VkPhysicalDevice, uint32_t*, VkCooperativeMatrixPropertiesKHR*);
+constexpr VkStructureType kCooperativeMatrixPropertiesKHR = VkStructureType(1000506001);
+#else
+constexpr VkStructureType kCooperativeMatrixPropertiesKHR = VK_STRUCTURE_TYPE_COOPERATIVE_MATRIX_PROPERTIES_KHR;
+#endif
+constexpr uint32_t kComponentFloat16 = 0, kComponentFloat32 = 1, kScopeSubgroup = 3;
+
+// The shapes of VK_KHR_cooperative_matrix (only called when the device has it).
+// Only properties are queried, not the feature struct: validation layers older
+// than the extension would flag its unknown sType in a pNext chain.
+std::vector<CooperativeMatrixShape> cooperative_matrix_shapes(VkInstance inst, VkPhysicalDevice pd) {
+  auto get = reinterpret_cast<PFN_vkGetPhysicalDeviceCooperativeMatrixPropertiesKHR>(
+      vkGetInstanceProcAddr(inst, "vkGetPhysicalDeviceCooperativeMatrixPropertiesKHR"));
+  std::vector<CooperativeMatrixShape> out;
+  if (!get) return out;
+  uint32_t n = 0;
+  if (get(pd, &n, nullptr) != VK_SUCCESS || n == 0 || n > 4096) return out;
+  std::vector<VkCooperativeMatrixPropertiesKHR> props(n);
+  for (auto& p : props) {
+    std::memset(&p, 0, sizeof p);
+    p.sType = kCooperativeMatrixPropertiesKHR;
+  }
+  VkResult r = get(pd, &n, props.data());
+  if (r != VK_SUCCESS && r != VK_INCOMPLETE) return out;
+  for (uint32_t i = 0; i < n && i < props.size(); ++i) {
+    const auto& p = props[i];
+    out.push_back({p.MSize, p.NSize, p.KSize, uint32_t(p.AType), uint32_t(p.BType), uint32_t(p.CType),
+                   uint32_t(p.ResultType), uint32_t(p.scope), p.saturatingAccumulation == VK_TRUE});
+  }
+  return out;
+}
+
+DeviceInfo query_device(VkInstance inst, VkPhysicalDevice pd, uint32_t index) {
   DeviceInfo d;
   d.index = index;
   VkPhysicalDeviceProperties props;
@@ -152,6 +197,11 @@ DeviceInfo query_device(VkPhysicalDevice pd, uint32_t index) {
   d.storage_16bit = s16.storageBuffer16BitAccess;
   d.shader_int16 = f2.features.shaderInt16;
   d.cooperative_matrix = has_ext("VK_KHR_cooperative_matrix");
+  if (d.cooperative_matrix) d.cooperative_matrix_shapes = cooperative_matrix_shapes(inst, pd);
+  for (auto& c : d.cooperative_matrix_shapes)
+    if (c.a_type == kComponentFloat16 && c.b_type == kComponentFloat16 && c.c_type == kComponentFloat32 &&
+        c.result_type == kComponentFloat32 && c.scope == kScopeSubgroup)
+      d.cooperative_matrix_f16_f32 = true;
   d.timestamp_period_ns = L.timestampPeriod;
 
   uint32_t nq = 0;
@@ -203,6 +253,16 @@ std::string human_bytes(VkDeviceSize b) {
 
 }  // namespace
 
+std::string CooperativeMatrixShape::str() const {
+  auto type = [](uint32_t t) -> std::string {
+    static const char* names[] = {"f16", "f32", "f64", "s8", "s16", "s32", "s64", "u8", "u16", "u32", "u64"};
+    return t < std::size(names) ? names[t] : "type" + std::to_string(t);
+  };
+  std::string sc = scope == 3 ? "subgroup" : scope == 2 ? "workgroup" : scope == 1 ? "device" : "scope" + std::to_string(scope);
+  return std::to_string(m) + "x" + std::to_string(n) + "x" + std::to_string(k) + " " + type(a_type) + "*" +
+         type(b_type) + "+" + type(c_type) + "->" + type(result_type) + " " + sc + (saturating ? " saturating" : "");
+}
+
 std::string DeviceInfo::type_name() const {
   switch (type) {
     case VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU: return "discrete GPU";
@@ -237,6 +297,13 @@ std::string DeviceInfo::summary() const {
   for (size_t i = 0; i < heaps.size(); ++i)
     os << (i ? "," : "") << " " << human_bytes(heaps[i].size) << (heaps[i].device_local ? " device-local" : "");
   os << (unified_memory ? " (unified: host-visible device memory)" : "") << "\n";
+  if (cooperative_matrix) {
+    os << "    cooperative matrix shapes (VK_KHR_cooperative_matrix):";
+    if (cooperative_matrix_shapes.empty()) os << " none reported";
+    for (size_t i = 0; i < cooperative_matrix_shapes.size(); ++i)
+      os << (i ? "," : "") << " " << cooperative_matrix_shapes[i].str();
+    os << "\n";
+  }
   return os.str();
 }
 
@@ -246,7 +313,7 @@ std::vector<DeviceInfo> Context::list_devices() {
   std::vector<DeviceInfo> out;
   try {
     auto pds = physical_devices(inst);
-    for (uint32_t i = 0; i < pds.size(); ++i) out.push_back(query_device(pds[i], i));
+    for (uint32_t i = 0; i < pds.size(); ++i) out.push_back(query_device(inst, pds[i], i));
   } catch (...) {
     vkDestroyInstance(inst, nullptr);
     throw;
@@ -275,7 +342,7 @@ Context::Context(const ContextOptions& options) {
     auto pds = physical_devices(instance_);
     if (pds.empty()) throw Error("no Vulkan devices found");
     std::vector<DeviceInfo> infos;
-    for (uint32_t i = 0; i < pds.size(); ++i) infos.push_back(query_device(pds[i], i));
+    for (uint32_t i = 0; i < pds.size(); ++i) infos.push_back(query_device(instance_, pds[i], i));
 
     std::string want = options.device;
     if (want.empty())

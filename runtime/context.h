@@ -20,6 +20,17 @@ struct MemoryHeapInfo {
   bool device_local = false;
 };
 
+// One matrix shape a VK_KHR_cooperative_matrix device supports (from
+// vkGetPhysicalDeviceCooperativeMatrixPropertiesKHR). Component types use
+// VkComponentTypeKHR values (0 float16, 1 float32, ...), scope VkScopeKHR (3 subgroup).
+struct CooperativeMatrixShape {
+  uint32_t m = 0, n = 0, k = 0;
+  uint32_t a_type = 0, b_type = 0, c_type = 0, result_type = 0;
+  uint32_t scope = 0;
+  bool saturating = false;
+  std::string str() const;  // e.g. "16x16x16 f16*f16+f32->f32 subgroup"
+};
+
 struct DeviceInfo {
   uint32_t index = 0;
   std::string name;
@@ -40,6 +51,8 @@ struct DeviceInfo {
   VkDeviceSize max_allocation_size = 0;
   bool shader_float16 = false, storage_16bit = false, shader_int16 = false;
   bool cooperative_matrix = false;  // VK_KHR_cooperative_matrix
+  std::vector<CooperativeMatrixShape> cooperative_matrix_shapes;
+  bool cooperative_matrix_f16_f32 = false;  // a subgroup shape with fp16 A, B and fp32 C, result
   bool timestamps = false;
   float timestamp_period_ns = 0;
   std::vector<MemoryHeapInfo> heaps;

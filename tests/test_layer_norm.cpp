@@ -37,19 +37,54 @@ struct LayerNormCase {
 
 class LayerNormTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<LayerNormCase> {};
 
-TEST_P(LayerNormTest, MatchesReference) {
-  auto c = GetParam();
+void check_case(Context& ctx, const LayerNormCase& c, ops::LayerNormVariant variant) {
   auto x = r3::test::random_floats(size_t(c.M * c.C), 11, -2.f, 2.f);
   for (auto& v : x) v += c.offset;
   auto g = r3::test::random_floats(size_t(c.C), 12, 0.5f, 1.5f);
   auto b = r3::test::random_floats(size_t(c.C), 13);
   auto dx = r3::test::upload({c.M, c.C}, x), dg = r3::test::upload({c.C}, g), db = r3::test::upload({c.C}, b);
   auto dy = r3::test::poisoned({c.M, c.C});
-  CommandStream cs(ctx());
-  ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, c.eps);
+  CommandStream cs(ctx);
+  ops::record_layer_norm(cs, ctx, dx, dg, db, dy, c.eps, variant);
   cs.submit_and_wait();
   auto cmp = compare(dy.download(), layer_norm_ref(x, g, b, c.M, c.C, c.eps));
-  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+  EXPECT_TRUE(cmp.within(1e-5)) << ops::layer_norm_variant_name(variant) << ": " << cmp.str();
+}
+
+// The variants the device can run (issue #6: each forced; lavapipe runs both).
+std::vector<ops::LayerNormVariant> runnable_variants(const Context& ctx) {
+  std::vector<ops::LayerNormVariant> out;
+  for (auto v : {ops::LayerNormVariant::PerRow, ops::LayerNormVariant::Subgroup})
+    if (ops::layer_norm_variant_unavailable(ctx.info(), v).empty()) out.push_back(v);
+  return out;
+}
+
+TEST_P(LayerNormTest, MatchesReference) { check_case(ctx(), GetParam(), ops::LayerNormVariant::Auto); }
+
+TEST_P(LayerNormTest, PerRowVariantMatchesReference) { check_case(ctx(), GetParam(), ops::LayerNormVariant::PerRow); }
+
+TEST_P(LayerNormTest, SubgroupVariantMatchesReference) {
+  const auto v = ops::LayerNormVariant::Subgroup;
+  if (auto why = ops::layer_norm_variant_unavailable(ctx().info(), v); !why.empty())
+    GTEST_SKIP() << "subgroup LayerNorm not run: " << why;
+  check_case(ctx(), GetParam(), v);
+}
+
+TEST(LayerNormVariant, AutoPicksByDevice) {
+  DeviceInfo cpu, gpu;
+  cpu.type = VK_PHYSICAL_DEVICE_TYPE_CPU;
+  gpu.type = VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU;
+  for (DeviceInfo* d : {&cpu, &gpu}) {
+    d->subgroup_arithmetic = true;
+    d->subgroup_size = 32;
+    d->max_workgroup_invocations = 1024;
+  }
+  EXPECT_EQ(ops::resolve_layer_norm_variant(cpu, ops::LayerNormVariant::Auto), ops::LayerNormVariant::PerRow);
+  EXPECT_EQ(ops::resolve_layer_norm_variant(gpu, ops::LayerNormVariant::Auto), ops::LayerNormVariant::Subgroup);
+  EXPECT_EQ(ops::resolve_layer_norm_variant(cpu, ops::LayerNormVariant::Subgroup), ops::LayerNormVariant::Subgroup);
+  gpu.subgroup_arithmetic = false;
+  EXPECT_EQ(ops::resolve_layer_norm_variant(gpu, ops::LayerNormVariant::Auto), ops::LayerNormVariant::PerRow);
+  EXPECT_FALSE(ops::layer_norm_variant_unavailable(gpu, ops::LayerNormVariant::Subgroup).empty());
 }
 
 INSTANTIATE_TEST_SUITE_P(Shapes, LayerNormTest,
@@ -76,6 +111,7 @@ TEST_F(LayerNormTest, ConstantRowGivesBeta) {
 TEST_F(LayerNormTest, ViewsAtAnOffset) {
   // Input, gamma and output are views 4 floats (16 bytes, the device binding
   // alignment) into larger buffers; C = 17 takes the scalar path, C = 32 the vector path.
+  for (auto v : runnable_variants(ctx()))
   for (int64_t C : {17, 32}) {
     const int64_t M = 9;
     auto xs = r3::test::random_floats(size_t(M * C + 4), 21);
@@ -85,29 +121,30 @@ TEST_F(LayerNormTest, ViewsAtAnOffset) {
     auto dys = r3::test::poisoned({M * C + 8});
     auto dx = dxs.view(4, {M, C}), dg = dgs.view(4, {C}), dy = dys.view(4, {M, C});
     CommandStream cs(ctx());
-    ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, 1e-6f);
+    ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, 1e-6f, v);
     cs.submit_and_wait();
     std::vector<float> x(xs.begin() + 4, xs.end()), g(gs.begin() + 4, gs.end());
     auto all = dys.download();
     auto cmp = compare(std::vector<float>(all.begin() + 4, all.begin() + 4 + M * C), layer_norm_ref(x, g, b, M, C, 1e-6));
-    EXPECT_TRUE(cmp.within(1e-5)) << "C=" << C << ": " << cmp.str();
+    EXPECT_TRUE(cmp.within(1e-5)) << ops::layer_norm_variant_name(v) << " C=" << C << ": " << cmp.str();
     for (int i : {0, 1, 2, 3}) EXPECT_TRUE(std::isnan(all[size_t(i)])) << "wrote before the output view";
     for (int64_t i = 4 + M * C; i < M * C + 8; ++i) EXPECT_TRUE(std::isnan(all[size_t(i)])) << "wrote past the output view";
   }
 }
 
 TEST_F(LayerNormTest, InPlace) {
-  // Each row is read and then written by one invocation only: y == x is allowed.
+  // Each element is read and then written by one invocation only: y == x is allowed.
+  for (auto v : runnable_variants(ctx()))
   for (int64_t C : {17, 64}) {
     const int64_t M = 13;
     auto x = r3::test::random_floats(size_t(M * C), 24);
     auto g = r3::test::random_floats(size_t(C), 25), b = r3::test::random_floats(size_t(C), 26);
     auto dx = r3::test::upload({M, C}, x), dg = r3::test::upload({C}, g), db = r3::test::upload({C}, b);
     CommandStream cs(ctx());
-    ops::record_layer_norm(cs, ctx(), dx, dg, db, dx, 1e-6f);
+    ops::record_layer_norm(cs, ctx(), dx, dg, db, dx, 1e-6f, v);
     cs.submit_and_wait();
     auto cmp = compare(dx.download(), layer_norm_ref(x, g, b, M, C, 1e-6));
-    EXPECT_TRUE(cmp.within(1e-5)) << "C=" << C << ": " << cmp.str();
+    EXPECT_TRUE(cmp.within(1e-5)) << ops::layer_norm_variant_name(v) << " C=" << C << ": " << cmp.str();
   }
 }
 

@@ -199,6 +199,194 @@ TEST_F(LinearTest, RejectsMismatchedShapes) {
   EXPECT_THROW(ops::record_linear(cs, ctx(), dx, dw, dy), Error);
 }
 
+// GEMM variants (issue #6), each forced, against the naive reference. Every
+// variant the device can run is checked; one it cannot run is skipped with the
+// reason (a skip, reported as such, never a pass). On lavapipe the
+// shared-memory (GPU) variant runs correctly but slowly.
+struct VariantCase {
+  ops::GemmVariant variant;
+  int64_t M, N, K;
+  bool bias, gelu, residual;
+  bool packed = true, f16 = false;  // packed weight (float16 texels), or the PyTorch layout
+  ops::SmemTile tile{};
+};
+
+std::string variant_case_name(const ::testing::TestParamInfo<VariantCase>& info) {
+  const auto& c = info.param;
+  std::string n = std::string(c.variant == ops::GemmVariant::CpuTiled ? "CpuTiled" : "Smem") + "_" +
+                  std::to_string(c.M) + "x" + std::to_string(c.N) + "x" + std::to_string(c.K) + (c.bias ? "_bias" : "") +
+                  (c.gelu ? "_gelu" : "") + (c.residual ? "_res" : "") + (!c.packed ? "_torch" : c.f16 ? "_f16" : "");
+  if (c.tile.bm || c.tile.bn || c.tile.bk || c.tile.tm || c.tile.tn)
+    n += "_t" + std::to_string(c.tile.bm) + "_" + std::to_string(c.tile.bn) + "_" + std::to_string(c.tile.bk) + "_" +
+         std::to_string(c.tile.tm) + "_" + std::to_string(c.tile.tn);
+  return n;
+}
+
+// Runs one case with `variant` (overriding c.variant) and compares with the reference.
+void check_variant_case(Context& ctx, const VariantCase& c, ops::GemmVariant variant) {
+  auto x = r3::test::random_floats(size_t(c.M * c.K), 41);
+  auto w = r3::test::random_floats(size_t(c.N * c.K), 42, -0.1f, 0.1f);
+  auto b = r3::test::random_floats(size_t(c.N), 43);
+  auto r = r3::test::random_floats(size_t(c.M * c.N), 44);
+  auto dx = r3::test::upload({c.M, c.K}, x);
+  auto db = r3::test::upload({c.N}, b), dr = r3::test::upload({c.M, c.N}, r);
+  auto dy = r3::test::poisoned({c.M, c.N});
+  ops::LinearOptions opt;
+  opt.bias = c.bias ? &db : nullptr;
+  opt.activation = c.gelu ? ops::Activation::Gelu : ops::Activation::None;
+  opt.residual = c.residual ? &dr : nullptr;
+  opt.variant = variant;
+  opt.smem = c.tile;
+  CommandStream cs(ctx);
+  DeviceTensor dw;
+  ops::PackedLinearWeight pw;
+  if (!c.packed) {
+    dw = r3::test::upload({c.N, c.K}, w);
+    ops::record_linear(cs, ctx, dx, dw, dy, opt);
+  } else if (c.f16) {
+    // The model's float16 weights: packed on the host, stored as float16; the
+    // reference uses the rounded values.
+    auto packed = ops::pack_linear_weight(w, c.N, c.K);
+    pw.packed = r3::test::upload_f16({(c.K + 3) / 4, ops::linear_packed_columns(c.N), 4}, packed);
+    pw.n = c.N, pw.k = c.K;
+    w = ops::unpack_linear_weight(packed, c.N, c.K);
+    ops::record_linear(cs, ctx, dx, pw, dy, opt);
+  } else {
+    pw = ops::upload_packed_linear_weight(ctx, w, c.N, c.K);
+    ops::record_linear(cs, ctx, dx, pw, dy, opt);
+  }
+  cs.submit_and_wait();
+  auto ref = linear_ref(x, w, c.bias ? &b : nullptr, c.gelu, c.residual ? &r : nullptr, c.M, c.N, c.K);
+  auto cmp = compare(dy.download(), ref);
+  EXPECT_TRUE(cmp.within(1e-5)) << ops::gemm_variant_name(variant) << " " << c.M << "x" << c.N << "x" << c.K << ": "
+                                << cmp.str();
+}
+
+class GemmVariantTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<VariantCase> {};
+
+TEST_P(GemmVariantTest, MatchesReference) {
+  const auto& c = GetParam();
+  if (auto why = ops::gemm_variant_unavailable(ctx().info(), c.variant); !why.empty())
+    GTEST_SKIP() << ops::gemm_variant_name(c.variant) << " GEMM not run: " << why;
+  check_variant_case(ctx(), c, c.variant);
+}
+
+// The shapes of the test list above (rows 1, 3, 17, 61, 127, 196, 768; odd N
+// and K; every epilogue; float16 packed weights; the PyTorch layout) and, for
+// the shared-memory variant, tiles other than the default.
+std::vector<VariantCase> variant_cases() {
+  using V = ops::GemmVariant;
+  std::vector<VariantCase> out;
+  const V s = V::SharedMemory;
+  out.push_back({s, 1, 1, 1, true, false, false});
+  out.push_back({s, 3, 17, 61, true, true, true});
+  out.push_back({s, 17, 3, 127, false, false, false, true, true});
+  out.push_back({s, 61, 127, 3, true, true, false});
+  out.push_back({s, 127, 61, 17, true, false, true, true, true});
+  out.push_back({s, 196, 48, 256, true, false, true});
+  out.push_back({s, 768, 40, 128, false, false, true, true, true});
+  out.push_back({s, 20, 769, 64, true, true, true, true, true});
+  out.push_back({s, 63, 96, 768, true, false, false});
+  out.push_back({s, 5, 33, 36, true, true, true, false});   // PyTorch layout, K % 4 == 0
+  out.push_back({s, 17, 61, 19, true, false, true, false});  // PyTorch layout, odd K
+  // The tiled kernel forced: on CPU devices Auto already runs it on the lists
+  // above (each new tile shape costs lavapipe seconds of JIT), so a few cases
+  // for GPUs, where Auto runs the shared-memory kernel.
+  const V t = V::CpuTiled;
+  out.push_back({t, 3, 17, 61, true, true, true});
+  out.push_back({t, 127, 61, 17, true, false, true, true, true});
+  out.push_back({t, 20, 769, 64, true, true, true, true, true});
+  out.push_back({t, 17, 61, 19, true, false, true, false});
+  out.push_back({s, 61, 127, 64, true, false, true, true, false, {128, 128, 16, 8, 8}});  // largest sub-tile
+  out.push_back({s, 127, 61, 17, true, false, true, true, true, {16, 32, 4, 1, 2}});     // smallest K step
+  out.push_back({s, 63, 70, 130, false, true, false, true, false, {32, 16, 32, 4, 1}});  // long K step, odd tail
+  out.push_back({s, 40, 50, 60, true, false, true, false, false, {24, 40, 8, 3, 5}});    // odd sub-tiles
+  return out;
+}
+
+INSTANTIATE_TEST_SUITE_P(Variants, GemmVariantTest, ::testing::ValuesIn(variant_cases()), variant_case_name);
+
+// Cooperative matrices: a separate test, so that a device without them shows
+// one visible skip naming the missing capability.
+TEST_F(GemmVariantTest, CoopMatrixMatchesReference) {
+  const auto why = ops::gemm_variant_unavailable(ctx().info(), ops::GemmVariant::CoopMatrix);
+  if (!why.empty()) {
+    // Forcing it must refuse, not fall back silently to another kernel.
+    auto dx = r3::test::upload({4, 8}, std::vector<float>(32, 1.f));
+    auto pw = ops::upload_packed_linear_weight(ctx(), std::vector<float>(24, 1.f), 3, 8);
+    auto dy = r3::test::poisoned({4, 3});
+    CommandStream cs(ctx());
+    ops::LinearOptions opt;
+    opt.variant = ops::GemmVariant::CoopMatrix;
+    EXPECT_THROW(ops::record_linear(cs, ctx(), dx, pw, dy, opt), Error);
+    GTEST_SKIP() << "cooperative-matrix GEMM not run: " << why;
+  }
+  for (const auto& c : variant_cases())
+    if (c.variant == ops::GemmVariant::SharedMemory && !c.tile.bm) check_variant_case(ctx(), c, ops::GemmVariant::CoopMatrix);
+}
+
+TEST(GemmVariant, AutoPicksByDevice) {
+  DeviceInfo cpu, gpu;
+  cpu.type = VK_PHYSICAL_DEVICE_TYPE_CPU;
+  gpu.type = VK_PHYSICAL_DEVICE_TYPE_DISCRETE_GPU;
+  ops::LinearOptions o;
+  EXPECT_EQ(ops::resolve_gemm_variant(cpu, o), ops::GemmVariant::CpuTiled);
+  EXPECT_EQ(ops::resolve_gemm_variant(gpu, o), ops::GemmVariant::SharedMemory);
+  o.tile_m = 8;  // a register tile means the tiled kernel
+  EXPECT_EQ(ops::resolve_gemm_variant(gpu, o), ops::GemmVariant::CpuTiled);
+  o.variant = ops::GemmVariant::SharedMemory;  // forced wins
+  EXPECT_EQ(ops::resolve_gemm_variant(cpu, o), ops::GemmVariant::SharedMemory);
+  EXPECT_NE(ops::gemm_variant_unavailable(gpu, ops::GemmVariant::CoopMatrix).find("device lacks VK_KHR_cooperative_matrix"),
+            std::string::npos);
+  for (auto v : {ops::GemmVariant::Auto, ops::GemmVariant::CpuTiled, ops::GemmVariant::SharedMemory,
+                 ops::GemmVariant::CoopMatrix})
+    EXPECT_EQ(ops::parse_gemm_variant(ops::gemm_variant_name(v)), v);
+  EXPECT_THROW(ops::parse_gemm_variant("tensor-cores"), Error);
+}
+
+TEST(GemmVariant, SharedMemoryTilesFitTheDevice) {
+  DeviceInfo d;
+  d.max_workgroup_invocations = 1024, d.max_workgroup_size[0] = 1024, d.max_shared_memory = 32768;
+  auto t = ops::resolve_smem_tile(d, 768, {});
+  EXPECT_EQ(t.bm, 64);
+  EXPECT_EQ(t.bn, 64);
+  EXPECT_EQ((t.bm / t.tm) * (t.bn / t.tn), 256);
+  EXPECT_EQ(ops::resolve_smem_tile(d, 3, {}).bm, 32);  // short inputs: half-height blocks
+  // A small device: the defaults shrink to its limits.
+  d.max_workgroup_invocations = d.max_workgroup_size[0] = 128;
+  d.max_shared_memory = 4096;
+  t = ops::resolve_smem_tile(d, 768, {});
+  EXPECT_LE((t.bm / t.tm) * (t.bn / t.tn), 128);
+  EXPECT_LE((t.bk * (t.bm + 1) + t.bk * t.bn) * 4, 4096);
+  EXPECT_EQ(t.bm % t.tm, 0);
+  EXPECT_EQ(t.bk % 4, 0);
+  // Forced tiles past the limits, or malformed, are refused by name.
+  EXPECT_THROW(ops::resolve_smem_tile(d, 768, {128, 128, 16, 8, 8}), Error);  // 17 KB of shared memory
+  EXPECT_THROW(ops::resolve_smem_tile(d, 768, {64, 64, 16, 2, 2}), Error);    // 1024 invocations
+  EXPECT_THROW(ops::resolve_smem_tile(d, 768, {64, 64, 6, 4, 4}), Error);     // BK not a multiple of 4
+  EXPECT_THROW(ops::resolve_smem_tile(d, 768, {64, 64, 8, 3, 4}), Error);     // TM does not divide BM
+}
+
+TEST_F(GemmVariantTest, SharedMemoryRefusesTilesOverTheDeviceLimit) {
+  const auto& info = ctx().info();
+  // 256 x 256 x 64: 131 KB of shared memory, more than any device's compute limit here.
+  const ops::SmemTile huge{256, 256, 64, 8, 8};
+  if ((64 * 257 + 64 * 256) * 4 <= int64_t(info.max_shared_memory)) GTEST_SKIP() << "device allows that much shared memory";
+  auto dx = r3::test::upload({4, 8}, std::vector<float>(32, 1.f));
+  auto pw = ops::upload_packed_linear_weight(ctx(), std::vector<float>(24, 1.f), 3, 8);
+  auto dy = r3::test::poisoned({4, 3});
+  CommandStream cs(ctx());
+  ops::LinearOptions opt;
+  opt.variant = ops::GemmVariant::SharedMemory;
+  opt.smem = huge;
+  try {
+    ops::record_linear(cs, ctx(), dx, pw, dy, opt);
+    ADD_FAILURE() << "a tile over the shared-memory limit was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("shared memory"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 
 namespace {

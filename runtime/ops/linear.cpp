@@ -1,5 +1,8 @@
 #include "runtime/ops/linear.h"
 
+#include <algorithm>
+
+#include "runtime/error.h"
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/param_format.h"
 
@@ -59,6 +62,96 @@ PackedLinearWeight record_pack_linear_weight(CommandStream& cs, Context& ctx, co
   cs.dispatch(k, {bind(w, param_texel_format(w)), bind(pw.packed)}, push, linear_groups(ctx, total, 64),
               "linear weight pack " + w.shape_str());
   return pw;
+}
+
+const char* gemm_variant_name(GemmVariant v) {
+  switch (v) {
+    case GemmVariant::Auto: return "auto";
+    case GemmVariant::CpuTiled: return "cpu-tiled";
+    case GemmVariant::SharedMemory: return "smem";
+    case GemmVariant::CoopMatrix: return "coopmat";
+  }
+  return "?";
+}
+
+GemmVariant parse_gemm_variant(const std::string& name) {
+  for (GemmVariant v : {GemmVariant::Auto, GemmVariant::CpuTiled, GemmVariant::SharedMemory, GemmVariant::CoopMatrix})
+    if (name == gemm_variant_name(v)) return v;
+  throw Error("unknown GEMM variant '" + name + "' (auto, cpu-tiled, smem, coopmat)");
+}
+
+namespace {
+
+// The cooperative-matrix shader (shaders/gemm_coopmat.comp) is not part of this
+// build: glslc from shaderc 2023.2 / glslang 12 has no GL_KHR_cooperative_matrix.
+bool coopmat_shader_built() { return !embedded_shader("gemm_coopmat").empty(); }
+
+// Shared memory of gemm_smem.comp for a tile (xs is padded to BM + 1 columns).
+int64_t smem_bytes(const SmemTile& t) { return (int64_t(t.bk) * (t.bm + 1) + int64_t(t.bk) * t.bn) * 4; }
+
+}  // namespace
+
+std::string gemm_variant_unavailable(const DeviceInfo& info, GemmVariant v) {
+  switch (v) {
+    case GemmVariant::Auto:
+    case GemmVariant::CpuTiled: return "";
+    case GemmVariant::SharedMemory: {
+      const SmemTile smallest{16, 16, 4, 2, 2};  // 64 invocations
+      if (info.max_workgroup_invocations < 64 || info.max_workgroup_size[0] < 64)
+        return "device allows fewer than 64 invocations per workgroup";
+      if (smem_bytes(smallest) > int64_t(info.max_shared_memory))
+        return "device has only " + std::to_string(info.max_shared_memory) + " bytes of shared memory";
+      return "";
+    }
+    case GemmVariant::CoopMatrix: {
+      std::string why;
+      if (!info.cooperative_matrix) why = "device lacks VK_KHR_cooperative_matrix";
+      else if (!info.cooperative_matrix_f16_f32)
+        why = "device's VK_KHR_cooperative_matrix has no fp16 x fp16 -> fp32 subgroup shape";
+      if (!coopmat_shader_built())
+        why += std::string(why.empty() ? "" : "; ") +
+               "this build has no cooperative-matrix shader (its glslc cannot compile GL_KHR_cooperative_matrix)";
+      return why;
+    }
+  }
+  return "unknown variant";
+}
+
+GemmVariant resolve_gemm_variant(const DeviceInfo& info, const LinearOptions& opt) {
+  if (opt.variant != GemmVariant::Auto) return opt.variant;
+  if (opt.tile_m || opt.tile_n || opt.interleave >= 0) return GemmVariant::CpuTiled;
+  return info.is_cpu() || info.is_llvmpipe() ? GemmVariant::CpuTiled : GemmVariant::SharedMemory;
+}
+
+SmemTile resolve_smem_tile(const DeviceInfo& info, int64_t M, const SmemTile& req) {
+  SmemTile t;
+  // Defaults: 64 x 64 blocks (32 rows for short inputs), BK 16, 4 x 4 per
+  // invocation (256 invocations, 8.3 KiB of shared memory).
+  t.bm = req.bm ? req.bm : M <= 32 ? 32 : 64;
+  t.bn = req.bn ? req.bn : 64;
+  t.bk = req.bk ? req.bk : 16;
+  t.tm = req.tm ? req.tm : std::clamp(t.bm / 16, 1, 8);
+  t.tn = req.tn ? req.tn : std::clamp(t.bn / 16, 1, 8);
+  const auto invocations = [&] { return int64_t(t.bm / std::max(t.tm, 1)) * (t.bn / std::max(t.tn, 1)); };
+  const int64_t max_inv = std::min<int64_t>(info.max_workgroup_invocations, info.max_workgroup_size[0]);
+  // Fit the defaults to small devices: larger sub-tiles, then a shorter K step.
+  while (invocations() > max_inv && !req.tm && t.tm < 8 && t.bm % (2 * t.tm) == 0) t.tm *= 2;
+  while (invocations() > max_inv && !req.tn && t.tn < 8 && t.bn % (2 * t.tn) == 0) t.tn *= 2;
+  while (smem_bytes(t) > int64_t(info.max_shared_memory) && !req.bk && t.bk > 4) t.bk /= 2;
+  const std::string op = "linear (shared-memory variant)";
+  const std::string tile = "tile " + std::to_string(t.bm) + "x" + std::to_string(t.bn) + "x" + std::to_string(t.bk) +
+                           " with " + std::to_string(t.tm) + "x" + std::to_string(t.tn) + " per invocation";
+  require(t.bm >= 1 && t.bm <= 256 && t.bn >= 1 && t.bn <= 256, op, tile + ": BM and BN must be 1..256");
+  require(t.bk >= 4 && t.bk <= 64 && t.bk % 4 == 0, op, tile + ": BK must be a multiple of 4 in 4..64");
+  require(t.tm >= 1 && t.tm <= 8 && t.tn >= 1 && t.tn <= 8 && t.bm % t.tm == 0 && t.bn % t.tn == 0, op,
+          tile + ": TM, TN must be 1..8 and divide BM, BN");
+  require(invocations() <= max_inv, op,
+          tile + ": " + std::to_string(invocations()) + " invocations per workgroup, the device allows " +
+              std::to_string(max_inv));
+  require(smem_bytes(t) <= int64_t(info.max_shared_memory), op,
+          tile + ": needs " + std::to_string(smem_bytes(t)) + " bytes of shared memory, the device allows " +
+              std::to_string(info.max_shared_memory));
+  return t;
 }
 
 namespace {
@@ -129,6 +222,33 @@ void record_tiled(CommandStream& cs, Context& ctx, const DeviceTensor& x, const 
                   std::to_string(K));
 }
 
+// The shared-memory kernel; w_packed selects the W layout (wn: its texel columns).
+void record_smem(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& wt, bool w_packed,
+                 int64_t wn, int64_t M, int64_t N, int64_t K, const DeviceTensor& y, const LinearOptions& opt) {
+  if (auto why = gemm_variant_unavailable(ctx.info(), GemmVariant::SharedMemory); !why.empty())
+    throw Error("linear: the shared-memory variant cannot run: " + why);
+  const SmemTile t = resolve_smem_tile(ctx.info(), M, opt.smem);
+  const bool vec_x = K % 4 == 0 && x.offset % 16 == 0;
+  SpecConstants sc;
+  sc.set(0, (t.bm / t.tm) * (t.bn / t.tn)).set(1, t.bm).set(2, t.bn).set(3, t.bk).set(4, t.tm).set(5, t.tn)
+      .set(6, vec_x ? 1 : 0).set(7, w_packed ? 1 : 0).set(8, opt.activation == Activation::Gelu ? 1 : 0);
+  const Kernel& k = ctx.kernels().get("gemm_smem", sc);
+  struct { int32_t M, N, K, wn, has_bias, has_residual; } push{
+      int32_t(M), int32_t(N), int32_t(K), int32_t(wn), opt.bias ? 1 : 0, opt.residual ? 1 : 0};
+  const VkFormat w_format = w_packed ? param_texel_format(wt, true) : VK_FORMAT_R32_SFLOAT;
+  cs.dispatch(k,
+              {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(wt, w_format),
+               bind_optional(ctx, opt.bias, param_texel_format(opt.bias)), bind_optional(ctx, opt.residual), bind(y)},
+              push, {ceil_div(N, t.bn), ceil_div(M, t.bm), 1},
+              std::string(w_packed ? "linear(packed, smem) " : "linear(smem) ") + std::to_string(M) + "x" +
+                  std::to_string(N) + "x" + std::to_string(K));
+}
+
+void refuse_coopmat(const Context& ctx) {
+  auto why = gemm_variant_unavailable(ctx.info(), GemmVariant::CoopMatrix);
+  throw Error("linear: the cooperative-matrix variant cannot run: " + (why.empty() ? std::string("not implemented") : why));
+}
+
 }  // namespace
 
 void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
@@ -139,6 +259,11 @@ void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   const int64_t M = check_linear(x, N, K, y, opt);
   require(w.dtype == DType::F32, op, "float32 weight only (pack float16 weights)");
   require(N * K < (int64_t(1) << 31), op, "weight too large for 32-bit indexing");
+  switch (resolve_gemm_variant(ctx.info(), opt)) {
+    case GemmVariant::SharedMemory: record_smem(cs, ctx, x, w, false, N, M, N, K, y, opt); return;
+    case GemmVariant::CoopMatrix: refuse_coopmat(ctx); return;
+    default: break;
+  }
   // PyTorch layout read as RGBA texels by the tiled kernel (~30% slower than packed).
   if (K % 4 == 0 && x.offset % 16 == 0 && w.offset % 16 == 0 && (opt.tile_n == 0 || opt.tile_n % 4 == 0)) {
     record_tiled(cs, ctx, x, w, false, N, M, N, K, y, opt);
@@ -168,6 +293,13 @@ void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   require(w.packed.offset % 16 == 0, op, "packed weight must start 16-byte aligned");
   require(w.packed.numel() < (int64_t(1) << 31), op, "packed weight too large for 32-bit indexing");
   const int64_t M = check_linear(x, w.n, w.k, y, opt);
+  switch (resolve_gemm_variant(ctx.info(), opt)) {
+    case GemmVariant::SharedMemory:
+      record_smem(cs, ctx, x, w.packed, true, linear_packed_columns(w.n), M, w.n, w.k, y, opt);
+      return;
+    case GemmVariant::CoopMatrix: refuse_coopmat(ctx); return;
+    default: break;
+  }
   record_tiled(cs, ctx, x, w.packed, true, linear_packed_columns(w.n), M, w.n, w.k, y, opt);
 }
 

@@ -8,10 +8,34 @@
 #include <vector>
 
 #include "runtime/command_stream.h"
+#include "runtime/context.h"
 
 namespace r3::ops {
 
 enum class Activation { None, Gelu };
+
+// GEMM kernel variants (issue #6). Auto picks by device: CpuTiled on CPU
+// devices (lavapipe), SharedMemory on GPUs. Tests and the bench force one.
+// - CpuTiled: gemm_tiled.comp, large register tiles, texel loads, no shared
+//   memory (the fast path on lavapipe; runs on any device).
+// - SharedMemory: gemm_smem.comp, BM x BN workgroup tiles with X and W staged
+//   in shared memory, TM x TN register sub-tiles (tile sizes: SmemTile).
+// - CoopMatrix: VK_KHR_cooperative_matrix. Not built: the toolchain's glslc
+//   (glslang 12) cannot compile GL_KHR_cooperative_matrix; gemm_variant_unavailable
+//   says so, and record_linear refuses it.
+enum class GemmVariant { Auto, CpuTiled, SharedMemory, CoopMatrix };
+const char* gemm_variant_name(GemmVariant v);  // "auto", "cpu-tiled", "smem", "coopmat"
+// Parses a name above; throws r3::Error naming the accepted names.
+GemmVariant parse_gemm_variant(const std::string& name);
+// Why `v` cannot run on the device ("" if it can), e.g. "device lacks VK_KHR_cooperative_matrix".
+std::string gemm_variant_unavailable(const DeviceInfo& info, GemmVariant v);
+
+// Shared-memory variant tiles; 0 picks by shape and device limits. BK counts
+// K values (multiple of 4); (BM/TM)*(BN/TN) invocations per workgroup; shared
+// memory (BK*(BM+1) + BK*BN) * 4 bytes must fit maxComputeSharedMemorySize.
+struct SmemTile {
+  int bm = 0, bn = 0, bk = 0, tm = 0, tn = 0;
+};
 
 struct LinearOptions {
   const DeviceTensor* bias = nullptr;      // [N]
@@ -23,7 +47,17 @@ struct LinearOptions {
   // columns: 4, 8 or 16.
   int tile_m = 0, tile_n = 0;
   int interleave = -1;  // tiled kernel column order (see gemm_tiled.comp): -1 by shape, 0 / 1 forced
+  // Kernel variant. tile_m / tile_n / interleave are CpuTiled options: with
+  // any of them set, Auto means CpuTiled.
+  GemmVariant variant = GemmVariant::Auto;
+  SmemTile smem;  // SharedMemory tiles
 };
+
+// The concrete variant `opt` runs on `info` (never Auto).
+GemmVariant resolve_gemm_variant(const DeviceInfo& info, const LinearOptions& opt);
+// The SharedMemory tiles chosen for M rows (opt.smem with zeros filled in);
+// throws r3::Error when a tile breaks the rules above or the device limits.
+SmemTile resolve_smem_tile(const DeviceInfo& info, int64_t M, const SmemTile& requested);
 
 // Packed Linear weight layout, [K4][NP][4] with K4 = ceil(K/4) and NP = N
 // rounded up to kLinearPackAlign, zero padded: float index (k4*NP + n)*4 + c
@@ -56,8 +90,8 @@ PackedLinearWeight record_pack_linear_weight(CommandStream& cs, Context& ctx, co
                                              const std::string& label = "linear weight (packed)");
 
 // x: [..., K] (M = numel / K rows), w: [N, K], y: [..., N] with M rows. Any
-// shape; K % 4 == 0 with 16-byte aligned x / w uses the tiled kernel, else the
-// small-tile fallback. FLOPs: 2 * M * N * K.
+// shape. CpuTiled: K % 4 == 0 with 16-byte aligned x / w uses the tiled kernel,
+// else the small-tile fallback; SharedMemory: any shape. FLOPs: 2 * M * N * K.
 void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
                    const DeviceTensor& y, const LinearOptions& opt = {});
 

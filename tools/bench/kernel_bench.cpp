@@ -9,13 +9,43 @@
 namespace r3::bench {
 
 int run_kernel_bench(const std::vector<std::string>& argv) {
-  tools::Args args(argv, {"help"}, {"filter", "device", "reps"});
+  tools::Args args(argv, {"help"}, {"filter", "device", "reps", "variant"});
+  auto join = [](const std::vector<std::string>& v) {
+    std::string s;
+    for (auto& x : v) s += (s.empty() ? "" : ", ") + x;
+    return s;
+  };
   if (args.flag("help")) {
     std::printf(
-        "usage: regist3r bench kernels [--filter REGEX] [--device D] [--reps N]\n"
+        "usage: regist3r bench kernels [--filter REGEX] [--device D] [--reps N] [--variant LIST]\n"
         "  Times each kernel at the real model's shapes (GPU timestamps, median of N runs, default 5)\n"
-        "  and prints GFLOP/s (compute-bound ops) or GB/s (memory-bound ops).\n");
+        "  and prints GFLOP/s (compute-bound ops) or GB/s (memory-bound ops).\n"
+        "  --variant: comma-separated kernel variants to time, or 'all' (default: auto, the one the\n"
+        "  model uses on this device); variants the device cannot run are listed as not run.\n"
+        "    linear:     %s\n"
+        "    layer_norm: %s\n",
+        join(linear_variant_names()).c_str(), join(layer_norm_variant_names()).c_str());
     return 0;
+  }
+  std::vector<std::string> variants;
+  {
+    const std::string list = args.get_or("variant", "auto");
+    size_t start = 0;
+    while (start <= list.size()) {
+      size_t end = list.find(',', start);
+      if (end == std::string::npos) end = list.size();
+      std::string name = list.substr(start, end - start);
+      auto known = [&](const std::vector<std::string>& names) {
+        return std::find(names.begin(), names.end(), name) != names.end();
+      };
+      if (name != "all" && !known(linear_variant_names()) && !known(layer_norm_variant_names())) {
+        std::fprintf(stderr, "regist3r bench kernels: unknown --variant '%s' (all; linear: %s; layer_norm: %s)\n",
+                     name.c_str(), join(linear_variant_names()).c_str(), join(layer_norm_variant_names()).c_str());
+        return 1;
+      }
+      variants.push_back(name);
+      start = end + 1;
+    }
   }
   std::regex filter(args.get_or("filter", ".*"));
   const int reps = std::max(1, args.get_int("reps", 5));
@@ -27,11 +57,16 @@ int run_kernel_bench(const std::vector<std::string>& argv) {
               info.name.c_str(), info.type_name().c_str(), info.driver_name.c_str(), info.driver_info.c_str(),
               info.api_version_str().c_str(), reps);
   if (!info.timestamps) std::printf("note: no timestamp support; times are submit-to-fence wall times\n");
-  std::printf("%-14s %-18s %10s %10s %10s\n", "kernel", "shape", "median ms", "GFLOP/s", "GB/s");
+  std::printf("%-14s %-10s %-18s %10s %10s %10s\n", "kernel", "variant", "shape", "median ms", "GFLOP/s", "GB/s");
   int run = 0;
-  for (auto& c : kernel_bench_cases()) {
-    if (!std::regex_search(c.name + " " + c.shape, filter)) continue;
+  for (auto& c : kernel_bench_cases(variants)) {
+    if (!std::regex_search(c.name + " " + c.variant + " " + c.shape, filter)) continue;
     ++run;
+    if (std::string why = c.unavailable ? c.unavailable(info) : ""; !why.empty()) {
+      std::printf("%-14s %-10s %-18s not run (%s)\n", c.name.c_str(), c.variant.c_str(), c.shape.c_str(), why.c_str());
+      std::fflush(stdout);
+      continue;
+    }
     auto record = c.setup(ctx);
     CommandStream cs(ctx, /*profile=*/true);
     record(cs);  // warm-up (also creates the pipeline)
@@ -52,7 +87,7 @@ int run_kernel_bench(const std::vector<std::string>& argv) {
     char gf[32] = "-", gb[32] = "-";
     if (c.flops > 0) std::snprintf(gf, sizeof gf, "%.1f", c.flops / (med * 1e6));
     if (c.bytes > 0) std::snprintf(gb, sizeof gb, "%.1f", c.bytes / (med * 1e6));
-    std::printf("%-14s %-18s %10.2f %10s %10s\n", c.name.c_str(), c.shape.c_str(), med, gf, gb);
+    std::printf("%-14s %-10s %-18s %10.2f %10s %10s\n", c.name.c_str(), c.variant.c_str(), c.shape.c_str(), med, gf, gb);
     std::fflush(stdout);
   }
   if (!run) {

@@ -28,9 +28,11 @@ DeviceTensor filled(Context& ctx, std::vector<int64_t> shape, float scale, const
   return t;
 }
 
-KernelBenchCase linear_case(int64_t M, int64_t K, int64_t N, bool gelu = false) {
+KernelBenchCase linear_case(int64_t M, int64_t K, int64_t N, bool gelu, ops::GemmVariant variant) {
   KernelBenchCase c;
   c.name = gelu ? "linear+gelu" : "linear";
+  c.variant = ops::gemm_variant_name(variant);
+  c.unavailable = [variant](const DeviceInfo& info) { return ops::gemm_variant_unavailable(info, variant); };
   c.shape = std::to_string(M) + "x" + std::to_string(K) + "x" + std::to_string(N);
   c.flops = 2.0 * double(M) * double(N) * double(K);
   c.setup = [=](Context& ctx) {
@@ -40,8 +42,9 @@ KernelBenchCase linear_case(int64_t M, int64_t K, int64_t N, bool gelu = false) 
         ops::upload_packed_linear_weight(ctx, filled_values(N * K, 0.05f), N, K, "w (packed)"));
     auto b = std::make_shared<DeviceTensor>(filled(ctx, {N}, 1.f, "b"));
     auto y = std::make_shared<DeviceTensor>(DeviceTensor::create(ctx, {M, N}, DType::F32, "y"));
-    return std::function<void(CommandStream&)>([&ctx, x, w, b, y, gelu](CommandStream& cs) {
+    return std::function<void(CommandStream&)>([&ctx, x, w, b, y, gelu, variant](CommandStream& cs) {
       ops::LinearOptions o;
+      o.variant = variant;
       o.bias = b.get();
       o.activation = gelu ? ops::Activation::Gelu : ops::Activation::None;
       ops::record_linear(cs, ctx, *x, *w, *y, o);
@@ -78,16 +81,18 @@ KernelBenchCase attention_case(int64_t heads, int64_t n, int64_t d) {
   return c;
 }
 
-KernelBenchCase layer_norm_case(int64_t M, int64_t C) {
+KernelBenchCase layer_norm_case(int64_t M, int64_t C, ops::LayerNormVariant variant) {
   KernelBenchCase c;
   c.name = "layer_norm";
+  c.variant = ops::layer_norm_variant_name(variant);
+  c.unavailable = [variant](const DeviceInfo& info) { return ops::layer_norm_variant_unavailable(info, variant); };
   c.shape = std::to_string(M) + "x" + std::to_string(C);
   c.bytes = 2.0 * double(M * C) * 4;
   c.setup = [=](Context& ctx) {
     auto x = keep(filled(ctx, {M, C}, 1.f, "x")), y = keep(DeviceTensor::create(ctx, {M, C}, DType::F32, "y"));
     auto g = keep(filled(ctx, {C}, 1.f, "g")), b = keep(filled(ctx, {C}, 1.f, "b"));
     return std::function<void(CommandStream&)>(
-        [&ctx, x, y, g, b](CommandStream& cs) { ops::record_layer_norm(cs, ctx, *x, *g, *b, *y, 1e-6f); });
+        [&ctx, x, y, g, b, variant](CommandStream& cs) { ops::record_layer_norm(cs, ctx, *x, *g, *b, *y, 1e-6f, variant); });
   };
   return c;
 }
@@ -157,24 +162,57 @@ KernelBenchCase patch_embed_case(int64_t cin, int64_t H, int64_t W) {
   return c;
 }
 
+const ops::GemmVariant kGemmVariants[] = {ops::GemmVariant::Auto, ops::GemmVariant::CpuTiled,
+                                          ops::GemmVariant::SharedMemory, ops::GemmVariant::CoopMatrix};
+const ops::LayerNormVariant kLayerNormVariants[] = {ops::LayerNormVariant::Auto, ops::LayerNormVariant::PerRow,
+                                                    ops::LayerNormVariant::Subgroup};
+
+// The variants of one op family named in `wanted` ("all": every one), else {Auto}.
+template <class V, size_t N, class NameFn>
+std::vector<V> selected(const V (&all)[N], NameFn name, const std::vector<std::string>& wanted) {
+  std::vector<V> out;
+  for (V v : all)
+    for (auto& w : wanted)
+      if (w == "all" || w == name(v)) {
+        out.push_back(v);
+        break;
+      }
+  if (out.empty()) out.push_back(all[0]);
+  return out;
+}
+
 }  // namespace
 
-std::vector<KernelBenchCase> kernel_bench_cases() {
+std::vector<std::string> linear_variant_names() {
+  std::vector<std::string> out;
+  for (auto v : kGemmVariants) out.push_back(ops::gemm_variant_name(v));
+  return out;
+}
+
+std::vector<std::string> layer_norm_variant_names() {
+  std::vector<std::string> out;
+  for (auto v : kLayerNormVariants) out.push_back(ops::layer_norm_variant_name(v));
+  return out;
+}
+
+std::vector<KernelBenchCase> kernel_bench_cases(const std::vector<std::string>& variants) {
   std::vector<KernelBenchCase> cases;
-  for (int64_t M : {768, 196}) {
-    cases.push_back(linear_case(M, 1024, 3072));        // encoder qkv
-    cases.push_back(linear_case(M, 1024, 1024));        // encoder proj
-    cases.push_back(linear_case(M, 1024, 4096, true));  // encoder fc1 + GELU
-    cases.push_back(linear_case(M, 4096, 1024));        // encoder fc2
-    cases.push_back(linear_case(M, 768, 2304));         // decoder qkv
-    cases.push_back(linear_case(M, 768, 3072, true));   // decoder fc1 + GELU
-    cases.push_back(linear_case(M, 3072, 768));         // decoder fc2
-    cases.push_back(linear_case(M, 1024, 768));         // decoder_embed
-  }
+  for (int64_t M : {768, 196})
+    for (auto v : selected(kGemmVariants, ops::gemm_variant_name, variants)) {
+      cases.push_back(linear_case(M, 1024, 3072, false, v));  // encoder qkv
+      cases.push_back(linear_case(M, 1024, 1024, false, v));  // encoder proj
+      cases.push_back(linear_case(M, 1024, 4096, true, v));   // encoder fc1 + GELU
+      cases.push_back(linear_case(M, 4096, 1024, false, v));  // encoder fc2
+      cases.push_back(linear_case(M, 768, 2304, false, v));   // decoder qkv
+      cases.push_back(linear_case(M, 768, 3072, true, v));    // decoder fc1 + GELU
+      cases.push_back(linear_case(M, 3072, 768, false, v));   // decoder fc2
+      cases.push_back(linear_case(M, 1024, 768, false, v));   // decoder_embed
+    }
   cases.push_back(attention_case(16, 768, 64));  // encoder self-attention at 512x384
   cases.push_back(attention_case(12, 768, 64));  // decoder
   cases.push_back(attention_case(16, 196, 64));  // 224x224
-  cases.push_back(layer_norm_case(768, 1024));
+  for (auto v : selected(kLayerNormVariants, ops::layer_norm_variant_name, variants))
+    cases.push_back(layer_norm_case(768, 1024, v));
   cases.push_back(rope_case(24, 32, 16, 64));
   // DPT head at 512x384 (h x w = 24 x 32 tokens).
   cases.push_back(conv_case(256, 256, 3, 96, 128));   // refinenet2 RCU

@@ -2,6 +2,8 @@
 #include <cstdio>
 
 #include "runtime/context.h"
+#include "runtime/ops/layer_norm.h"
+#include "runtime/ops/linear.h"
 #include "tools/args.h"
 #include "tools/command.h"
 
@@ -18,7 +20,19 @@ int run_devices(const std::vector<std::string>& argv) {
     std::fprintf(stderr, "regist3r devices: no Vulkan devices found (install mesa-vulkan-drivers for lavapipe)\n");
     return 1;
   }
-  for (auto& d : devices) std::printf("%s", d.summary().c_str());
+  for (auto& d : devices) {
+    std::printf("%s", d.summary().c_str());
+    // Kernel variants (issue #6): what Auto picks here, and what can run at all.
+    namespace ops = r3::ops;
+    auto runs = [](const std::string& why) { return why.empty() ? std::string("runs") : "not run (" + why + ")"; };
+    std::printf("    kernel variants: linear auto = %s; smem %s; coopmat %s\n",
+                ops::gemm_variant_name(ops::resolve_gemm_variant(d, {})),
+                runs(ops::gemm_variant_unavailable(d, ops::GemmVariant::SharedMemory)).c_str(),
+                runs(ops::gemm_variant_unavailable(d, ops::GemmVariant::CoopMatrix)).c_str());
+    std::printf("                     layer_norm auto = %s; subgroup %s\n",
+                ops::layer_norm_variant_name(ops::resolve_layer_norm_variant(d, ops::LayerNormVariant::Auto)),
+                runs(ops::layer_norm_variant_unavailable(d, ops::LayerNormVariant::Subgroup)).c_str());
+  }
   return 0;
 }
 

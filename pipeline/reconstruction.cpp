@@ -19,12 +19,6 @@ HostTensor image_tensor(const PreprocessedImage& im) {
   return HostTensor::from_floats({1, 3, im.height, im.width}, im.chw);
 }
 
-HostTensor stack_images(const std::vector<const PreprocessedImage*>& ims) {
-  std::vector<float> v;
-  for (auto* im : ims) v.insert(v.end(), im->chw.begin(), im->chw.end());
-  return HostTensor::from_floats({int64_t(ims.size()), 3, ims[0]->height, ims[0]->width}, std::move(v));
-}
-
 std::vector<float> sample_values(const HostTensor& t, int64_t b) {
   auto v = t.to_float();
   const int64_t per = t.numel() / t.shape[0];
@@ -106,7 +100,7 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
                   " after preprocessing, the first is " + std::to_string(W) + "x" + std::to_string(H) +
                   "; use the consistent shape (the default)");
   const auto grid = dust3r.grid(1, H, W);
-  const int64_t N = grid.tokens(), Ce = dcfg.enc_dim;
+  const int64_t Ce = dcfg.enc_dim;
   const StageFlops fl = stage_flops(dcfg, H, W);
 
   // 2. Encode every image once (DUSt3R encoder), affinity from the features.

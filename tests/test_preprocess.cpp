@@ -59,8 +59,9 @@ void expect_matches_golden(const PreprocessedImage& img, const SafetensorsFile& 
   if (d.differing) std::printf("  %s: %zu/%zu values off by one\n", key.c_str(), d.differing, d.count);
   // PNG decoding is lossless, so there the tolerance only hides resampling bugs
   // (e.g. a coefficient rounding slip shows up as a few off-by-one values): be exact.
-  if (key.size() > 4 && key.compare(key.size() - 4, 4, ".png") == 0)
+  if (key.size() > 4 && key.compare(key.size() - 4, 4, ".png") == 0) {
     EXPECT_EQ(d.differing, 0u) << key << ": PNG input must match exactly";
+  }
 }
 
 std::vector<std::string> golden_files(const std::string& dir) {

@@ -115,6 +115,9 @@ void NetworkBase::require_stage(const std::vector<std::string>& groups) {
   // size (from earlier calls) needs little more, a fresh one up to 384 MiB.
   const size_t want = size_t(384) << 20, floor = size_t(64) << 20, have = ws_.bytes();
   weights_.require(groups, std::max(floor, have >= want ? floor : want - have));
+  std::string stage;
+  for (auto& g : groups) stage += (stage.empty() ? "" : " + ") + g;
+  ws_.set_stage(stage);
 }
 
 void NetworkBase::stage_begin() { stage_start_ = std::chrono::steady_clock::now(); }

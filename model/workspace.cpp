@@ -1,5 +1,6 @@
 #include "model/workspace.h"
 
+#include "runtime/error.h"
 #include "runtime/ops/rope2d.h"
 
 namespace r3 {
@@ -11,7 +12,13 @@ DeviceTensor Workspace::get(const std::string& slot, std::vector<int64_t> shape)
   auto& buf = slots_[slot];
   if (!buf || buf->size() < t.bytes()) {
     buf.reset();  // release the smaller one first
-    buf = Buffer::create(ctx_, t.bytes(), "activations:" + slot);
+    try {
+      buf = Buffer::create(ctx_, t.bytes(), "activations:" + slot);
+    } catch (const Error& e) {
+      slots_.erase(slot);  // no empty slot left behind
+      throw Error("stage '" + stage_ + "': activations " + t.shape_str() + " do not fit: " + e.what() +
+                  " (try a smaller --batch or --size, or --weights f16 where the weights are f32)");
+    }
   }
   t.buffer = buf;
   return t;
@@ -34,7 +41,7 @@ const ops::PackedConv2dWeight& Workspace::packed_conv(CommandStream& cs, const s
 
 size_t Workspace::bytes() const {
   size_t b = 0;
-  for (auto& [k, v] : slots_) b += v->size();
+  for (auto& [k, v] : slots_) b += v ? v->size() : 0;
   for (auto& [k, v] : packed_convs_) b += v.packed.bytes();
   return b;
 }

@@ -20,6 +20,7 @@ class Workspace {
   // A float32 tensor of `shape` in slot `slot` (contents undefined).
   DeviceTensor get(const std::string& slot, std::vector<int64_t> shape);
   size_t bytes() const;
+  void set_stage(std::string stage) { stage_ = std::move(stage); }  // named in out-of-memory errors
   void clear() {
     slots_.clear();
     rope_tables_.clear();
@@ -37,6 +38,7 @@ class Workspace {
   std::map<std::string, std::shared_ptr<Buffer>> slots_;
   std::map<std::string, DeviceTensor> rope_tables_;
   std::map<std::string, ops::PackedConv2dWeight> packed_convs_;
+  std::string stage_ = "?";
 };
 
 }  // namespace r3

@@ -6,6 +6,8 @@
 #include <map>
 
 #include "model/device_weights.h"
+#include "model/networks.h"
+#include "model/random_weights.h"
 #include "runtime/ops/linear.h"
 #include "tests/support/vulkan_env.h"
 
@@ -153,6 +155,44 @@ TEST_F(DeviceWeightsTest, StagesTakeTurnsUnderAMemoryLimitAndOverflowIsNamed) {
     EXPECT_NE(m.find("--weights f16"), std::string::npos) << m;
   }
   EXPECT_THROW(w.linear("big.fc.weight"), Error);  // nothing half-resident
+}
+
+}  // namespace
+
+namespace {
+
+// A whole network under a memory limit that holds its weights but not its
+// activations: the error names the stage and the tensor and suggests options.
+TEST_F(DeviceWeightsTest, NetworkOutOfMemoryNamesTheStage) {
+  NetworkConfig cfg = NetworkConfig::official(NetworkKind::Regist3R);
+  cfg.enc_dim = 32, cfg.enc_depth = 2, cfg.enc_heads = 2, cfg.enc_mlp_dim = 64;
+  cfg.dec_dim = 32, cfg.dec_depth = 2, cfg.dec_heads = 2, cfg.dec_mlp_dim = 64;
+  cfg.head = HeadKind::Linear;
+  RandomWeights random(cfg);
+  Regist3RNetwork net(ctx(), cfg, random.lookup());
+  auto inputs = [](int64_t H, int64_t W) {
+    return std::vector<HostTensor>{
+        HostTensor::from_floats({1, 3, H, W}, r3::test::random_floats(size_t(3 * H * W), 1)),
+        HostTensor::from_floats({1, H, W, 3}, r3::test::random_floats(size_t(3 * H * W), 2)),
+        HostTensor::from_floats({1, H, W}, std::vector<float>(size_t(H * W), 0.5f))};
+  };
+  auto small = inputs(64, 64), large = inputs(128, 128);
+  net.forward(small[0], small[1], small[2], small[0]);  // weights and a small workspace resident
+  // Room for the larger inputs (10 floats per pixel) but not for the larger activations.
+  ctx().set_memory_limit(ctx().allocated_bytes() + 10 * 4 * 128 * 128 + (size_t(64) << 10));
+  try {
+    net.forward(large[0], large[1], large[2], large[0]);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("stage '"), std::string::npos) << m;
+    EXPECT_NE(m.find("activations"), std::string::npos) << m;
+    std::printf("[ message  ] %s\n", m.c_str());
+    EXPECT_NE(m.find("--batch"), std::string::npos) << m;
+  }
+  ctx().set_memory_limit(0);
+  auto out = net.forward(large[0], large[1], large[2], large[0]);  // recovers once memory is there
+  EXPECT_EQ(out.at("pts3d").shape, (std::vector<int64_t>{1, 128, 128, 3}));
 }
 
 }  // namespace

@@ -96,6 +96,9 @@ int run_reconstruct(const std::vector<std::string>& argv) {
   if (regist3r_model)
     regist3r = std::make_unique<Regist3RNetwork>(ctx, regist3r_model->config, regist3r_model->lookup(), storage);
 
+  // Per network stage wall times (each stage submitted on its own) for the summary.
+  dust3r.set_stage_timing(true);
+  if (regist3r) regist3r->set_stage_timing(true);
   auto rec = reconstruct(paths, dust3r, regist3r.get(), opt, progress);
 
   progress.begin("export");
@@ -125,6 +128,15 @@ int run_reconstruct(const std::vector<std::string>& argv) {
     std::fprintf(stderr, "\n%-14s %10s\n", "stage", "seconds");
     for (auto& t : progress.times()) std::fprintf(stderr, "%-14s %10.2f\n", t.stage.c_str(), t.seconds);
     std::fprintf(stderr, "%-14s %10.2f\n", "total", total);
+    std::fprintf(stderr, "\n%-28s %10s\n", "network stage", "seconds");
+    std::vector<std::pair<std::string, NetworkBase*>> nets = {{"DUSt3R", &dust3r}};
+    if (regist3r) nets.push_back({"Regist3R", regist3r.get()});
+    for (auto& [net_name, net] : nets) {
+      for (auto& [stage, ms] : net->stage_ms())
+        std::fprintf(stderr, "%-28s %10.2f\n", (net_name + " " + stage).c_str(), ms / 1e3);
+      std::fprintf(stderr, "%-28s %10.2f  (%zu uploads)\n", (net_name + " weight uploads").c_str(),
+                   net->weights().upload_seconds(), net->weights().upload_count());
+    }
     std::fprintf(stderr, "\n%zu images, root %d (%s), focal %.2f px%s, %d PnP failure(s); %.1f views/min\n",
                  rec.images.size(), rec.tree.root, rec.images[size_t(rec.tree.root)].name.c_str(), rec.focal_px,
                  rec.focal_estimated ? " (estimated)" : "", failed, 60.0 * double(rec.images.size()) / total);

@@ -136,7 +136,7 @@ DeviceTensor NetworkBase::encode(const DeviceTensor& img) {
   auto out = new_tensor(ctx_, {g.rows(), cfg_.enc_dim}, "encoder features");
   require_stage({kTargetEncoder});
   stage_begin();
-  CommandStream cs(ctx_);
+  CommandStream cs(ctx_, profiling_, &profile_);
   record_encoder(cs, ctx_, ws_, weights_, EncoderNames::target(), cfg_, g, img, out);
   stage_end(cs, "target encoder");
   cs.submit_and_wait();
@@ -170,7 +170,7 @@ TensorMap Dust3rNetwork::forward_encoded(const DeviceTensor& enc1, const DeviceT
   const int64_t H = g.h * cfg_.patch_size, W = g.w * cfg_.patch_size;
   require_stage({kTargetDecoder, kHead});
   stage_begin();
-  CommandStream cs(ctx_);
+  CommandStream cs(ctx_, profiling_, &profile_);
   std::vector<DeviceTensor> dec1{enc1}, dec2{enc2};
   auto f1 = new_tensor(ctx_, {M, Cd}, "dec1_embed"), f2 = new_tensor(ctx_, {M, Cd}, "dec2_embed");
   ops::record_linear(cs, ctx_, enc1, weights_.linear("decoder_embed.weight"), f1, with_bias(weights_, "decoder_embed."));
@@ -270,7 +270,7 @@ ReferenceSide Regist3RNetwork::reference_side(const HostTensor& img_ref, const H
   side.enc = new_tensor(ctx_, {M, cfg_.enc_dim}, "enc_ref");
   require_stage({kReferenceEncoder});
   stage_begin();
-  CommandStream cs(ctx_);
+  CommandStream cs(ctx_, profiling_, &profile_);
   record_encoder(cs, ctx_, ws_, weights_, EncoderNames::reference(), cfg_, g, side.input, side.enc);
   stage_end(cs, kReferenceEncoder);
   cs.submit_and_wait();
@@ -328,7 +328,7 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
   }
   require_stage({kTargetDecoder, kHead});
   stage_begin();
-  CommandStream cs(ctx_);
+  CommandStream cs(ctx_, profiling_, &profile_);
   // Gather the batch: target features and each reference layer, sample by sample.
   // Per-sample tensors already laid out back to back in one buffer (a batch's
   // own reference side, features encoded as a batch) are used in place;

@@ -53,6 +53,9 @@ class NetworkBase {
   // on its own and its wall time accumulated here.
   void set_stage_timing(bool on) { stage_timing_ = on; }
   std::map<std::string, double>& stage_ms() { return stage_ms_; }
+  // Per-dispatch GPU times of every call while on (benchmarks: where the time goes).
+  void set_profiling(bool on) { profiling_ = on; }
+  std::vector<DispatchTiming>& profile() { return profile_; }
 
  protected:
   void require_stage(const std::vector<std::string>& groups);  // weights of a stage resident
@@ -60,6 +63,8 @@ class NetworkBase {
   void stage_end(CommandStream& cs, const std::string& stage);  // submits when timing
 
   bool stage_timing_ = false;
+  bool profiling_ = false;
+  std::vector<DispatchTiming> profile_;
   std::map<std::string, double> stage_ms_;
   std::chrono::steady_clock::time_point stage_start_;
   Context& ctx_;

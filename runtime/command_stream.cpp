@@ -39,7 +39,8 @@ Binding bind(const DeviceTensor& t, VkFormat texel_format) {
   return Binding{t.buffer, t.offset, std::max<VkDeviceSize>(t.bytes(), 4), texel_format};
 }
 
-CommandStream::CommandStream(Context& ctx, bool profile) : ctx_(ctx), profile_(profile && ctx.info().timestamps) {
+CommandStream::CommandStream(Context& ctx, bool profile, std::vector<DispatchTiming>* profile_sink)
+    : ctx_(ctx), profile_(profile && ctx.info().timestamps), profile_sink_(profile_sink) {
   VkDevice dev = ctx.device();
   VkCommandPoolCreateInfo pi{VK_STRUCTURE_TYPE_COMMAND_POOL_CREATE_INFO};
   pi.flags = VK_COMMAND_POOL_CREATE_RESET_COMMAND_BUFFER_BIT;
@@ -283,6 +284,7 @@ void CommandStream::submit_and_wait() {
                                   VK_QUERY_RESULT_64_BIT | VK_QUERY_RESULT_WAIT_BIT));
       for (size_t i = 0; i < ops_.size(); ++i)
         timings_.push_back({ops_[i].label, double(ts[i + 1] - ts[i]) * ctx_.info().timestamp_period_ns * 1e-6});
+      if (profile_sink_) profile_sink_->insert(profile_sink_->end(), timings_.begin(), timings_.end());
     }
   } catch (...) {
     cleanup();

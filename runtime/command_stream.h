@@ -35,7 +35,9 @@ struct DispatchTiming {
 
 class CommandStream {
  public:
-  explicit CommandStream(Context& ctx, bool profile = false);
+  // profile: a timestamp after every dispatch; each submit's timings are also
+  // appended to `profile_sink` when given (a profile over many submits).
+  explicit CommandStream(Context& ctx, bool profile = false, std::vector<DispatchTiming>* profile_sink = nullptr);
   ~CommandStream();
   CommandStream(const CommandStream&) = delete;
   CommandStream& operator=(const CommandStream&) = delete;
@@ -77,6 +79,7 @@ class CommandStream {
   VkFence fence_ = VK_NULL_HANDLE;
   std::vector<Op> ops_;
   std::vector<DispatchTiming> timings_;
+  std::vector<DispatchTiming>* profile_sink_ = nullptr;
   size_t last_barriers_ = 0;
   double last_submit_ms_ = 0;
 };

@@ -1,5 +1,6 @@
 // `regist3r bench model`: the whole forward of DUSt3R or Regist3R with stage
 // times, FLOPs, GFLOP/s and peak device memory.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <memory>
@@ -29,19 +30,43 @@ HostTensor random_tensor(std::vector<int64_t> shape, uint32_t seed, float lo, fl
 
 double mib(double b) { return b / double(1 << 20); }
 
+// GPU time by kernel kind (the label's first word) and by exact label (shape).
+void print_profile(const std::vector<DispatchTiming>& timings) {
+  std::map<std::string, std::pair<double, int>> by_kind, by_label;
+  double total = 0;
+  for (auto& t : timings) {
+    const std::string kind = t.label.substr(0, t.label.find(' '));
+    by_kind[kind].first += t.ms, ++by_kind[kind].second;
+    by_label[t.label].first += t.ms, ++by_label[t.label].second;
+    total += t.ms;
+  }
+  auto print = [&](const char* title, const std::map<std::string, std::pair<double, int>>& m, size_t limit) {
+    std::vector<std::pair<std::string, std::pair<double, int>>> v(m.begin(), m.end());
+    std::sort(v.begin(), v.end(), [](auto& a, auto& b) { return a.second.first > b.second.first; });
+    std::printf("\n%-44s %10s %8s %7s\n", title, "GPU ms", "calls", "share");
+    for (size_t i = 0; i < v.size() && i < limit; ++i)
+      std::printf("%-44s %10.1f %8d %6.1f%%\n", v[i].first.c_str(), v[i].second.first, v[i].second.second,
+                  100.0 * v[i].second.first / std::max(total, 1e-9));
+  };
+  std::printf("\nprofile: %zu dispatches, %.1f ms of GPU time\n", timings.size(), total);
+  print("kernel kind", by_kind, 40);
+  print("slowest dispatch labels (all calls)", by_label, 25);
+}
+
 }  // namespace
 
 int run_model_bench(const std::vector<std::string>& argv) {
-  tools::Args args(argv, {"help", "random"}, {"arch", "size", "batch", "model", "device", "reps", "weights"});
+  tools::Args args(argv, {"help", "random", "profile"}, {"arch", "size", "batch", "model", "device", "reps", "weights"});
   if (args.flag("help")) {
     std::printf(
         "usage: regist3r bench model --arch regist3r|dust3r [--size HxW] [--batch B] (--model MODEL | --random)\n"
-        "                            [--device D] [--reps N] [--weights auto|f32|f16]\n"
+        "                            [--device D] [--reps N] [--weights auto|f32|f16] [--profile]\n"
         "  --random builds the official full-size architecture (ViT-L/16 encoder 24x1024x16 heads, ViT-B decoder\n"
         "  12x768x12 heads, DPT head 256/128/[96,192,384,768]) with random weights. Prints the time, FLOPs and\n"
         "  GFLOP/s per stage and per pair, and the peak device memory. Default size 512x384 (HxW = 384x512).\n"
         "  --weights: device storage of the weight matrices (auto: f16 where the device reads float16 texel\n"
-        "  buffers, as `reconstruct` does; accumulation is fp32 either way).\n");
+        "  buffers, as `reconstruct` does; accumulation is fp32 either way).\n"
+        "  --profile: GPU time per kernel kind and the slowest dispatches of the last run (timestamps).\n");
     return 0;
   }
   const std::string arch = args.get_or("arch", "regist3r");
@@ -107,9 +132,11 @@ int run_model_bench(const std::vector<std::string>& argv) {
   std::fflush(stdout);
 
   net->set_stage_timing(true);
+  net->set_profiling(args.flag("profile"));
   std::vector<double> totals;
   for (int r = 0; r < reps; ++r) {
     net->stage_ms().clear();
+    net->profile().clear();
     auto s = std::chrono::steady_clock::now();
     if (kind == NetworkKind::Regist3R)
       static_cast<Regist3RNetwork&>(*net).forward(img1, pts, conf, img2);
@@ -134,6 +161,7 @@ int run_model_bench(const std::vector<std::string>& argv) {
               mib(double(net->weights().resident_bytes())), mib(double(net->workspace_bytes())));
   std::printf("host memory: peak RSS %.0f MiB (on unified-memory devices it includes the device memory)\n",
               mib(double(peak_rss_bytes())));
+  if (args.flag("profile")) print_profile(net->profile());
   return 0;
 }
 

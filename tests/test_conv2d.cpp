@@ -97,14 +97,24 @@ INSTANTIATE_TEST_SUITE_P(
         ConvCase{2, 5, 6, 8, 7, 3, 3, 2, 1, true, false, false},
         ConvCase{1, 17, 3, 64, 20, 1, 1, 1, 0, true, true, true},   // 1x1 with 32-pixel tiles
         ConvCase{1, 2, 6, 36, 17, 1, 1, 1, 0, false, false, false}, // ... and a partial last tile
-        ConvCase{1, 3, 7, 8, 4, 5, 5, 1, 2, true, false, false}));  // pad 2: segment starts mid-texel
+        ConvCase{1, 3, 7, 8, 4, 5, 5, 1, 2, true, false, false},   // pad 2: segment starts mid-texel
+        // Channel blocks of 4: exact (4, 8) and partial; 1x1 blocks of 8*32
+        // interleaved pixels, several and a partial last one, with ReLU.
+        ConvCase{1, 8, 5, 12, 7, 3, 3, 1, 1, true, true, false},
+        ConvCase{2, 4, 3, 20, 5, 3, 3, 2, 1, false, false, true},
+        ConvCase{1, 5, 2, 260, 17, 1, 1, 1, 0, true, true, true},
+        ConvCase{1, 3, 3, 516, 6, 1, 1, 1, 0, false, false, false},
+        // No padding: no masks (every input a kept output reads is inside).
+        ConvCase{1, 7, 5, 20, 6, 3, 3, 1, 0, true, true, true},     // RGBA rows, scalar output
+        ConvCase{2, 9, 6, 18, 10, 3, 3, 1, 0, true, false, true}));  // scalar rows, RGBA output
 
 TEST_F(Conv2dTest, OtherRegisterTiles) {
   // The tile GPUs get (8 x 8) and one with a pixel count that is not a power of
   // two, on shapes with partial tiles in both directions.
-  const ConvCase cases[] = {{1, 5, 6, 13, 11, 3, 3, 1, 1, true, true, true}, {2, 3, 9, 12, 6, 3, 3, 2, 1, true, false, true},
+  const ConvCase cases[] = {{1, 5, 6, 13, 14, 3, 3, 1, 1, true, true, true}, {2, 3, 9, 12, 6, 3, 3, 2, 1, true, false, true},
                             {1, 7, 3, 20, 9, 1, 1, 1, 0, true, false, true}};
-  const std::pair<int, int> tiles[] = {{8, 8}, {4, 12}};
+  // 12 channels: the second block of Cout=14 passes the 16 packed ones (clamped loads).
+  const std::pair<int, int> tiles[] = {{8, 8}, {4, 12}, {12, 8}};
   for (const auto& c : cases)
     for (const auto& [tco, tp] : tiles) {
       const int64_t Ho = ops::conv2d_output_size(c.H, c.kh, c.stride, c.pad), Wo = ops::conv2d_output_size(c.W, c.kw, c.stride, c.pad);

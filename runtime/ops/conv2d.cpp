@@ -1,7 +1,6 @@
 #include "runtime/ops/conv2d.h"
 
 #include <array>
-#include <limits>
 
 #include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
@@ -16,7 +15,7 @@ int64_t conv2d_output_size(int64_t n, int64_t k, int stride, int pad) {
 
 namespace {
 
-constexpr int64_t kCoutAlign = 16;  // the largest output-channel tile
+constexpr int64_t kCoutAlign = 16;  // packed output channels: a multiple of 16 (tiles clamp to it)
 
 // Checks shapes and options (before anything is recorded); returns {Ho, Wo}.
 std::array<int64_t, 2> check_conv2d(const DeviceTensor& x, int64_t wcout, int64_t wcin, int64_t wkh, int64_t wkw,
@@ -63,13 +62,17 @@ PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, co
   require(w.numel() < (int64_t(1) << 31), op, "weight " + w.shape_str() + " too large for 32-bit indexing");
   PackedConv2dWeight pw;
   pw.cout = w.shape[0], pw.cin = w.shape[1], pw.kh = w.shape[2], pw.kw = w.shape[3];
-  const int64_t K = pw.cin * pw.kh * pw.kw, coutp = (pw.cout + kCoutAlign - 1) / kCoutAlign * kCoutAlign;
-  pw.packed = DeviceTensor::create(ctx, {K, coutp}, DType::F32, label);
+  const int64_t T = pw.kh * pw.kw, cin4 = (pw.cin + 3) / 4;
+  const int64_t coutp = (pw.cout + kCoutAlign - 1) / kCoutAlign * kCoutAlign;
+  const int64_t total = cin4 * T * coutp * 4;
+  require(total < (int64_t(1) << 31), op, "weight " + w.shape_str() + " too large for 32-bit indexing");
+  pw.packed = DeviceTensor::create(ctx, {cin4 * T, coutp, 4}, DType::F32, label);
   SpecConstants sc;
   sc.set(0, 64);
   const Kernel& k = ctx.kernels().get("conv_weight_pack", sc);
-  struct { int32_t Cout, K, CoutP; } push{int32_t(pw.cout), int32_t(K), int32_t(coutp)};
-  cs.dispatch(k, {bind(w, param_texel_format(w)), bind(pw.packed)}, push, linear_groups(ctx, K * coutp, 64),
+  struct { int32_t Cout, Cin, T, CoutP, total; } push{int32_t(pw.cout), int32_t(pw.cin), int32_t(T), int32_t(coutp),
+                                                      int32_t(total)};
+  cs.dispatch(k, {bind(w, param_texel_format(w)), bind(pw.packed)}, push, linear_groups(ctx, total, 64),
               "conv2d weight pack " + w.shape_str());
   return pw;
 }
@@ -77,8 +80,9 @@ PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, co
 void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedConv2dWeight& w,
                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& prm) {
   const std::string op = "conv2d";
-  require(w.packed.valid() && w.packed.shape.size() == 2 && w.packed.shape[0] == w.cin * w.kh * w.kw &&
-              w.packed.shape[1] % kCoutAlign == 0 && w.packed.shape[1] >= w.cout,
+  require(w.packed.valid() && w.packed.shape.size() == 3 && w.packed.shape[0] == (w.cin + 3) / 4 * w.kh * w.kw &&
+              w.packed.shape[1] % kCoutAlign == 0 && w.packed.shape[1] >= w.cout && w.packed.shape[2] == 4 &&
+              w.packed.dtype == DType::F32 && w.packed.offset % 16 == 0,
           op, "packed weight " + w.packed.shape_str() + " does not come from record_pack_conv2d_weight");
   require(w.packed.numel() < (int64_t(1) << 31), op, "packed weight too large for 32-bit indexing");
   const auto [Ho, Wo] = check_conv2d(x, w.cout, w.cin, w.kh, w.kw, bias, y, prm);
@@ -96,15 +100,16 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   const int64_t Cout = w.cout, KH = w.kh, KW = w.kw;
 
   // Register tile: 16 output channels by 16 pixels of a row on CPU devices
-  // (lavapipe keeps large tiles in L1; 16 x 16 measured best for 3x3 against
-  // 16 x 32, 32 x 16, 8 x 32), 8 x 8 elsewhere, 4 channels where Cout <= 4 (the
-  // head's last conv). Few distinct tiles also keep the number of compiled
-  // variants (each JIT-compiled for seconds on lavapipe) small.
+  // (lavapipe keeps large tiles in L1; with the 4-channel reduction 16 x 16
+  // measured as fast as 32 x 16 and faster than 16 x 32, 24 x 16, 8 x 32 for
+  // 3x3), 8 x 8 elsewhere, 4 channels where Cout <= 4 (the head's last conv).
+  // Few distinct tiles also keep the number of compiled variants (each
+  // JIT-compiled for seconds on lavapipe) small.
   const bool cpu = ctx.info().is_cpu();
   int tco = Cout <= 4 ? 4 : cpu ? 16 : 8;
   int tp = cpu ? 16 : 8;
   // 1x1 convolutions reuse nothing across taps: 32 pixels per invocation halve
-  // the weight loads per multiply-add (measured ~1.3x faster on lavapipe).
+  // the weight loads per multiply-add.
   if (cpu && KH == 1 && KW == 1 && prm.stride == 1 && Cout > 4 && Wo >= 32) tp = 32;
   if (prm.tile_co) tco = prm.tile_co;
   if (prm.tile_px) tp = prm.tile_px;
@@ -112,30 +117,38 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
           "register tile " + std::to_string(tco) + " x " + std::to_string(tp) + " must be multiples of 4 up to 32 x 64");
   const bool vec_x = W % 4 == 0 && x.offset % 16 == 0;
 
+  // Interleaved pixels across the lanes of a subgroup (1x1 only: wider kernels
+  // need each lane's pixels contiguous to share the row segment across taps).
+  // Measured ~10% faster for the 1x1 out_conv on lavapipe.
+  const bool il = vec_x && KH == 1 && KW == 1 && prm.stride == 1 && prm.pad == 0;
+  // RGBA output stores and residual loads (~5% on the 1x1 out_conv).
+  const bool vec_y = Wo % 4 == 0 && y.offset % 16 == 0 && (!prm.residual || prm.residual->offset % 16 == 0) &&
+                     (!prm.residual2 || prm.residual2->offset % 16 == 0);
+  const VkFormat rfmt = vec_y ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
   SpecConstants sc;
   sc.set(0, 64).set(1, tco).set(2, tp).set(3, int32_t(KH)).set(4, int32_t(KW)).set(5, prm.stride).set(6, prm.pad)
-      .set(7, vec_x ? 1 : 0);
+      .set(7, vec_x ? 1 : 0).set(8, il ? 1 : 0).set(9, vec_y ? 1 : 0);
   const Kernel& k = ctx.kernels().get("conv2d", sc);
   struct {
-    int32_t B, Cin, H, W, Cout, Ho, Wo, coutp4, tiles_x, co_blocks, tiles;
-    float relu_floor;
-    int32_t has_bias, has_residual, has_residual2;
+    int32_t B, Cin, H, W, Cout, Ho, Wo, coutp, tiles_x, co_blocks, tiles;
+    int32_t relu, has_bias, has_residual, has_residual2;
   } push{};
   push.B = int32_t(B), push.Cin = int32_t(Cin), push.H = int32_t(H), push.W = int32_t(W);
   push.Cout = int32_t(Cout), push.Ho = int32_t(Ho), push.Wo = int32_t(Wo);
-  push.coutp4 = int32_t(w.packed.shape[1] / 4);
-  push.tiles_x = int32_t(ceil_div(Wo, tp));
+  push.coutp = int32_t(w.packed.shape[1]);
+  push.tiles_x = int32_t(il ? 8 * ceil_div(Wo, 8 * tp) : ceil_div(Wo, tp));
   push.co_blocks = int32_t(ceil_div(Cout, tco));
   const int64_t tiles = B * push.co_blocks * Ho * push.tiles_x;
   require(tiles < (int64_t(1) << 31), op, "too many tiles");
   push.tiles = int32_t(tiles);
-  push.relu_floor = prm.relu_input ? 0.0f : -std::numeric_limits<float>::infinity();
+  push.relu = prm.relu_input ? 1 : 0;
   push.has_bias = bias ? 1 : 0;
   push.has_residual = prm.residual ? 1 : 0;
   push.has_residual2 = prm.residual2 ? 1 : 0;
   cs.dispatch(k,
               {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(w.packed),
-               bind_optional(ctx, bias, param_texel_format(bias)), bind_optional(ctx, prm.residual), bind(y), bind_optional(ctx, prm.residual2)},
+               bind_optional(ctx, bias, param_texel_format(bias)), bind_optional(ctx, prm.residual, rfmt), bind(y),
+               bind_optional(ctx, prm.residual2, rfmt), bind_optional(ctx, vec_y ? &y : nullptr, VK_FORMAT_R32G32B32A32_SFLOAT)},
               push, linear_groups(ctx, tiles, 64),
               "conv2d " + std::to_string(Cin) + "->" + std::to_string(Cout) + " k" + std::to_string(KH) + "x" +
                   std::to_string(KW) + " s" + std::to_string(prm.stride) + " " + std::to_string(Ho) + "x" +

@@ -18,8 +18,9 @@ struct Conv2dParams {
   int tile_co = 0, tile_px = 0;             // register tile override (multiples of 4; 0: by device)
 };
 
-// A Conv2d weight repacked for conv2d.comp: [Cin*kh*kw, CoutP] with the output
-// channels innermost, CoutP = Cout rounded up to 16 (zero filled).
+// A Conv2d weight repacked for conv2d.comp: [ceil(Cin/4)*kh*kw, CoutP, 4], texel
+// (c4*kh*kw + tap)*CoutP + o holding w[o, 4c4..4c4+3, tap]; CoutP = Cout rounded
+// up to 16, channels past Cin or Cout zero filled.
 struct PackedConv2dWeight {
   DeviceTensor packed;
   int64_t cout = 0, cin = 0, kh = 0, kw = 0;

@@ -201,6 +201,16 @@ void DeviceWeights::require_all() {
   require(all, 0);
 }
 
+bool DeviceWeights::evict_lru_except(const std::vector<std::string>& keep) {
+  for (const std::string& name : lru_) {
+    if (std::find(keep.begin(), keep.end(), name) != keep.end()) continue;
+    std::string victim = name;  // evict() edits lru_
+    evict(victim, groups_[victim]);
+    return true;
+  }
+  return false;
+}
+
 void DeviceWeights::release_all() {
   for (auto& [n, g] : groups_)
     if (g.resident) evict(n, g);

@@ -51,6 +51,8 @@ class DeviceWeights {
   void require_all();
   // Evicts every group (another network needs the device memory).
   void release_all();
+  // Evicts the least recently used resident group not in `keep`; false if none.
+  bool evict_lru_except(const std::vector<std::string>& keep);
 
   const DeviceTensor& get(const std::string& key) const;  // throws if absent or not resident
   const ops::PackedLinearWeight& linear(const std::string& key) const;  // a packed Linear weight

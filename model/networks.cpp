@@ -118,6 +118,8 @@ void NetworkBase::require_stage(const std::vector<std::string>& groups) {
   std::string stage;
   for (auto& g : groups) stage += (stage.empty() ? "" : " + ") + g;
   ws_.set_stage(stage);
+  // Activations that outgrow the estimate push out weights this stage does not use.
+  ws_.set_reclaimer([this, groups] { return weights_.evict_lru_except(groups); });
 }
 
 void NetworkBase::stage_begin() { stage_start_ = std::chrono::steady_clock::now(); }

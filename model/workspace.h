@@ -2,6 +2,7 @@
 // Activation memory reused across layers and calls: each named slot is one
 // buffer that grows to the largest request and is handed out as a view. The
 // command stream's hazard tracking orders reuse within a batch.
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -21,6 +22,10 @@ class Workspace {
   DeviceTensor get(const std::string& slot, std::vector<int64_t> shape);
   size_t bytes() const;
   void set_stage(std::string stage) { stage_ = std::move(stage); }  // named in out-of-memory errors
+  // Called when an activation does not fit: frees some device memory (e.g.
+  // evicts weights the current stage does not use) and returns whether it did;
+  // the allocation is retried until it fits or nothing more can be freed.
+  void set_reclaimer(std::function<bool()> reclaim) { reclaim_ = std::move(reclaim); }
   void clear() {
     slots_.clear();
     rope_tables_.clear();
@@ -39,6 +44,7 @@ class Workspace {
   std::map<std::string, DeviceTensor> rope_tables_;
   std::map<std::string, ops::PackedConv2dWeight> packed_convs_;
   std::string stage_ = "?";
+  std::function<bool()> reclaim_;
 };
 
 }  // namespace r3

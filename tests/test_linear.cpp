@@ -306,19 +306,24 @@ std::vector<VariantCase> variant_cases() {
 
 INSTANTIATE_TEST_SUITE_P(Variants, GemmVariantTest, ::testing::ValuesIn(variant_cases()), variant_case_name);
 
+// Records a 4x8 by 3x8 Linear with `opt` (for tests of what a variant refuses).
+void record_small_linear(Context& ctx, const ops::LinearOptions& opt) {
+  auto dx = r3::test::upload({4, 8}, std::vector<float>(32, 1.f));
+  auto pw = ops::upload_packed_linear_weight(ctx, std::vector<float>(24, 1.f), 3, 8);
+  auto dy = r3::test::poisoned({4, 3});
+  CommandStream cs(ctx);
+  ops::record_linear(cs, ctx, dx, pw, dy, opt);
+}
+
 // Cooperative matrices: a separate test, so that a device without them shows
 // one visible skip naming the missing capability.
 TEST_F(GemmVariantTest, CoopMatrixMatchesReference) {
   const auto why = ops::gemm_variant_unavailable(ctx().info(), ops::GemmVariant::CoopMatrix);
   if (!why.empty()) {
     // Forcing it must refuse, not fall back silently to another kernel.
-    auto dx = r3::test::upload({4, 8}, std::vector<float>(32, 1.f));
-    auto pw = ops::upload_packed_linear_weight(ctx(), std::vector<float>(24, 1.f), 3, 8);
-    auto dy = r3::test::poisoned({4, 3});
-    CommandStream cs(ctx());
     ops::LinearOptions opt;
     opt.variant = ops::GemmVariant::CoopMatrix;
-    EXPECT_THROW(ops::record_linear(cs, ctx(), dx, pw, dy, opt), Error);
+    EXPECT_THROW(record_small_linear(ctx(), opt), Error);
     GTEST_SKIP() << "cooperative-matrix GEMM not run: " << why;
   }
   for (const auto& c : variant_cases())
@@ -372,15 +377,11 @@ TEST_F(GemmVariantTest, SharedMemoryRefusesTilesOverTheDeviceLimit) {
   // 256 x 256 x 64: 131 KB of shared memory, more than any device's compute limit here.
   const ops::SmemTile huge{256, 256, 64, 8, 8};
   if ((64 * 257 + 64 * 256) * 4 <= int64_t(info.max_shared_memory)) GTEST_SKIP() << "device allows that much shared memory";
-  auto dx = r3::test::upload({4, 8}, std::vector<float>(32, 1.f));
-  auto pw = ops::upload_packed_linear_weight(ctx(), std::vector<float>(24, 1.f), 3, 8);
-  auto dy = r3::test::poisoned({4, 3});
-  CommandStream cs(ctx());
   ops::LinearOptions opt;
   opt.variant = ops::GemmVariant::SharedMemory;
   opt.smem = huge;
   try {
-    ops::record_linear(cs, ctx(), dx, pw, dy, opt);
+    record_small_linear(ctx(), opt);
     ADD_FAILURE() << "a tile over the shared-memory limit was accepted";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("shared memory"), std::string::npos) << e.what();

@@ -8,6 +8,7 @@
 #include "model/device_weights.h"
 #include "model/networks.h"
 #include "model/random_weights.h"
+#include "model/workspace.h"
 #include "runtime/ops/linear.h"
 #include "tests/support/vulkan_env.h"
 
@@ -193,6 +194,38 @@ TEST_F(DeviceWeightsTest, NetworkOutOfMemoryNamesTheStage) {
   ctx().set_memory_limit(0);
   auto out = net.forward(large[0], large[1], large[2], large[0]);  // recovers once memory is there
   EXPECT_EQ(out.at("pts3d").shape, (std::vector<int64_t>{1, 128, 128, 3}));
+}
+
+}  // namespace
+
+namespace {
+
+// An activation that does not fit pushes out weights the current stage does
+// not use (least recently used first) and is retried; when nothing is left
+// to free it fails with the stage's name, leaving the workspace usable.
+TEST_F(DeviceWeightsTest, ActivationsEvictWeightsOutsideTheStage) {
+  tensors.clear();
+  add("a.fc.weight", {512, 512}, 7);  // 1 MiB fp32 each
+  add("b.fc.weight", {512, 512}, 8);
+  DeviceWeights w(ctx(), lookup(), WeightStorage::F32);
+  w.add_group("stage a", keys({"a.fc.weight"}));
+  w.add_group("stage b", keys({"b.fc.weight"}));
+  w.require_all();
+  Workspace ws(ctx());
+  ws.set_stage("stage b");
+  ws.set_reclaimer([&w] { return w.evict_lru_except({"stage b"}); });
+  ctx().set_memory_limit(ctx().allocated_bytes() + (size_t(1) << 19));
+  auto t = ws.get("x", {512, 512});  // 1 MiB: fits only once stage a is gone
+  EXPECT_EQ(t.numel(), 512 * 512);
+  EXPECT_THROW(w.linear("a.fc.weight"), Error);
+  EXPECT_EQ(ops::unpack_linear_weight(w.linear("b.fc.weight").packed.download(), 512, 512), values["b.fc.weight"]);
+  try {
+    ws.get("y", {1024, 1024});
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("stage 'stage b'"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(ws.get("x", {512, 512}).buffer, t.buffer);  // still there
 }
 
 }  // namespace

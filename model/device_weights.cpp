@@ -144,12 +144,15 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
       if (!buf->mapped_data()) buf->upload(dst, size, 0);
       i = j;
     }
-  } catch (const Error& e) {
+  } catch (const OutOfDeviceMemory& e) {
     evict(name, g);
     std::string hint = storage_ == WeightStorage::F32 ? "--weights f16 or a smaller --batch" : "a smaller --batch or --size";
-    throw Error("stage '" + name + "' needs " + mib(g.bytes) + " of weights (" + weight_storage_name(storage_) +
+    throw OutOfDeviceMemory("stage '" + name + "' needs " + mib(g.bytes) + " of weights (" + weight_storage_name(storage_) +
                 ") on the device, " + mib(ctx_.allocated_bytes()) + " of " + mib(ctx_.heap_budget()) +
                 " in use: " + e.what() + " (try " + hint + ")");
+  } catch (...) {
+    evict(name, g);  // nothing half-resident
+    throw;
   }
   g.resident = true;
   ++uploads_;

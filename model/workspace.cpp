@@ -12,16 +12,12 @@ DeviceTensor Workspace::get(const std::string& slot, std::vector<int64_t> shape)
   auto& buf = slots_[slot];
   if (!buf || buf->size() < t.bytes()) {
     buf.reset();  // release the smaller one first
-    for (;;) {
-      try {
-        buf = Buffer::create(ctx_, t.bytes(), "activations:" + slot);
-        break;
-      } catch (const Error& e) {
-        if (reclaim_ && reclaim_()) continue;
-        slots_.erase(slot);  // no empty slot left behind
-        throw Error("stage '" + stage_ + "': activations " + t.shape_str() + " do not fit: " + e.what() +
-                    " (try a smaller --batch or --size, or --weights f16 where the weights are f32)");
-      }
+    try {
+      buf = with_reclaim([&] { return Buffer::create(ctx_, t.bytes(), "activations:" + slot); },
+                         "activations " + t.shape_str());
+    } catch (...) {
+      slots_.erase(slot);  // no empty slot left behind
+      throw;
     }
   }
   t.buffer = buf;
@@ -38,15 +34,11 @@ const DeviceTensor& Workspace::rope_table(int64_t positions, int64_t head_dim, f
 const ops::PackedConv2dWeight& Workspace::packed_conv(CommandStream& cs, const std::string& key,
                                                        const DeviceTensor& w) {
   auto it = packed_convs_.find(key);
-  while (it == packed_convs_.end()) {
-    try {
-      it = packed_convs_.emplace(key, ops::record_pack_conv2d_weight(cs, ctx_, w, key + " (packed)")).first;
-    } catch (const Error& e) {
-      if (reclaim_ && reclaim_()) continue;
-      throw Error("stage '" + stage_ + "': packed conv weights '" + key + "' do not fit: " + e.what() +
-                  " (try a smaller --batch or --size)");
-    }
-  }
+  if (it == packed_convs_.end())
+    it = packed_convs_
+             .emplace(key, with_reclaim([&] { return ops::record_pack_conv2d_weight(cs, ctx_, w, key + " (packed)"); },
+                                        "packed conv weights '" + key + "'"))
+             .first;
   return it->second;
 }
 

@@ -9,6 +9,7 @@
 
 #include "runtime/buffer.h"
 #include "runtime/command_stream.h"
+#include "runtime/error.h"
 #include "runtime/ops/conv2d.h"
 
 namespace r3 {
@@ -39,6 +40,21 @@ class Workspace {
   const DeviceTensor& rope_table(int64_t positions, int64_t head_dim, float base);
 
  private:
+  // Runs an allocating `make`; while the device is out of memory and the
+  // reclaimer frees something, tries again, else names the stage and `what`.
+  template <class Make>
+  auto with_reclaim(Make make, const std::string& what) {
+    for (;;) {
+      try {
+        return make();
+      } catch (const OutOfDeviceMemory& e) {
+        if (reclaim_ && reclaim_()) continue;
+        throw OutOfDeviceMemory("stage '" + stage_ + "': " + what + " do not fit: " + e.what() +
+                                " (try a smaller --batch or --size, or --weights f16 where the weights are f32)");
+      }
+    }
+  }
+
   Context& ctx_;
   std::map<std::string, std::shared_ptr<Buffer>> slots_;
   std::map<std::string, DeviceTensor> rope_tables_;

@@ -75,10 +75,10 @@ std::shared_ptr<Buffer> Buffer::create(Context& ctx, VkDeviceSize bytes, const s
   const auto& info = ctx.info();
   bytes = std::max<VkDeviceSize>(16, (bytes + 15) & ~VkDeviceSize(15));
   if (info.max_allocation_size && bytes > info.max_allocation_size)
-    throw Error("out of device memory: buffer '" + label + "' needs " + mib(bytes) +
+    throw OutOfDeviceMemory("out of device memory: buffer '" + label + "' needs " + mib(bytes) +
                 ", more than the device's largest allocation (" + mib(info.max_allocation_size) + ")");
   if (ctx.allocated_bytes() + bytes > ctx.heap_budget())
-    throw Error("out of device memory: buffer '" + label + "' needs " + mib(bytes) + " with " +
+    throw OutOfDeviceMemory("out of device memory: buffer '" + label + "' needs " + mib(bytes) + " with " +
                 mib(ctx.allocated_bytes()) + " of the " + mib(ctx.heap_budget()) + " heap in use");
   std::shared_ptr<Buffer> b(new Buffer(ctx, label));
   VkDevice dev = ctx.device();
@@ -95,7 +95,7 @@ std::shared_ptr<Buffer> Buffer::create(Context& ctx, VkDeviceSize bytes, const s
   ai.memoryTypeIndex = ctx.device_memory_type();
   VkResult r = vkAllocateMemory(dev, &ai, nullptr, &b->memory_);
   if (r == VK_ERROR_OUT_OF_DEVICE_MEMORY || r == VK_ERROR_OUT_OF_HOST_MEMORY)
-    throw Error("out of device memory: buffer '" + label + "' needs " + mib(bytes) + " with " +
+    throw OutOfDeviceMemory("out of device memory: buffer '" + label + "' needs " + mib(bytes) + " with " +
                 mib(ctx.allocated_bytes()) + " in use (" + vk_result_name(r) + ")");
   vk_check(r, "vkAllocateMemory");
   b->allocated_ = req.size;

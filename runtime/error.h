@@ -11,4 +11,11 @@ class Error : public std::runtime_error {
   explicit Error(const std::string& what) : std::runtime_error(what) {}
 };
 
+// The device could not provide memory: callers that can free some (evict
+// weights of other stages) catch this, and only this, to retry.
+class OutOfDeviceMemory : public Error {
+ public:
+  using Error::Error;
+};
+
 }  // namespace r3

@@ -9,6 +9,8 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
+#include "pipeline/parallel.h"
+
 namespace r3 {
 
 namespace {
@@ -109,13 +111,7 @@ std::vector<PnpResult> solve_pnp_all(std::span<const PointmapView> views, double
       }
     }
   };
-  if (threads <= 1) {
-    work();
-  } else {
-    std::vector<std::thread> pool;
-    for (unsigned t = 0; t < threads; ++t) pool.emplace_back(work);
-    for (auto& t : pool) t.join();
-  }
+  run_on_threads(threads, work);
   return results;
 }
 

@@ -9,6 +9,7 @@
 
 #include "runtime/error.h"
 #include "pipeline/kd_tree3.h"
+#include "pipeline/parallel.h"
 
 namespace r3 {
 
@@ -31,13 +32,7 @@ std::vector<double> nn_distances(const KdTree3& tree, std::span<const Eigen::Vec
       }
     }
   };
-  if (threads <= 1) {
-    work();
-  } else {
-    std::vector<std::thread> pool;
-    for (unsigned t = 0; t < threads; ++t) pool.emplace_back(work);
-    for (auto& t : pool) t.join();
-  }
+  run_on_threads(threads, work);
   return d;
 }
 

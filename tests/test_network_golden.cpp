@@ -4,6 +4,7 @@
 // f16 the default, issue #6).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 
 #include "model/golden_io.h"
@@ -19,8 +20,9 @@ namespace {
 class NetworkGolden : public r3::test::VulkanTest, public ::testing::WithParamInterface<std::string> {};
 
 // Compares in forward order; the first failure names the layer that diverges.
+// `worst` (optional) receives the largest error by either measure.
 void expect_matches(const TensorMap& out, const SafetensorsFile& expected, const NetworkConfig& cfg,
-                    double tol = 1e-4) {
+                    double tol = 1e-4, double* worst = nullptr) {
   size_t compared = 0;
   std::string first_bad;
   for (auto& name : forward_tensor_order(cfg)) {
@@ -30,6 +32,7 @@ void expect_matches(const TensorMap& out, const SafetensorsFile& expected, const
     ASSERT_EQ(it->second.shape, expected.at(name).shape) << name;
     auto cmp = r3::test::compare(it->second.to_float(), expected.at(name).to_float());
     ++compared;
+    if (worst) *worst = std::max({*worst, cmp.rel, cmp.rel_centered});
     if (!cmp.within(tol) && first_bad.empty()) first_bad = name;
     EXPECT_TRUE(cmp.within(tol)) << name << ": " << cmp.str();
   }
@@ -69,13 +72,8 @@ TEST_P(NetworkGoldenF16, WithinOnePercent) {
   EXPECT_LT(double(net16->weight_bytes()), 0.75 * double(net32->weight_bytes()));
   auto out = run_forward(*net16, inputs, /*intermediates=*/true);
   double worst = 0;
-  for (auto& name : forward_tensor_order(model.config)) {
-    if (!expected.has(name) || !out.count(name)) continue;
-    auto cmp = r3::test::compare(out.at(name).to_float(), expected.at(name).to_float());
-    worst = std::max({worst, cmp.rel, cmp.rel_centered});
-  }
+  expect_matches(out, expected, model.config, 1e-2, &worst);
   std::printf("[ f16     ] %s: worst relative error %.3g\n", GetParam().c_str(), worst);
-  expect_matches(out, expected, model.config, 1e-2);
   // Not silently fp32: rounding fp32 weights must show in the outputs, and a
   // checkpoint stored in fp16 must give exactly the fp32-storage outputs.
   bool f16_checkpoint = true;

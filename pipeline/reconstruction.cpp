@@ -1,5 +1,6 @@
 #include "pipeline/reconstruction.h"
 
+#include <algorithm>
 #include <cstring>
 #include <map>
 
@@ -17,6 +18,24 @@ namespace {
 
 HostTensor image_tensor(const PreprocessedImage& im) {
   return HostTensor::from_floats({1, 3, im.height, im.width}, im.chw);
+}
+
+// Images `ids` (all of one size) as one batch [B, 3, H, W].
+HostTensor images_tensor(const std::vector<PreprocessedImage>& images, const std::vector<int>& ids) {
+  const auto& first = images[size_t(ids[0])];
+  std::vector<float> v;
+  v.reserve(ids.size() * first.chw.size());
+  for (int i : ids) v.insert(v.end(), images[size_t(i)].chw.begin(), images[size_t(i)].chw.end());
+  return HostTensor::from_floats({int64_t(ids.size()), 3, first.height, first.width}, std::move(v));
+}
+
+// Values of `per_image` rows of the images `ids`, back to back ([B, ...]).
+HostTensor stacked(const std::vector<std::vector<float>>& per_image, const std::vector<int>& ids,
+                   std::vector<int64_t> item_shape) {
+  std::vector<float> v;
+  for (int i : ids) v.insert(v.end(), per_image[size_t(i)].begin(), per_image[size_t(i)].end());
+  item_shape.insert(item_shape.begin(), int64_t(ids.size()));
+  return HostTensor::from_floats(std::move(item_shape), std::move(v));
 }
 
 std::vector<float> sample_values(const HostTensor& t, int64_t b) {
@@ -104,13 +123,22 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
   const StageFlops fl = stage_flops(dcfg, H, W);
 
   // 2. Encode every image once (DUSt3R encoder), affinity from the features.
+  // In batches of opt.batch images: one encoder pass per batch (per-row ops and
+  // per-image attention: the same numbers as one image at a time).
   progress.begin("encode", size_t(n));
   std::vector<DeviceTensor> features(static_cast<size_t>(n));
   std::vector<std::vector<float>> host_features(static_cast<size_t>(n));
-  for (int i = 0; i < n; ++i) {
-    features[size_t(i)] = dust3r.encode(dust3r.upload_image(image_tensor(rec.images[size_t(i)]), "image"));
-    host_features[size_t(i)] = features[size_t(i)].download();
-    progress.advance();
+  const int64_t N = grid.tokens();
+  for (int start = 0; start < n; start += opt.batch) {
+    const int count = std::min(opt.batch, n - start);
+    std::vector<int> ids(static_cast<size_t>(count));
+    for (int k = 0; k < count; ++k) ids[size_t(k)] = start + k;
+    auto enc = dust3r.encode(dust3r.upload_image(images_tensor(rec.images, ids), "images"));
+    for (int k = 0; k < count; ++k) {
+      features[size_t(start + k)] = enc.view(k * N * Ce, {N, Ce});
+      host_features[size_t(start + k)] = features[size_t(start + k)].download();
+    }
+    progress.advance(size_t(count));
   }
   progress.end();
   progress.begin("affinity");
@@ -162,19 +190,24 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
       for (int v : level) ++children_left[rec.tree.parent[size_t(v)]];
       for (size_t start = 0; start < level.size(); start += size_t(opt.batch)) {
         const size_t end = std::min(level.size(), start + size_t(opt.batch));
+        // The reference sides of this batch's new parents, in one batch of their own.
+        std::vector<int> new_parents;
+        for (size_t k = start; k < end; ++k) {
+          const int p = rec.tree.parent[size_t(level[k])];
+          if (sides.count(p) || std::find(new_parents.begin(), new_parents.end(), p) != new_parents.end())
+            rec.flops_saved += fl.reference_encoder + fl.reference_decoder;  // the official code re-encodes it
+          else
+            new_parents.push_back(p);
+        }
+        if (!new_parents.empty()) {
+          auto side = net.reference_side(images_tensor(rec.images, new_parents), stacked(rec.pts3d, new_parents, {H, W, 3}),
+                                         stacked(conf_in, new_parents, {H, W}));
+          for (size_t k = 0; k < new_parents.size(); ++k) sides.emplace(new_parents[k], side.sample(int64_t(k)));
+        }
         std::vector<const ReferenceSide*> refs;
         std::vector<DeviceTensor> targets;
         for (size_t k = start; k < end; ++k) {
           const int v = level[k], p = rec.tree.parent[size_t(v)];
-          if (!sides.count(p)) {
-            auto img = image_tensor(rec.images[size_t(p)]);
-            auto pts = HostTensor::from_floats({1, H, W, 3}, rec.pts3d[size_t(p)]);
-            auto cin = HostTensor::from_floats({1, H, W}, conf_in[size_t(p)]);
-            sides.emplace(p, net.reference_side(img, pts, cin));
-          } else {
-            // The official code re-encodes the parent for every batch it appears in.
-            rec.flops_saved += fl.reference_encoder + fl.reference_decoder;
-          }
           refs.push_back(&sides.at(p));
           targets.push_back(target_features(v));
         }

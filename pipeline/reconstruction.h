@@ -32,7 +32,7 @@ struct ReconstructionOptions {
   TreeType tree = TreeType::MST;
   int compress = 0;                // depth compression passes
   int root = -1;                   // -1: argmax of the affinity's column sums
-  int batch = 8;                   // registration batch size
+  int batch = 8;                   // images per encoder pass, reference sides and registrations per batch
   ConfFeedback conf_feedback = ConfFeedback::Aware;
   std::optional<double> focal_px;  // at the processed resolution
   double min_conf = 6.0;           // PnP: raw confidence threshold

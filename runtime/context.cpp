@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdlib>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -56,7 +57,20 @@ std::vector<std::string> device_extensions(VkPhysicalDevice pd) {
   return out;
 }
 
+// REGIST3R_ICD=FILE.json: use that Vulkan driver only (another Mesa beside the
+// stock one, for benchmarks and test runs under a second driver). The loader
+// reads VK_DRIVER_FILES (and the older VK_ICD_FILENAMES) when it first loads.
+void apply_icd_override() {
+  const char* icd = std::getenv("REGIST3R_ICD");
+  if (!icd || !*icd) return;
+  if (!std::filesystem::is_regular_file(icd))
+    throw Error(std::string("REGIST3R_ICD names ") + icd + ", which is not a file (a Vulkan ICD manifest, lvp_icd.json)");
+  setenv("VK_DRIVER_FILES", icd, 1);
+  setenv("VK_ICD_FILENAMES", icd, 1);
+}
+
 VkInstance create_instance(bool validation, bool* debug_utils) {
+  apply_icd_override();
   uint32_t loader_version = VK_API_VERSION_1_0;
   vkEnumerateInstanceVersion(&loader_version);
   if (loader_version < VK_API_VERSION_1_1)
@@ -456,14 +470,13 @@ Context::Context(const ContextOptions& options) {
     std::string cache = options.pipeline_cache_path;
     if (cache.empty())
       if (const char* env = std::getenv("REGIST3R_PIPELINE_CACHE")) cache = env;
-    if (cache.empty()) {
-      std::filesystem::path base;
-      if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) base = x;
-      else if (const char* h = std::getenv("HOME"); h && *h) base = std::filesystem::path(h) / ".cache";
-      if (!base.empty()) cache = (base / "regist3r" / "pipeline_cache.bin").string();
-    }
+    if (cache.empty() && !cache_dir().empty()) cache = cache_dir() + "/pipeline_cache.bin";
     if (cache != "off") pipeline_cache_file_ = cache;
     load_pipeline_cache();
+
+    const std::string tuning = options.tuning_path.empty() ? default_tuning_path() : options.tuning_path;
+    tuning_.open(tuning == "off" ? std::string() : tuning, tuning_device_key(info_));
+    if (options.tune_on_first_use || env_true("REGIST3R_TUNE")) tuning_.mode = TuneMode::OnFirstUse;
     kernels_ = std::make_unique<KernelCache>(*this);
   } catch (...) {
     release();
@@ -473,8 +486,31 @@ Context::Context(const ContextOptions& options) {
 
 Context::~Context() { release(); }
 
+std::string cache_dir() {
+  std::filesystem::path base;
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) base = x;
+  else if (const char* h = std::getenv("HOME"); h && *h) base = std::filesystem::path(h) / ".cache";
+  return base.empty() ? std::string() : (base / "regist3r").string();
+}
+
+std::string default_tuning_path() {
+  if (const char* env = std::getenv("REGIST3R_TUNING"); env && *env) return env;
+  return cache_dir().empty() ? std::string("off") : cache_dir() + "/tuning.json";
+}
+
+std::string tuning_device_key(const DeviceInfo& info) {
+  return info.name + " | " + info.driver_name + " " + info.driver_info;
+}
+
+void Context::save_tuning() { tuning_.save(); }
+
 void Context::release() {
   if (device_) vkDeviceWaitIdle(device_);
+  try {
+    tuning_.save();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "warning: %s\n", e.what());
+  }
   dummy_.reset();
   kernels_.reset();
   if (pipeline_cache_) {

@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "runtime/tuning.h"
+
 namespace r3 {
 
 struct MemoryHeapInfo {
@@ -76,10 +78,24 @@ struct ContextOptions {
   // On-disk VkPipelineCache; empty: $REGIST3R_PIPELINE_CACHE, else
   // $XDG_CACHE_HOME/regist3r (or ~/.cache/regist3r); "off" disables it.
   std::string pipeline_cache_path;
+  // Kernel tuning table (runtime/tuning.h); empty: $REGIST3R_TUNING, else
+  // tuning.json beside the pipeline cache; "off": in memory only.
+  std::string tuning_path;
+  // Measure shape classes missing from the table the first time they are
+  // recorded (also REGIST3R_TUNE=1).
+  bool tune_on_first_use = false;
 };
 
 class KernelCache;
 class Buffer;
+
+// $XDG_CACHE_HOME/regist3r (or ~/.cache/regist3r; empty without either):
+// the pipeline cache and the tuning table live there.
+std::string cache_dir();
+// $REGIST3R_TUNING, else tuning.json in cache_dir() ("off" when there is none).
+std::string default_tuning_path();
+// Tuning table key of a device and driver version: "<device name> | <driver name> <driver info>".
+std::string tuning_device_key(const DeviceInfo& info);
 
 class Context {
  public:
@@ -97,6 +113,10 @@ class Context {
   uint32_t queue_family() const { return queue_family_; }
   VkPipelineCache pipeline_cache() const { return pipeline_cache_; }
   KernelCache& kernels() { return *kernels_; }
+  // The tuned kernel configurations of this device and driver.
+  TuningTable& tuning() { return tuning_; }
+  const TuningTable& tuning() const { return tuning_; }
+  void save_tuning();                     // also done at destruction
 
   // Memory type for new buffers: device-local (and host-visible where unified).
   uint32_t device_memory_type() const { return device_memory_type_; }
@@ -151,6 +171,7 @@ class Context {
   std::vector<std::string> messages_;
   std::unique_ptr<KernelCache> kernels_;
   std::shared_ptr<Buffer> dummy_;
+  TuningTable tuning_;
 };
 
 }  // namespace r3

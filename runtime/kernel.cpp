@@ -115,6 +115,7 @@ const Kernel& KernelCache::get(const std::string& shader, const SpecConstants& s
   if (it != kernels_.end()) return *it->second;
   auto k = std::make_unique<Kernel>(ctx_, shader, spec);
   auto& ref = *k;
+  create_ms_total_ += k->create_ms();
   kernels_.emplace(key, std::move(k));
   return ref;
 }

@@ -68,11 +68,15 @@ class KernelCache {
   // Throws r3::Error if no shader of that name is embedded.
   const Kernel& get(const std::string& shader, const SpecConstants& spec = {});
   size_t size() const { return kernels_.size(); }
+  // Pipeline creation (the driver's shader compile) so far: milliseconds and count.
+  double create_ms_total() const { return create_ms_total_; }
+
 
  private:
   Context& ctx_;
   std::mutex mutex_;
   std::map<std::string, std::unique_ptr<Kernel>> kernels_;
+  double create_ms_total_ = 0;
 };
 
 // The embedded SPIR-V of shaders/NAME.comp (empty if there is none).

@@ -377,3 +377,15 @@ TEST_F(AttentionTest, DISABLED_TimingModelShape) {
 }
 
 }  // namespace
+
+// Every tiling the tuner may choose (runtime/ops/kernel_tuner.h) is correct:
+// self-attention at the model's head size and odd cross-attention shapes.
+TEST_F(AttentionTest, EveryTuningCandidateMatchesReference) {
+  for (const auto& cfg : ops::attention_candidates(ctx().info())) {
+    SCOPED_TRACE(cfg.str());
+    const int tq = cfg.get("tq", 0), kb = cfg.get("kb", 0);
+    run_case(ctx(), AttentionCase{1, 2, 64, 17, 17, true, 1.f, tq, kb});
+    run_case(ctx(), AttentionCase{2, 3, 16, 61, 3, false, 2.f, tq, kb});
+    run_case(ctx(), AttentionCase{1, 1, 16, 1, 127, false, 1.f, tq, kb});
+  }
+}

@@ -303,3 +303,45 @@ TEST_F(Conv2dTest, SplitsBatchesLargerThanOneBinding) {
 }
 
 }  // namespace
+
+namespace {
+
+// Every register tile the tuner may choose (runtime/ops/kernel_tuner.h), on odd
+// shapes, 1x1 and 3x3, with every fusion.
+class Conv2dTuningTest : public r3::test::VulkanTest {};
+
+TEST_F(Conv2dTuningTest, EveryTuningCandidateMatchesReference) {
+  const ConvCase cases[] = {
+      // Each (case, tile) is its own compiled pipeline (about a second of JIT
+      // on lavapipe): a 3x3 and a 1x1 with the fusions, and the 4-channel tiles.
+      ConvCase{1, 17, 6, 37, 20, 3, 3, 1, 1, true, true, true},
+      ConvCase{1, 17, 3, 61, 20, 1, 1, 1, 0, true, true, true},
+      ConvCase{1, 3, 5, 17, 3, 1, 1, 1, 0, true, true, false},  // 3 output channels: the head.4 tiles
+  };
+  for (const ConvCase& c : cases) {
+    const int64_t Ho = ops::conv2d_output_size(c.H, c.kh, c.stride, c.pad);
+    const int64_t Wo = ops::conv2d_output_size(c.W, c.kw, c.stride, c.pad);
+    auto x = r3::test::random_floats(size_t(c.B * c.Cin * c.H * c.W), 21);
+    auto w = r3::test::random_floats(size_t(c.Cout * c.Cin * c.kh * c.kw), 22, -0.3f, 0.3f);
+    auto b = r3::test::random_floats(size_t(c.Cout), 23);
+    auto r = r3::test::random_floats(size_t(c.B * c.Cout * Ho * Wo), 24);
+    auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x), dw = r3::test::upload({c.Cout, c.Cin, c.kh, c.kw}, w);
+    auto db = r3::test::upload({c.Cout}, b), dr = r3::test::upload({c.B, c.Cout, Ho, Wo}, r);
+    const auto ref = conv2d_ref(c, x, w, b, r, Ho, Wo);
+    for (const auto& cfg : ops::conv2d_candidates(ctx().info(), c.Cout, c.kh, c.kw)) {
+      auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
+      ops::Conv2dParams prm;
+      prm.stride = c.stride;
+      prm.pad = c.pad;
+      prm.relu_input = c.relu_input;
+      prm.residual = c.residual ? &dr : nullptr;
+      CommandStream cs(ctx());
+      ops::record_conv2d(cs, ctx(), dx, dw, c.bias ? &db : nullptr, dy, ops::with_conv2d_config(prm, cfg));
+      cs.submit_and_wait();
+      auto cmp = compare(dy.download(), ref);
+      EXPECT_TRUE(cmp.within(1e-5)) << cfg.str() << " on " << ::testing::PrintToString(c) << ": " << cmp.str();
+    }
+  }
+}
+
+}  // namespace

@@ -223,7 +223,9 @@ std::string variant_case_name(const ::testing::TestParamInfo<VariantCase>& info)
 }
 
 // Runs one case with `variant` (overriding c.variant) and compares with the reference.
-void check_variant_case(Context& ctx, const VariantCase& c, ops::GemmVariant variant) {
+// `tiles`: tile options to force as well (tile_m, tile_n, interleave, smem).
+void check_variant_case(Context& ctx, const VariantCase& c, ops::GemmVariant variant,
+                        const ops::LinearOptions* tiles = nullptr) {
   auto x = r3::test::random_floats(size_t(c.M * c.K), 41);
   auto w = r3::test::random_floats(size_t(c.N * c.K), 42, -0.1f, 0.1f);
   auto b = r3::test::random_floats(size_t(c.N), 43);
@@ -237,6 +239,10 @@ void check_variant_case(Context& ctx, const VariantCase& c, ops::GemmVariant var
   opt.residual = c.residual ? &dr : nullptr;
   opt.variant = variant;
   opt.smem = c.tile;
+  if (tiles) {
+    opt.tile_m = tiles->tile_m, opt.tile_n = tiles->tile_n, opt.interleave = tiles->interleave;
+    opt.smem = tiles->smem;
+  }
   CommandStream cs(ctx);
   DeviceTensor dw;
   ops::PackedLinearWeight pw;
@@ -258,8 +264,10 @@ void check_variant_case(Context& ctx, const VariantCase& c, ops::GemmVariant var
   cs.submit_and_wait();
   auto ref = linear_ref(x, w, c.bias ? &b : nullptr, c.gelu, c.residual ? &r : nullptr, c.M, c.N, c.K);
   auto cmp = compare(dy.download(), ref);
-  EXPECT_TRUE(cmp.within(1e-5)) << ops::gemm_variant_name(variant) << " " << c.M << "x" << c.N << "x" << c.K << ": "
-                                << cmp.str();
+  EXPECT_TRUE(cmp.within(1e-5)) << ops::gemm_variant_name(variant) << " " << c.M << "x" << c.N << "x" << c.K
+                                << (tiles ? " tiles " + std::to_string(opt.tile_m) + "x" + std::to_string(opt.tile_n) +
+                                                " il " + std::to_string(opt.interleave)
+                                          : std::string()) << ": " << cmp.str();
 }
 
 class GemmVariantTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<VariantCase> {};
@@ -441,6 +449,33 @@ TEST_F(PackedLinearTest, DISABLED_TimeVariants) {
                   2.0 * M * N * K / ms[2] * 1e-6);
     }
   }
+}
+
+}  // namespace
+
+namespace {
+
+// Every configuration the tuner may choose (runtime/ops/kernel_tuner.h) for
+// odd row counts, packed f32 and f16 weights and the PyTorch layout, every epilogue.
+TEST_F(GemmVariantTest, EveryTuningCandidateMatchesReference) {
+  using V = ops::GemmVariant;
+  const VariantCase cases[] = {
+      // Each (case, configuration) is its own compiled pipeline (seconds of
+      // JIT on lavapipe): few cases, together covering odd M, N, K, every
+      // epilogue, f16 texels and the PyTorch layout.
+      {V::Auto, 17, 130, 36, true, false, true, true, true},
+      {V::Auto, 61, 127, 17, true, true, false},
+      {V::Auto, 3, 200, 64, false, false, true, false},  // PyTorch layout
+  };
+  for (const auto& c : cases)
+    for (const auto& cfg : ops::linear_candidates(ctx().info(), c.M, c.N)) {
+      SCOPED_TRACE(cfg.str());
+      const ops::LinearOptions forced = ops::with_linear_config({}, cfg);
+      if (auto why = ops::gemm_variant_unavailable(ctx().info(), forced.variant); !why.empty()) continue;
+      VariantCase v = c;
+      v.variant = forced.variant;
+      check_variant_case(ctx(), v, forced.variant, &forced);
+    }
 }
 
 }  // namespace

@@ -34,6 +34,7 @@ struct PipelineCase {
   const char* tree;
   int compress;
   const char* weights = "f32";
+  int batch = 0;  // --batch (0: the default, 8: all 8 images encoded in one batch)
 };
 
 class PipelineGolden : public ::testing::TestWithParam<PipelineCase> {};
@@ -63,13 +64,14 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
   const bool f16 = std::string(c.weights) == "f16";
   const double tol = f16 ? 1e-2 : 1e-4;
   const std::string key = case_key(c);
-  auto out = fs::temp_directory_path() / ("r3_pipe_" + std::string(c.tree) + std::to_string(c.compress) + c.weights + "_" +
-                                          std::to_string(::getpid()));
+  auto out = fs::temp_directory_path() / ("r3_pipe_" + std::string(c.tree) + std::to_string(c.compress) + c.weights + "_b" +
+                                          std::to_string(c.batch) + "_" + std::to_string(::getpid()));
   fs::remove_all(out);
   auto info = nlohmann::json::parse(std::ifstream(dir + "/case.json"));
   std::string cmd = std::string(REGIST3R_BINARY) + " reconstruct --quiet --size 224 --tree " + c.tree +
                      " --compress " + std::to_string(c.compress) + " --weights " + c.weights + " --dust3r " + quote(dust3r) + " --regist3r " +
-                    quote(regist3r) + " --output " + quote(out.string()) + " --images";
+                    quote(regist3r) + " --output " + quote(out.string()) +
+                    (c.batch ? " --batch " + std::to_string(c.batch) : std::string()) + " --images";
   for (auto& name : info["images"]) cmd += " " + quote(dir + "/" + name.get<std::string>());
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
 
@@ -179,10 +181,12 @@ INSTANTIATE_TEST_SUITE_P(Trees, PipelineSteps,
 
 INSTANTIATE_TEST_SUITE_P(Trees, PipelineGolden,
                          ::testing::Values(PipelineCase{"MST", 0}, PipelineCase{"MST", 1}, PipelineCase{"SPT", 0},
-                                           PipelineCase{"MST", 0, "f16"}),
+                                           PipelineCase{"MST", 0, "f16"},
+                                           // Encoder passes, reference sides and registrations split into batches.
+                                           PipelineCase{"MST", 0, "f32", 1}, PipelineCase{"SPT", 0, "f32", 3}),
                          [](const auto& info) {
                            return std::string(info.param.tree) + "_k" + std::to_string(info.param.compress) + "_" +
-                                  info.param.weights;
+                                  info.param.weights + (info.param.batch ? "_batch" + std::to_string(info.param.batch) : "");
                          });
 
 }  // namespace

@@ -1,9 +1,11 @@
 // `regist3r devices`: the Vulkan devices and their capabilities.
 #include <cstdio>
+#include <map>
 
 #include "runtime/context.h"
 #include "runtime/ops/layer_norm.h"
 #include "runtime/ops/linear.h"
+#include "runtime/tuning.h"
 #include "tools/args.h"
 #include "tools/command.h"
 
@@ -32,6 +34,21 @@ int run_devices(const std::vector<std::string>& argv) {
     std::printf("                     layer_norm auto = %s; subgroup %s\n",
                 ops::layer_norm_variant_name(ops::resolve_layer_norm_variant(d, ops::LayerNormVariant::Auto)),
                 runs(ops::layer_norm_variant_unavailable(d, ops::LayerNormVariant::Subgroup)).c_str());
+    // Kernel tuning (per device and driver version): where the table is and what it holds.
+    const std::string path = r3::default_tuning_path();
+    r3::TuningTable table;
+    std::string state;
+    try {
+      table.open(path == "off" ? std::string() : path, r3::tuning_device_key(d));
+      state = std::to_string(table.entries().size()) + " tuned shape classes";
+    } catch (const std::exception& e) {
+      state = std::string("unreadable: ") + e.what();
+    }
+    std::printf("    kernel tuning: %s (%s); `regist3r tune` measures, REGIST3R_TUNE=1 tunes on first use\n",
+                path.c_str(), state.c_str());
+    std::map<std::string, int> per_kernel;
+    for (auto& [cls, e] : table.entries()) ++per_kernel[cls.substr(0, cls.find(' '))];
+    for (auto& [kernel, n] : per_kernel) std::printf("                   %s: %d\n", kernel.c_str(), n);
   }
   return 0;
 }

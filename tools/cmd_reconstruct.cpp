@@ -27,7 +27,7 @@ const char* kUsage =
     "  --size       512 (long side, default) or 224 (square crops)\n"
     "  --tree       mst (default) or spt; --compress K depth-compression passes (default 0)\n"
     "  --root       root image index (default: argmax of the affinity's column sums)\n"
-    "  --batch      images registered per network call (default 8)\n"
+    "  --batch      images per network call: encoder passes, reference sides, registrations (default 8)\n"
     "  --conf-feedback  aware (c/(1+c), default) or constant (ones: the paper's ablation)\n"
     "  --focal      focal length in pixels at the processed resolution (default: Weiszfeld estimate)\n"
     "  --min-conf   raw confidence threshold for PnP and the exported points (default 6)\n"

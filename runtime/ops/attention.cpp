@@ -1,14 +1,50 @@
 #include "runtime/ops/attention.h"
 
 #include <cmath>
+#include <memory>
 
+#include "runtime/ops/kernel_tuner.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {
 
+std::string attention_shape_class(const AttentionParams& a) {
+  auto s = [](int64_t x) { return std::to_string(x); };
+  return "attention B=" + s(a.batch) + " heads=" + s(a.num_heads) + " nq=" + s(a.nq) + " nk=" + s(a.nk) + " d=" +
+         s(a.head_dim);
+}
+
+std::vector<KernelConfig> attention_candidates(const DeviceInfo&) {
+  // Few: each tiling JIT-compiles for seconds on lavapipe (16 x 4 the longest).
+  std::vector<KernelConfig> out;
+  for (auto [tq, kb] : {std::pair{16, 4}, {8, 4}, {8, 8}, {4, 8}})
+    out.push_back(KernelConfig().set("tq", tq).set("kb", kb));
+  return out;
+}
+
+AttentionParams with_attention_config(AttentionParams a, const KernelConfig& c) {
+  a.queries_per_invocation = c.get("tq", 16);
+  a.key_block = c.get("kb", 4);
+  return a;
+}
+
 void record_attention(CommandStream& cs, Context& ctx, const DeviceTensor& q, const DeviceTensor& k,
-                      const DeviceTensor& v, const DeviceTensor& out, const AttentionParams& a) {
+                      const DeviceTensor& v, const DeviceTensor& out, const AttentionParams& params) {
   const std::string op = "attention";
+  AttentionParams a = params;
+  if (!a.queries_per_invocation && !a.key_block) {
+    // Tuned on scratch copies of q, k, v and out (of the same shapes).
+    auto c = tuned_config(ctx, attention_shape_class(a), attention_candidates(ctx.info()), [&]() -> ConfigRecorder {
+      auto sq = std::make_shared<DeviceTensor>(tuning_scratch(ctx, q.shape, "tuning q"));
+      auto sk = &k == &q ? sq : std::make_shared<DeviceTensor>(tuning_scratch(ctx, k.shape, "tuning k"));
+      auto sv = &v == &q ? sq : &v == &k ? sk : std::make_shared<DeviceTensor>(tuning_scratch(ctx, v.shape, "tuning v"));
+      auto so = std::make_shared<DeviceTensor>(DeviceTensor::create(ctx, out.shape, DType::F32, "tuning out"));
+      return [=, &ctx](CommandStream& s, const KernelConfig& cfg) {
+        record_attention(s, ctx, *sq, *sk, *sv, *so, with_attention_config(params, cfg));
+      };
+    });
+    a = with_attention_config(a, c ? *c : KernelConfig());
+  }
   auto s = [](int64_t x) { return std::to_string(x); };
   require(a.batch > 0 && a.num_heads > 0 && a.nq > 0 && a.nk > 0, op,
           "batch, num_heads, nq and nk must be positive (got " + s(a.batch) + ", " + s(a.num_heads) + ", " + s(a.nq) +
@@ -63,7 +99,8 @@ void record_attention(CommandStream& cs, Context& ctx, const DeviceTensor& q, co
   const VkFormat f = VK_FORMAT_R32G32B32A32_SFLOAT;
   cs.dispatch(kernel, {bind(q, f), bind(k, f), bind(v, f), bind(out)}, push,
               linear_groups(ctx, a.batch * a.num_heads * groups, 64),
-              "attention " + s(a.batch) + "x" + s(a.num_heads) + "x" + s(a.nq) + "x" + s(a.nk) + "x" + s(a.head_dim));
+              "attention " + s(a.batch) + "x" + s(a.num_heads) + "x" + s(a.nq) + "x" + s(a.nk) + "x" + s(a.head_dim) +
+                  " [tq=" + s(tq) + " kb=" + s(a.key_block) + "]");
 }
 
 }  // namespace r3::ops

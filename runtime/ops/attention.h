@@ -1,7 +1,12 @@
 #pragma once
 // Fused multi-head attention softmax(Q K^T * scale) V for self- and
 // cross-attention, reading q, k and v in the row layouts the GEMMs write.
+#include <string>
+#include <vector>
+
 #include "runtime/command_stream.h"
+#include "runtime/context.h"
+#include "runtime/tuning.h"
 
 namespace r3::ops {
 
@@ -20,9 +25,16 @@ struct AttentionParams {
   // for 768 x 768 x 64; its first-ever JIT takes ~10-25 s (LLVM, 2048 live
   // floats per invocation), cached afterwards by Mesa's on-disk shader cache.
   // 8 x 4 JITs in ~4 s and runs ~10-25% slower.
-  int queries_per_invocation = 16;
-  int key_block = 4;
+  // 0 and 0: the tuning table's entry for the shape class (knobs tq, kb), else 16 x 4.
+  int queries_per_invocation = 0;
+  int key_block = 0;
 };
+
+// Kernel tuning (runtime/tuning.h).
+std::string attention_shape_class(const AttentionParams& params);
+// The tilings tried (the default 16 x 4 first).
+std::vector<KernelConfig> attention_candidates(const DeviceInfo& info);
+AttentionParams with_attention_config(AttentionParams params, const KernelConfig& config);
 
 // out: [B*nq, num_heads*head_dim] (any shape with that element count), heads
 // concatenated in order, ready for the output projection. Requires head_dim,

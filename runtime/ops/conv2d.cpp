@@ -1,8 +1,11 @@
 #include "runtime/ops/conv2d.h"
 
+#include <algorithm>
 #include <array>
+#include <memory>
 
 #include "runtime/ops/batch_split.h"
+#include "runtime/ops/kernel_tuner.h"
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/param_format.h"
 
@@ -96,6 +99,29 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
     }
     return;
   }
+  if (!prm.tile_co && !prm.tile_px) {
+    auto record = [&](CommandStream& s, const DeviceTensor& xx, const DeviceTensor& yy, const Conv2dParams& p) {
+      record_conv2d(s, ctx, xx, w, bias, yy, p);
+    };
+    if (auto c = tuned_config(ctx, conv2d_shape_class(x.shape, w, bias != nullptr, prm),
+                              conv2d_candidates(ctx.info(), w.cout, w.kh, w.kw), [&]() -> ConfigRecorder {
+                                auto sx = std::make_shared<DeviceTensor>(tuning_scratch(ctx, x.shape, "tuning x"));
+                                auto sy = std::make_shared<DeviceTensor>(
+                                    DeviceTensor::create(ctx, y.shape, DType::F32, "tuning y"));
+                                std::shared_ptr<DeviceTensor> sr, sr2;
+                                if (prm.residual) sr = std::make_shared<DeviceTensor>(tuning_scratch(ctx, y.shape, "tuning residual"));
+                                if (prm.residual2) sr2 = std::make_shared<DeviceTensor>(tuning_scratch(ctx, y.shape, "tuning residual2"));
+                                return [=](CommandStream& s, const KernelConfig& c) {
+                                  Conv2dParams p = with_conv2d_config(prm, c);
+                                  p.residual = sr.get();
+                                  p.residual2 = sr2.get();
+                                  record(s, *sx, *sy, p);
+                                };
+                              })) {
+      record(cs, x, y, with_conv2d_config(prm, *c));
+      return;
+    }
+  }
   const int64_t B = x.shape[0], Cin = x.shape[1], H = x.shape[2], W = x.shape[3];
   const int64_t Cout = w.cout, KH = w.kh, KW = w.kw;
 
@@ -152,7 +178,43 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
               push, linear_groups(ctx, tiles, 64),
               "conv2d " + std::to_string(Cin) + "->" + std::to_string(Cout) + " k" + std::to_string(KH) + "x" +
                   std::to_string(KW) + " s" + std::to_string(prm.stride) + " " + std::to_string(Ho) + "x" +
-                  std::to_string(Wo));
+                  std::to_string(Wo) + " [tco=" + std::to_string(tco) + " tpx=" + std::to_string(tp) + "]");
+}
+
+std::string conv2d_shape_class(const std::vector<int64_t>& xshape, const PackedConv2dWeight& w, bool bias,
+                               const Conv2dParams& p) {
+  std::string s = "conv2d x=";
+  for (size_t i = 0; i < xshape.size(); ++i) s += (i ? "x" : "") + std::to_string(xshape[i]);
+  return s + " cout=" + std::to_string(w.cout) + " k=" + std::to_string(w.kh) + "x" + std::to_string(w.kw) +
+         " s=" + std::to_string(p.stride) + " p=" + std::to_string(p.pad) + (p.relu_input ? " relu" : "") +
+         (bias ? " bias" : "") + (p.residual ? " residual" : "") + (p.residual2 ? " residual2" : "");
+}
+
+std::vector<KernelConfig> conv2d_candidates(const DeviceInfo& info, int64_t cout, int64_t kh, int64_t kw) {
+  auto cfg = [](int co, int px) { return KernelConfig().set("tco", co).set("tpx", px); };
+  std::vector<KernelConfig> out;
+  auto add = [&](KernelConfig c) {
+    if (std::find(out.begin(), out.end(), c) == out.end()) out.push_back(std::move(c));
+  };
+  const bool cpu = info.is_cpu();
+  if (cout <= 4) {
+    // The head's last 1x1 conv: 4 channels per invocation, the pixels vary.
+    for (int px : {cpu ? 16 : 8, 32, 8, 16}) add(cfg(4, px));
+    return out;
+  }
+  if (cpu) {
+    add(cfg(16, kh == 1 && kw == 1 ? 32 : 16));  // the usual default (see record_conv2d)
+    for (auto [co, px] : {std::pair{16, 16}, {16, 32}, {32, 16}, {8, 32}, {16, 8}, {8, 16}}) add(cfg(co, px));
+  } else {
+    for (auto [co, px] : {std::pair{8, 8}, {16, 8}, {8, 16}, {16, 16}, {4, 8}, {8, 4}}) add(cfg(co, px));
+  }
+  return out;
+}
+
+Conv2dParams with_conv2d_config(Conv2dParams p, const KernelConfig& c) {
+  p.tile_co = c.get("tco", 0);
+  p.tile_px = c.get("tpx", 0);
+  return p;
 }
 
 void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,

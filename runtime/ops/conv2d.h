@@ -6,6 +6,8 @@
 // block input a + RCU1(b) = (conv2(relu(conv1(relu(b)))) + b) + a as well
 // (residual = b, residual2 = a, PyTorch's order of additions).
 #include "runtime/command_stream.h"
+#include "runtime/context.h"
+#include "runtime/tuning.h"
 
 namespace r3::ops {
 
@@ -31,6 +33,15 @@ struct PackedConv2dWeight {
 // dispatches later in the same stream may use the result (the stream orders them).
 PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
                                              const std::string& label = "conv2d weight (packed)");
+
+// Kernel tuning (runtime/tuning.h): with no tile forced, record_conv2d takes
+// its register tile from the tuning table (knobs tco: output channels, tpx:
+// pixels per invocation), or its built-in default.
+std::string conv2d_shape_class(const std::vector<int64_t>& xshape, const PackedConv2dWeight& w, bool bias,
+                               const Conv2dParams& params);
+// The tiles tried on `info`, the built-in default first.
+std::vector<KernelConfig> conv2d_candidates(const DeviceInfo& info, int64_t cout, int64_t kh, int64_t kw);
+Conv2dParams with_conv2d_config(Conv2dParams params, const KernelConfig& config);
 
 // Output size of one axis: floor((n + 2*pad - k) / stride) + 1.
 int64_t conv2d_output_size(int64_t n, int64_t k, int stride, int pad);

@@ -1,8 +1,11 @@
 #include "runtime/ops/linear.h"
 
 #include <algorithm>
+#include <memory>
+#include <optional>
 
 #include "runtime/error.h"
+#include "runtime/ops/kernel_tuner.h"
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/param_format.h"
 
@@ -244,7 +247,8 @@ void record_tiled(CommandStream& cs, Context& ctx, const DeviceTensor& x, const 
                bind_optional(ctx, opt.bias, param_texel_format(opt.bias)), bind_optional(ctx, opt.residual), bind(y)},
               push, linear_groups(ctx, tiles, uint32_t(local)),
               std::string(w_packed ? "linear(packed) " : "linear ") + std::to_string(M) + "x" + std::to_string(N) + "x" +
-                  std::to_string(K));
+                  std::to_string(K) + " [tm=" + std::to_string(tm) + " tn=" + std::to_string(tn) +
+                  " il=" + (interleave ? "1" : "0") + "]");
 }
 
 // The shared-memory kernel; w_packed selects the W layout (wn: its texel columns).
@@ -266,7 +270,9 @@ void record_smem(CommandStream& cs, Context& ctx, const DeviceTensor& x, const D
                bind_optional(ctx, opt.bias, param_texel_format(opt.bias)), bind_optional(ctx, opt.residual), bind(y)},
               push, {ceil_div(N, t.bn), ceil_div(M, t.bm), 1},
               std::string(w_packed ? "linear(packed, smem) " : "linear(smem) ") + std::to_string(M) + "x" +
-                  std::to_string(N) + "x" + std::to_string(K));
+                  std::to_string(N) + "x" + std::to_string(K) + " [bm=" + std::to_string(t.bm) + " bn=" +
+                  std::to_string(t.bn) + " bk=" + std::to_string(t.bk) + " tm=" + std::to_string(t.tm) + " tn=" +
+                  std::to_string(t.tn) + "]");
 }
 
 void refuse_coopmat(const Context& ctx) {
@@ -276,8 +282,10 @@ void refuse_coopmat(const Context& ctx) {
 
 }  // namespace
 
-void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
-                   const DeviceTensor& y, const LinearOptions& opt) {
+namespace {
+
+void record_linear_torch(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+                         const DeviceTensor& y, const LinearOptions& opt) {
   const std::string op = "linear";
   require(w.shape.size() == 2, op, "weight must be [N, K], got " + w.shape_str());
   const int64_t N = w.shape[0], K = w.shape[1];
@@ -308,8 +316,8 @@ void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
               push, linear_groups(ctx, tiles, 64), "linear " + std::to_string(M) + "x" + std::to_string(N) + "x" + std::to_string(K));
 }
 
-void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedLinearWeight& w,
-                   const DeviceTensor& y, const LinearOptions& opt) {
+void record_linear_packed(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedLinearWeight& w,
+                          const DeviceTensor& y, const LinearOptions& opt) {
   const std::string op = "linear";
   require(w.packed.valid() && w.n >= 1 && w.k >= 1 && w.packed.numel() == linear_packed_size(w.n, w.k), op,
           "packed weight " + w.packed.shape_str() + " is not the packed layout of [" + std::to_string(w.n) + ", " +
@@ -326,6 +334,112 @@ void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
     default: break;
   }
   record_tiled(cs, ctx, x, w.packed, true, linear_packed_columns(w.n), M, w.n, w.k, y, opt);
+}
+
+// Options with nothing forced: the op may take its configuration from the tuning table.
+bool tunable(const LinearOptions& o) {
+  return o.variant == GemmVariant::Auto && !o.tile_m && !o.tile_n && o.interleave < 0 && !o.smem.bm && !o.smem.bn &&
+         !o.smem.bk && !o.smem.tm && !o.smem.tn;
+}
+
+// The tuned configuration for this call, if any (measured here on first use).
+std::optional<KernelConfig> linear_tuned(Context& ctx, const DeviceTensor& x, int64_t N, int64_t K, DType wtype,
+                                         bool packed, const DeviceTensor& y, const LinearOptions& opt,
+                                         const std::function<void(CommandStream&, const DeviceTensor&, const DeviceTensor&,
+                                                                  const LinearOptions&)>& record) {
+  if (!tunable(opt)) return std::nullopt;
+  const int64_t M = x.numel() / K;
+  return tuned_config(ctx, linear_shape_class(M, N, K, wtype, packed, opt), linear_candidates(ctx.info(), M, N),
+                      [&]() -> ConfigRecorder {
+                        auto sx = std::make_shared<DeviceTensor>(tuning_scratch(ctx, {M, K}, "tuning x"));
+                        auto sy = std::make_shared<DeviceTensor>(DeviceTensor::create(ctx, {M, N}, DType::F32, "tuning y"));
+                        std::shared_ptr<DeviceTensor> sr;
+                        if (opt.residual) sr = std::make_shared<DeviceTensor>(tuning_scratch(ctx, {M, N}, "tuning residual"));
+                        return [=, &ctx](CommandStream& cs, const KernelConfig& c) {
+                          LinearOptions o = with_linear_config(opt, c);
+                          if (sr) o.residual = sr.get();
+                          record(cs, *sx, *sy, o);
+                        };
+                      });
+}
+
+}  // namespace
+
+std::string linear_shape_class(int64_t M, int64_t N, int64_t K, DType weight, bool packed, const LinearOptions& opt) {
+  return "linear M=" + std::to_string(M) + " N=" + std::to_string(N) + " K=" + std::to_string(K) + " w=" +
+         dtype_name(weight) + (packed ? " packed" : " torch") + (opt.activation == Activation::Gelu ? " gelu" : "") +
+         (opt.residual ? " residual" : "");
+}
+
+std::vector<KernelConfig> linear_candidates(const DeviceInfo& info, int64_t M, int64_t N) {
+  std::vector<KernelConfig> out;
+  auto add = [&](KernelConfig c) {
+    if (std::find(out.begin(), out.end(), c) == out.end()) out.push_back(std::move(c));
+  };
+  auto tiled = [](int tm, int tn, int il) { return KernelConfig().set("variant", 0).set("tm", tm).set("tn", tn).set("il", il); };
+  auto smem = [](int bm, int bn, int bk, int tm, int tn) {
+    return KernelConfig().set("variant", 1).set("bm", bm).set("bn", bn).set("bk", bk).set("tm", tm).set("tn", tn);
+  };
+  if (resolve_gemm_variant(info, {}) == GemmVariant::CpuTiled) {
+    // The default first (tuning never picks a slower one than noise allows),
+    // then other register tiles and the column orders.
+    const int tm = pick_tile_m(M), tn = N <= 4 ? 4 : N <= 8 ? 8 : 16;
+    add(tiled(tm, tn, N >= 8 * tn ? 1 : 0));
+    for (int m : {16, 8, 12, 32}) add(tiled(m, tn, N >= 8 * tn ? 1 : 0));
+    if (tn == 16) {
+      add(tiled(tm, 8, N >= 64 ? 1 : 0));
+      add(tiled(32, 8, N >= 64 ? 1 : 0));
+    }
+    add(tiled(tm, tn, N >= 8 * tn ? 0 : 1));
+  } else {
+    const SmemTile d = resolve_smem_tile(info, M, {});
+    add(smem(d.bm, d.bn, d.bk, d.tm, d.tn));
+    for (SmemTile t : {SmemTile{64, 64, 16, 4, 4}, SmemTile{128, 64, 16, 8, 4}, SmemTile{64, 128, 16, 4, 8},
+                       SmemTile{128, 128, 16, 8, 8}, SmemTile{32, 64, 16, 2, 4}, SmemTile{64, 64, 32, 4, 4}})
+      add(smem(t.bm, t.bn, t.bk, t.tm, t.tn));
+    add(tiled(8, 8, 0));
+  }
+  return out;
+}
+
+LinearOptions with_linear_config(LinearOptions opt, const KernelConfig& c) {
+  if (c.get("variant", 0) == 1) {
+    opt.variant = GemmVariant::SharedMemory;
+    opt.smem = SmemTile{c.get("bm", 0), c.get("bn", 0), c.get("bk", 0), c.get("tm", 0), c.get("tn", 0)};
+  } else {
+    opt.variant = GemmVariant::CpuTiled;
+    opt.tile_m = c.get("tm", 0);
+    opt.tile_n = c.get("tn", 0);
+    opt.interleave = c.get("il", -1);
+  }
+  return opt;
+}
+
+void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+                   const DeviceTensor& y, const LinearOptions& opt) {
+  require(w.shape.size() == 2, "linear", "weight must be [N, K], got " + w.shape_str());
+  check_linear(x, w.shape[0], w.shape[1], y, opt);
+  auto rec = [&](CommandStream& s, const DeviceTensor& xx, const DeviceTensor& yy, const LinearOptions& o) {
+    record_linear_torch(s, ctx, xx, w, yy, o);
+  };
+  // The PyTorch layout's fallback kernel (odd K, unaligned) has no tiles to tune.
+  const bool tiled_path = w.shape[1] % 4 == 0 && x.offset % 16 == 0 && w.offset % 16 == 0;
+  if (auto c = tiled_path ? linear_tuned(ctx, x, w.shape[0], w.shape[1], w.dtype, false, y, opt, rec) : std::nullopt)
+    record_linear_torch(cs, ctx, x, w, y, with_linear_config(opt, *c));
+  else
+    record_linear_torch(cs, ctx, x, w, y, opt);
+}
+
+void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedLinearWeight& w,
+                   const DeviceTensor& y, const LinearOptions& opt) {
+  check_linear(x, w.n, w.k, y, opt);
+  auto rec = [&](CommandStream& s, const DeviceTensor& xx, const DeviceTensor& yy, const LinearOptions& o) {
+    record_linear_packed(s, ctx, xx, w, yy, o);
+  };
+  if (auto c = linear_tuned(ctx, x, w.n, w.k, w.packed.dtype, true, y, opt, rec))
+    record_linear_packed(cs, ctx, x, w, y, with_linear_config(opt, *c));
+  else
+    record_linear_packed(cs, ctx, x, w, y, opt);
 }
 
 }  // namespace r3::ops

@@ -95,6 +95,17 @@ PackedLinearWeight upload_packed_linear_weight(Context& ctx, std::span<const flo
 PackedLinearWeight record_pack_linear_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
                                              const std::string& label = "linear weight (packed)");
 
+// Kernel tuning (runtime/tuning.h). With nothing forced in the options
+// (variant Auto, no tiles), record_linear takes its configuration from the
+// context's tuning table for the call's shape class, or its built-in default.
+// Knobs: variant (0 tiled, 1 shared memory); tiled: tm, tn, il (interleave);
+// shared memory: bm, bn, bk, tm, tn.
+std::string linear_shape_class(int64_t M, int64_t N, int64_t K, DType weight, bool packed, const LinearOptions& opt);
+// The configurations tried for M rows and N columns on `info`, the built-in default first.
+std::vector<KernelConfig> linear_candidates(const DeviceInfo& info, int64_t M, int64_t N);
+// `opt` with the configuration's knobs forced.
+LinearOptions with_linear_config(LinearOptions opt, const KernelConfig& config);
+
 // x: [..., K] (M = numel / K rows), w: [N, K], y: [..., N] with M rows. Any
 // shape. CpuTiled: K % 4 == 0 with 16-byte aligned x / w uses the tiled kernel,
 // else the small-tile fallback; SharedMemory: any shape. FLOPs: 2 * M * N * K.

@@ -42,6 +42,9 @@ Context& context() {
   if (!ctx) {
     ContextOptions opt;
     opt.validation = validation_wanted();
+    // Built-in kernel configurations, whatever a developer's machine has tuned;
+    // the tuning tests fill this in-memory table themselves.
+    opt.tuning_path = "off";
     ctx = std::make_unique<Context>(opt);
     if (opt.validation && !ctx->validation_enabled())
       throw Error("validation layer loaded without VK_EXT_debug_utils: messages cannot be counted");

@@ -2,6 +2,7 @@
 #include <cstdio>
 #include <regex>
 
+#include "runtime/ops/kernel_tuner.h"
 #include "tools/args.h"
 #include "tools/bench/bench.h"
 #include "tools/bench/kernel_bench.h"
@@ -9,7 +10,7 @@
 namespace r3::bench {
 
 int run_kernel_bench(const std::vector<std::string>& argv) {
-  tools::Args args(argv, {"help"}, {"filter", "device", "reps", "variant"});
+  tools::Args args(argv, {"help", "sweep"}, {"filter", "device", "reps", "variant"});
   auto join = [](const std::vector<std::string>& v) {
     std::string s;
     for (auto& x : v) s += (s.empty() ? "" : ", ") + x;
@@ -22,6 +23,10 @@ int run_kernel_bench(const std::vector<std::string>& argv) {
         "  and prints GFLOP/s (compute-bound ops) or GB/s (memory-bound ops).\n"
         "  --variant: comma-separated kernel variants to time, or 'all' (default: auto, the one the\n"
         "  model uses on this device); variants the device cannot run are listed as not run.\n"
+        "  The config column is the kernel configuration used: the tuning table's entry for this device,\n"
+        "  driver and shape (`regist3r tune`), else the built-in default.\n"
+        "  --sweep: time every candidate configuration of the tunable kernels (linear, conv2d, attention)\n"
+        "  for each case and mark the fastest (the choice `regist3r tune` would store); nothing is saved.\n"
         "    linear:     %s\n"
         "    layer_norm: %s\n",
         join(linear_variant_names()).c_str(), join(layer_norm_variant_names()).c_str());
@@ -51,13 +56,34 @@ int run_kernel_bench(const std::vector<std::string>& argv) {
   const int reps = std::max(1, args.get_int("reps", 5));
   ContextOptions opt;
   opt.device = args.get_or("device", "");
+  const bool sweep = args.flag("sweep");
+  if (sweep) opt.tuning_path = "off";  // an empty in-memory table: every case is measured
   Context ctx(opt);
   const auto& info = ctx.info();
+  double case_flops = 0;
+  if (sweep) {
+    ctx.tuning().mode = TuneMode::OnFirstUse;
+    ops::set_tune_observer([&](const std::string& cls, const std::vector<ops::CandidateTiming>& timings,
+                               const KernelConfig& chosen) {
+      std::printf("  sweep %s\n", cls.c_str());
+      for (auto& t : timings) {
+        if (t.ms < 0) {
+          std::printf("    %-34s failed: %s\n", t.config.str().c_str(), t.error.c_str());
+          continue;
+        }
+        char gf[32] = "";
+        if (case_flops > 0) std::snprintf(gf, sizeof gf, "%8.1f GFLOP/s", case_flops / (t.ms * 1e6));
+        std::printf("  %s %-34s %9.2f ms %s\n", t.config == chosen ? "*" : " ", t.config.str().c_str(), t.ms, gf);
+      }
+      std::fflush(stdout);
+    });
+  }
   std::printf("device: %s (%s), driver %s %s, Vulkan %s; fp32 activations and weights (f16 where marked), fp32 accumulation; median of %d runs\n",
               info.name.c_str(), info.type_name().c_str(), info.driver_name.c_str(), info.driver_info.c_str(),
               info.api_version_str().c_str(), reps);
   if (!info.timestamps) std::printf("note: no timestamp support; times are submit-to-fence wall times\n");
-  std::printf("%-20s %-10s %-18s %10s %10s %10s\n", "kernel", "variant", "shape", "median ms", "GFLOP/s", "GB/s");
+  std::printf("%-20s %-10s %-18s %10s %10s %10s  %s\n", "kernel", "variant", "shape", "median ms", "GFLOP/s", "GB/s",
+              "config");
   int run = 0;
   for (auto& c : kernel_bench_cases(variants)) {
     if (!std::regex_search(c.name + " " + c.variant + " " + c.shape, filter)) continue;
@@ -67,6 +93,7 @@ int run_kernel_bench(const std::vector<std::string>& argv) {
       std::fflush(stdout);
       continue;
     }
+    case_flops = c.flops;
     auto record = c.setup(ctx);
     CommandStream cs(ctx, /*profile=*/true);
     record(cs);  // warm-up (also creates the pipeline)
@@ -87,7 +114,15 @@ int run_kernel_bench(const std::vector<std::string>& argv) {
     char gf[32] = "-", gb[32] = "-";
     if (c.flops > 0) std::snprintf(gf, sizeof gf, "%.1f", c.flops / (med * 1e6));
     if (c.bytes > 0) std::snprintf(gb, sizeof gb, "%.1f", c.bytes / (med * 1e6));
-    std::printf("%-20s %-10s %-18s %10.2f %10s %10s\n", c.name.c_str(), c.variant.c_str(), c.shape.c_str(), med, gf, gb);
+    // The configuration, as the op labels its dispatch ("... [tm=24 tn=16 il=1]").
+    std::string config;
+    if (cs.profiling() && !cs.timings().empty()) {
+      const std::string& label = cs.timings().back().label;
+      if (auto open = label.rfind('['); open != std::string::npos && label.back() == ']')
+        config = label.substr(open + 1, label.size() - open - 2);
+    }
+    std::printf("%-20s %-10s %-18s %10.2f %10s %10s  %s\n", c.name.c_str(), c.variant.c_str(), c.shape.c_str(), med,
+                gf, gb, config.c_str());
     std::fflush(stdout);
   }
   if (!run) {

@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cstdio>
 #include <memory>
-#include <random>
 
 #include "model/network_from_checkpoint.h"
 #include "model/flops.h"
@@ -13,20 +12,11 @@
 #include "runtime/context.h"
 #include "tools/args.h"
 #include "tools/bench/bench.h"
+#include "tools/bench/bench_model.h"
 #include "tools/host_memory.h"
 
 namespace r3::bench {
 namespace {
-
-HostTensor random_tensor(std::vector<int64_t> shape, uint32_t seed, float lo, float hi) {
-  int64_t n = 1;
-  for (auto d : shape) n *= d;
-  std::vector<float> v(static_cast<size_t>(n));
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> d(lo, hi);
-  for (auto& x : v) x = d(rng);
-  return HostTensor::from_floats(std::move(shape), std::move(v));
-}
 
 double mib(double b) { return b / double(1 << 20); }
 
@@ -110,19 +100,16 @@ int run_model_bench(const std::vector<std::string>& argv) {
               cfg.head == HeadKind::Dpt ? "DPT" : "linear", W, H, B);
   std::fflush(stdout);
 
-  auto img1 = random_tensor({B, 3, H, W}, 1, -1, 1), img2 = random_tensor({B, 3, H, W}, 2, -1, 1);
-  auto pts = random_tensor({B, H, W, 3}, 3, -2, 2), conf = random_tensor({B, H, W}, 4, 0.5f, 1);
   const StageFlops fl = stage_flops(cfg, H, W);
   std::map<std::string, double> stage_flop;
-  std::unique_ptr<NetworkBase> net;
   auto t0 = std::chrono::steady_clock::now();
+  BenchModel model(ctx, cfg, lookup, storage, B, H, W);
+  NetworkBase* net = model.net.get();
   if (kind == NetworkKind::Regist3R) {
-    net = std::make_unique<Regist3RNetwork>(ctx, cfg, lookup, storage);
     stage_flop = {{"target encoder", fl.target_encoder * B}, {"reference encoder", fl.reference_encoder * B},
                   {"reference decoder", fl.reference_decoder * B}, {"target decoder", fl.target_decoder * B},
                   {"head", fl.head * B}};
   } else {
-    net = std::make_unique<Dust3rNetwork>(ctx, cfg, lookup, storage);
     stage_flop = {{"target encoder", 2 * fl.target_encoder * B}, {"decoders", 2 * fl.target_decoder * B},
                   {"heads", 2 * fl.head * B}};
   }
@@ -134,15 +121,19 @@ int run_model_bench(const std::vector<std::string>& argv) {
   net->set_stage_timing(true);
   net->set_profiling(args.flag("profile"));
   std::vector<double> totals;
+  std::printf("\n%-6s %10s %14s %12s %14s\n", "run", "wall ms", "pipelines ms", "uploads ms", "pipelines made");
   for (int r = 0; r < reps; ++r) {
     net->stage_ms().clear();
     net->profile().clear();
+    const double jit0 = ctx.kernels().create_ms_total(), up0 = net->weights().upload_seconds();
+    const size_t made0 = ctx.kernels().size();
     auto s = std::chrono::steady_clock::now();
-    if (kind == NetworkKind::Regist3R)
-      static_cast<Regist3RNetwork&>(*net).forward(img1, pts, conf, img2);
-    else
-      static_cast<Dust3rNetwork&>(*net).forward(img1, img2);
+    model.forward();
     totals.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - s).count());
+    std::printf("%-6s %10.1f %14.1f %12.1f %14zu\n", r == 0 ? "first" : std::to_string(r + 1).c_str(), totals.back(),
+                ctx.kernels().create_ms_total() - jit0, (net->weights().upload_seconds() - up0) * 1e3,
+                ctx.kernels().size() - made0);
+    std::fflush(stdout);
   }
   std::printf("\n%-20s %12s %12s %10s\n", "stage", "time ms", "GFLOP", "GFLOP/s");
   double compute_ms = 0, flops = 0;
@@ -153,9 +144,18 @@ int run_model_bench(const std::vector<std::string>& argv) {
     std::printf("%-20s %12.1f %12.1f %10.1f\n", stage.c_str(), ms, f * 1e-9, ms > 0 ? f / (ms * 1e6) : 0.0);
   }
   std::printf("%-20s %12.1f %12.1f %10.1f\n", "all stages", compute_ms, flops * 1e-9, flops / (compute_ms * 1e6));
-  std::printf("\nper pair: %.2f s wall (last of %d runs), %.2f s in stages; %zu weight uploads in all runs, %.1f s\n",
-              totals.back() / 1e3 / B, reps, compute_ms / 1e3 / B, net->weights().upload_count(),
-              net->weights().upload_seconds());
+  // Cold: the first pair of the process (weight uploads, pipeline creation, the
+  // driver's first compile, first touch of memory); warm: the median of the rest.
+  std::vector<double> rest(totals.begin() + 1, totals.end());
+  std::sort(rest.begin(), rest.end());
+  std::printf("\nper pair: first (cold) %.2f s wall; ", totals.front() / 1e3 / B);
+  if (rest.empty())
+    std::printf("warm: run --reps 2 or more\n");
+  else
+    std::printf("warm %.2f s wall (median of runs 2..%d), cold/warm %.2fx\n", rest[rest.size() / 2] / 1e3 / B, reps,
+                totals.front() / rest[rest.size() / 2]);
+  std::printf("stages of the last run %.2f s; %zu weight uploads in all runs, %.1f s\n", compute_ms / 1e3 / B,
+              net->weights().upload_count(), net->weights().upload_seconds());
   std::printf("device memory: peak %.0f MiB of a %.0f MiB heap (weights resident now %.0f MiB, activations workspace %.0f MiB)\n",
               mib(double(ctx.peak_allocated_bytes())), mib(double(ctx.heap_budget())),
               mib(double(net->weights().resident_bytes())), mib(double(net->workspace_bytes())));

@@ -1,10 +1,15 @@
 #include "model/device_weights.h"
 
 #include <algorithm>
+#include <atomic>
+#include <exception>
+#include <mutex>
+#include <thread>
 #include <chrono>
 #include <cstring>
 
 #include "runtime/context.h"
+#include "runtime/parallel.h"
 
 namespace r3 {
 namespace {
@@ -68,8 +73,7 @@ void DeviceWeights::stage(const std::string& key, const HostTensor& h, std::byte
     } else if (!half) {
       ops::pack_linear_weight_into(as_floats(h, tmp).data(), N, K, reinterpret_cast<float*>(dst));
     } else {
-      auto packed = ops::pack_linear_weight(as_floats(h, tmp), N, K);
-      floats_to_halves(packed.data(), reinterpret_cast<uint16_t*>(dst), packed.size());
+      ops::pack_linear_weight_to_f16(as_floats(h, tmp).data(), N, K, reinterpret_cast<uint16_t*>(dst));
     }
     return;
   }
@@ -121,12 +125,38 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
         if (staging_.size() < size) staging_.resize(size);
         dst = staging_.data();
       }
+      // Packing, conversion and the first touch of the destination pages
+      // (page faults dominate on our VMs) are spread over the cores: each
+      // tensor goes to its own range, in parallel.
+      std::vector<size_t> offsets;
+      for (size_t k = i, off = 0; k < j; ++k) {
+        offsets.push_back(off);
+        off += device_bytes(g.tensors[k].first, *g.tensors[k].second);
+      }
+      std::atomic<size_t> next{i};
+      std::exception_ptr failure;
+      std::mutex failure_mutex;
+      auto work = [&] {
+        for (size_t k; (k = next.fetch_add(1)) < j;) {
+          const std::string& key = g.tensors[k].first;
+          const HostTensor& h = *g.tensors[k].second;
+          try {
+            std::byte* at = dst + offsets[k - i];
+            stage(key, h, at);
+            const size_t used = stored_bytes(key, h), padded = device_bytes(key, h);
+            std::memset(at + used, 0, padded - used);
+          } catch (...) {
+            std::lock_guard<std::mutex> lock(failure_mutex);
+            if (!failure) failure = std::current_exception();
+          }
+        }
+      };
+      run_on_threads(std::clamp(std::thread::hardware_concurrency(), 1u, 8u), work);
+      if (failure) std::rethrow_exception(failure);
       for (size_t k = i, off = 0; k < j; ++k) {
         const std::string& key = g.tensors[k].first;
         const HostTensor& h = *g.tensors[k].second;
-        stage(key, h, dst + off);
-        const size_t used = stored_bytes(key, h), padded = device_bytes(key, h);
-        std::memset(dst + off + used, 0, padded - used);
+        const size_t padded = device_bytes(key, h);
         DeviceTensor t;
         t.buffer = buf;
         t.offset = off;

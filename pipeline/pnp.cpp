@@ -9,7 +9,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 
-#include "pipeline/parallel.h"
+#include "runtime/parallel.h"
 
 namespace r3 {
 

@@ -9,7 +9,7 @@
 
 #include "runtime/error.h"
 #include "pipeline/kd_tree3.h"
-#include "pipeline/parallel.h"
+#include "runtime/parallel.h"
 
 namespace r3 {
 

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <cstdio>
 #include <tuple>
 
@@ -149,6 +150,23 @@ TEST(LinearWeightPack, LayoutAndRoundTrip) {
   EXPECT_EQ(ops::unpack_linear_weight(p, N, K), w);
   EXPECT_THROW(ops::pack_linear_weight(w, N, K + 1), Error);
   EXPECT_THROW(ops::unpack_linear_weight(std::vector<float>(7), N, K), Error);
+}
+
+// The packers write every value, padding included, into memory that holds
+// anything (weights are packed straight into freshly mapped device memory),
+// and the float16 packer gives the float16 rounding of the float32 layout.
+TEST(LinearWeightPack, WritesEveryValueAndConvertsToF16) {
+  for (auto [N, K] : {std::pair<int64_t, int64_t>{1, 1}, {3, 17}, {17, 3}, {61, 127}, {127, 61}, {16, 8}}) {
+    auto w = r3::test::random_floats(size_t(N * K), 7);
+    const auto ref = ops::pack_linear_weight(w, N, K);
+    std::vector<float> f32(ref.size(), std::nanf(""));
+    ops::pack_linear_weight_into(w.data(), N, K, f32.data());
+    EXPECT_EQ(std::memcmp(f32.data(), ref.data(), ref.size() * 4), 0) << N << "x" << K;
+    std::vector<uint16_t> want(ref.size()), got(ref.size(), 0x7e00);  // f16 NaN
+    floats_to_halves(ref.data(), want.data(), ref.size());
+    ops::pack_linear_weight_to_f16(w.data(), N, K, got.data());
+    EXPECT_EQ(got, want) << N << "x" << K;
+  }
 }
 
 TEST_F(PackedLinearTest, RejectsMismatchedShapes) {

@@ -91,7 +91,7 @@ int run_reconstruct(const std::vector<std::string>& argv) {
   copt.device = a.get_or("device", "");
   Context ctx(copt);
   const WeightStorage storage = parse_weight_storage(a.get_or("weights", "auto"), ctx);
-  Dust3rNetwork dust3r(ctx, dust3r_model.config, dust3r_model.lookup(), storage);
+  Dust3rNetwork dust3r(ctx, dust3r_model.config, dust3r_model.lookup(), std::getenv("R3_DW") ? parse_weight_storage(std::getenv("R3_DW"), ctx) : storage);
   std::unique_ptr<Regist3RNetwork> regist3r;
   if (regist3r_model)
     regist3r = std::make_unique<Regist3RNetwork>(ctx, regist3r_model->config, regist3r_model->lookup(), storage);

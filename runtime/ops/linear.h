@@ -73,6 +73,8 @@ std::vector<float> pack_linear_weight(std::span<const float> w, int64_t N, int64
 // float32 or raw float16 bits (uint16_t): packing moves values, never converts.
 template <class T>
 void pack_linear_weight_into(const T* w, int64_t N, int64_t K, T* out);
+// Packs float32 w [N, K] into the layout above as float16 (round to nearest even).
+void pack_linear_weight_to_f16(const float* w, int64_t N, int64_t K, uint16_t* out);
 // Its inverse (drops the padding): for tests and debugging.
 std::vector<float> unpack_linear_weight(std::span<const float> packed, int64_t N, int64_t K);
 

@@ -46,6 +46,10 @@ std::vector<float> sample_values(const HostTensor& t, int64_t b) {
 
 }  // namespace
 
+std::string batch_shape_class(int width, int height) {
+  return "pipeline batch " + std::to_string(width) + "x" + std::to_string(height);
+}
+
 bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const NetworkConfig& cfg) {
   for (auto& [key, shape] : encoder_weight_keys(EncoderNames::target(), cfg, 3)) {
     const HostTensor& x = a(key);
@@ -93,7 +97,7 @@ void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& opt, Pro
 Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNetwork& dust3r,
                            Regist3RNetwork* regist3r, const ReconstructionOptions& opt, Progress& progress) {
   Reconstruction rec;
-  if (opt.batch < 1) throw Error("--batch must be >= 1");
+  if (opt.batch < 0) throw Error("--batch must be >= 1 (or 0: by measurement), got " + std::to_string(opt.batch));
   if (opt.size != 512 && opt.size != 224) throw Error("--size must be 512 or 224, got " + std::to_string(opt.size));
   const NetworkConfig& dcfg = dust3r.config();
   if (regist3r) {
@@ -119,18 +123,26 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
                   " after preprocessing, the first is " + std::to_string(W) + "x" + std::to_string(H) +
                   "; use the consistent shape (the default)");
   const auto grid = dust3r.grid(1, H, W);
+  // Images per network call: as given, else measured for this device and size
+  // (`regist3r tune`), else 8.
+  int batch = opt.batch;
+  if (batch == 0) {
+    const TunedEntry* e = dust3r.context().tuning().find(batch_shape_class(W, H));
+    batch = e ? std::max(1, e->config.get("batch", 8)) : 8;
+  }
+  rec.batch = batch;
   const int64_t Ce = dcfg.enc_dim;
   const StageFlops fl = stage_flops(dcfg, H, W);
 
   // 2. Encode every image once (DUSt3R encoder), affinity from the features.
-  // In batches of opt.batch images: one encoder pass per batch (per-row ops and
+  // In batches of `batch` images: one encoder pass per batch (per-row ops and
   // per-image attention: the same numbers as one image at a time).
   progress.begin("encode", size_t(n));
   std::vector<DeviceTensor> features(static_cast<size_t>(n));
   std::vector<std::vector<float>> host_features(static_cast<size_t>(n));
   const int64_t N = grid.tokens();
-  for (int start = 0; start < n; start += opt.batch) {
-    const int count = std::min(opt.batch, n - start);
+  for (int start = 0; start < n; start += batch) {
+    const int count = std::min(batch, n - start);
     std::vector<int> ids(static_cast<size_t>(count));
     for (int k = 0; k < count; ++k) ids[size_t(k)] = start + k;
     auto enc = dust3r.encode(dust3r.upload_image(images_tensor(rec.images, ids), "images"));
@@ -188,8 +200,8 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
     for (size_t d = 1; d < rec.tree.levels.size(); ++d) {
       const auto& level = rec.tree.levels[d];
       for (int v : level) ++children_left[rec.tree.parent[size_t(v)]];
-      for (size_t start = 0; start < level.size(); start += size_t(opt.batch)) {
-        const size_t end = std::min(level.size(), start + size_t(opt.batch));
+      for (size_t start = 0; start < level.size(); start += size_t(batch)) {
+        const size_t end = std::min(level.size(), start + size_t(batch));
         // The reference sides of this batch's new parents, in one batch of their own.
         std::vector<int> new_parents;
         for (size_t k = start; k < end; ++k) {

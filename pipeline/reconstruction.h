@@ -32,7 +32,9 @@ struct ReconstructionOptions {
   TreeType tree = TreeType::MST;
   int compress = 0;                // depth compression passes
   int root = -1;                   // -1: argmax of the affinity's column sums
-  int batch = 8;                   // images per encoder pass, reference sides and registrations per batch
+  // Images per encoder pass, reference sides and registrations per batch;
+  // 0: the tuning table's measured batch for the image size, else 8.
+  int batch = 0;
   ConfFeedback conf_feedback = ConfFeedback::Aware;
   std::optional<double> focal_px;  // at the processed resolution
   double min_conf = 6.0;           // PnP: raw confidence threshold
@@ -52,7 +54,11 @@ struct Reconstruction {
   std::vector<PnpResult> poses;
   bool shared_target_encoder = false;     // Regist3R's target encoder == DUSt3R's (features reused)
   double flops_saved = 0;                 // by encoding once and reusing reference sides
+  int batch = 0;                          // the batch size used
 };
+
+// Tuning-table key of the measured batch size for WxH images (`regist3r tune`).
+std::string batch_shape_class(int width, int height);
 
 // `regist3r` may be null: the DUSt3R-dagger baseline registers every image.
 // Throws r3::Error with a one-line reason on bad input.

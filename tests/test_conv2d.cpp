@@ -328,7 +328,7 @@ TEST_F(Conv2dTuningTest, EveryTuningCandidateMatchesReference) {
     auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x), dw = r3::test::upload({c.Cout, c.Cin, c.kh, c.kw}, w);
     auto db = r3::test::upload({c.Cout}, b), dr = r3::test::upload({c.B, c.Cout, Ho, Wo}, r);
     const auto ref = conv2d_ref(c, x, w, b, r, Ho, Wo);
-    for (const auto& cfg : ops::conv2d_candidates(ctx().info(), c.Cout, c.kh, c.kw)) {
+    for (const auto& cfg : ops::conv2d_candidates(ctx().info(), c.Cout, c.kh, c.kw, c.stride, Wo)) {
       auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
       ops::Conv2dParams prm;
       prm.stride = c.stride;

@@ -27,7 +27,8 @@ const char* kUsage =
     "  --size       512 (long side, default) or 224 (square crops)\n"
     "  --tree       mst (default) or spt; --compress K depth-compression passes (default 0)\n"
     "  --root       root image index (default: argmax of the affinity's column sums)\n"
-    "  --batch      images per network call: encoder passes, reference sides, registrations (default 8)\n"
+    "  --batch      images per network call: encoder passes, reference sides, registrations (default:\n"
+    "               measured for this device by `regist3r tune`, else 8)\n"
     "  --conf-feedback  aware (c/(1+c), default) or constant (ones: the paper's ablation)\n"
     "  --focal      focal length in pixels at the processed resolution (default: Weiszfeld estimate)\n"
     "  --min-conf   raw confidence threshold for PnP and the exported points (default 6)\n"
@@ -58,7 +59,8 @@ int run_reconstruct(const std::vector<std::string>& argv) {
   opt.compress = a.get_int("compress", 0);
   if (opt.compress < 0) throw Error("--compress must be >= 0");
   opt.root = a.get_int("root", -1);
-  opt.batch = a.get_int("batch", 8);
+  opt.batch = a.get_int("batch", 0);
+  if (a.get("batch") && opt.batch < 1) throw Error("--batch must be >= 1, got " + std::to_string(opt.batch));
   const std::string fb = a.get_or("conf-feedback", "aware");
   if (fb != "aware" && fb != "constant") throw Error("--conf-feedback must be aware or constant, got '" + fb + "'");
   opt.conf_feedback = fb == "aware" ? ConfFeedback::Aware : ConfFeedback::Constant;
@@ -113,7 +115,7 @@ int run_reconstruct(const std::vector<std::string>& argv) {
                  {"tree", tree_type_name(opt.tree)},
                  {"compress", std::to_string(opt.compress)},
                  {"root", std::to_string(rec.tree.root)},
-                 {"batch", std::to_string(opt.batch)},
+                 {"batch", std::to_string(rec.batch)},
                  {"conf_feedback", fb},
                  {"min_conf", a.get_or("min-conf", "6")},
                  {"weights", weight_storage_name(storage)},

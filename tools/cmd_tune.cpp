@@ -1,11 +1,14 @@
 // `regist3r tune`: measures the kernel configurations of the model's shapes on
 // this device and driver and stores the fastest in the tuning table.
+#include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <memory>
 #include <sstream>
 
 #include "model/network_config.h"
 #include "model/random_weights.h"
+#include "pipeline/reconstruction.h"
 #include "runtime/context.h"
 #include "runtime/ops/kernel_tuner.h"
 #include "tools/args.h"
@@ -22,17 +25,52 @@ std::vector<std::string> split(const std::string& s, char sep) {
   return out;
 }
 
+// The images per network call of `reconstruct` for WxH: the encoder (the
+// stage every image passes through) timed per image at batch 1, 2, 4 and 8
+// (kernels tuned for each first, one warm-up pass, then the best of two).
+void tune_batch(r3::Context& ctx, r3::NetworkBase& net, r3::TuningTable& table, int W, int H) {
+  const std::string cls = r3::batch_shape_class(W, H);
+  if (table.find(cls)) return;
+  int best = 1;
+  double best_ms = 0;
+  std::printf("  images per network call at %dx%d (encoder, per image):", W, H);
+  for (int b : {1, 2, 4, 8}) {
+    std::vector<float> pixels(size_t(b) * 3 * size_t(H) * size_t(W), 0.25f);
+    double ms = 0;
+    try {
+      auto img = net.upload_image(r3::HostTensor::from_floats({b, 3, H, W}, pixels), "images");
+      net.encode(img);  // warm-up: tunes the new shapes, grows the workspace
+      for (int r = 0; r < 2; ++r) {
+        auto t0 = std::chrono::steady_clock::now();
+        net.encode(img);
+        const double t = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / b;
+        ms = r == 0 ? t : std::min(ms, t);
+      }
+    } catch (const r3::OutOfDeviceMemory&) {
+      std::printf(" %d: out of device memory;", b);
+      break;
+    }
+    std::printf(" %d: %.0f ms;", b, ms);
+    std::fflush(stdout);
+    if (best_ms == 0 || ms < best_ms * 0.97) best = b, best_ms = ms;  // a larger batch must win by 3%
+  }
+  std::printf(" chosen %d\n", best);
+  table.set(cls, r3::TunedEntry{r3::KernelConfig().set("batch", best), best_ms});
+}
+
 int run_tune(const std::vector<std::string>& argv) {
-  r3::tools::Args args(argv, {"help", "retune"}, {"arch", "size", "batch", "device", "weights"});
+  r3::tools::Args args(argv, {"help", "retune", "no-batch"}, {"arch", "size", "batch", "device", "weights"});
   if (args.flag("help")) {
     std::printf(
         "usage: regist3r tune [--arch regist3r|dust3r|both] [--size WxH[,WxH...]] [--batch B] [--device D]\n"
-        "                     [--weights auto|f32|f16] [--retune]\n"
+        "                     [--weights auto|f32|f16] [--retune] [--no-batch]\n"
         "  Runs one forward of the official full-size architectures (random weights) at each size and, for\n"
         "  every GEMM, convolution and attention shape it records, times each candidate configuration and\n"
         "  keeps the fastest in the tuning table of this device and driver version (%s; REGIST3R_TUNING\n"
         "  names another file). Later runs of every command use it. Shapes already in the table are kept\n"
-        "  unless --retune. Defaults: --arch both, --size 512x384,224x224, --batch 1.\n",
+        "  unless --retune. With DUSt3R it also times the encoder at 1, 2, 4 and 8 images per call and keeps\n"
+        "  the fastest per image as `reconstruct`'s default --batch for that size (--no-batch skips it).\n"
+        "  Defaults: --arch both, --size 512x384,224x224, --batch 1.\n",
         r3::default_tuning_path().c_str());
     return 0;
   }
@@ -89,6 +127,7 @@ int run_tune(const std::vector<std::string>& argv) {
       std::fflush(stdout);
       r3::bench::BenchModel model(ctx, cfg, random.lookup(), storage, B, H, W);
       model.forward();
+      if (kind == r3::NetworkKind::DUSt3R && !args.flag("no-batch")) tune_batch(ctx, *model.net, table, W, H);
       ctx.save_tuning();  // keep what was measured, even if a later size fails
     }
   }

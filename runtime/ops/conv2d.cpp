@@ -55,6 +55,17 @@ std::array<int64_t, 2> check_conv2d(const DeviceTensor& x, int64_t wcout, int64_
   return {Ho, Wo};
 }
 
+// The built-in register tile (output channels, pixels) where nothing is tuned.
+std::pair<int, int> default_conv2d_tile(const DeviceInfo& info, int64_t Cout, int64_t KH, int64_t KW, int stride,
+                                        int64_t Wo) {
+  const bool cpu = info.is_cpu();
+  const int tco = Cout <= 4 ? 4 : cpu ? 16 : 8;
+  // 1x1 convolutions reuse nothing across taps: 32 pixels per invocation halve
+  // the weight loads per multiply-add.
+  const int tp = cpu && KH == 1 && KW == 1 && stride == 1 && Cout > 4 && Wo >= 32 ? 32 : cpu ? 16 : 8;
+  return {tco, tp};
+}
+
 }  // namespace
 
 PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
@@ -104,7 +115,8 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
       record_conv2d(s, ctx, xx, w, bias, yy, p);
     };
     if (auto c = tuned_config(ctx, conv2d_shape_class(x.shape, w, bias != nullptr, prm),
-                              conv2d_candidates(ctx.info(), w.cout, w.kh, w.kw), [&]() -> ConfigRecorder {
+                              conv2d_candidates(ctx.info(), w.cout, w.kh, w.kw, prm.stride, y.shape[3]),
+                              [&]() -> ConfigRecorder {
                                 auto sx = std::make_shared<DeviceTensor>(tuning_scratch(ctx, x.shape, "tuning x"));
                                 auto sy = std::make_shared<DeviceTensor>(
                                     DeviceTensor::create(ctx, y.shape, DType::F32, "tuning y"));
@@ -131,12 +143,7 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   // 3x3), 8 x 8 elsewhere, 4 channels where Cout <= 4 (the head's last conv).
   // Few distinct tiles also keep the number of compiled variants (each
   // JIT-compiled for seconds on lavapipe) small.
-  const bool cpu = ctx.info().is_cpu();
-  int tco = Cout <= 4 ? 4 : cpu ? 16 : 8;
-  int tp = cpu ? 16 : 8;
-  // 1x1 convolutions reuse nothing across taps: 32 pixels per invocation halve
-  // the weight loads per multiply-add.
-  if (cpu && KH == 1 && KW == 1 && prm.stride == 1 && Cout > 4 && Wo >= 32) tp = 32;
+  auto [tco, tp] = default_conv2d_tile(ctx.info(), Cout, KH, KW, prm.stride, Wo);
   if (prm.tile_co) tco = prm.tile_co;
   if (prm.tile_px) tp = prm.tile_px;
   require(tco % 4 == 0 && tco >= 4 && tco <= 32 && tp % 4 == 0 && tp >= 4 && tp <= 64, op,
@@ -190,21 +197,23 @@ std::string conv2d_shape_class(const std::vector<int64_t>& xshape, const PackedC
          (bias ? " bias" : "") + (p.residual ? " residual" : "") + (p.residual2 ? " residual2" : "");
 }
 
-std::vector<KernelConfig> conv2d_candidates(const DeviceInfo& info, int64_t cout, int64_t kh, int64_t kw) {
+std::vector<KernelConfig> conv2d_candidates(const DeviceInfo& info, int64_t cout, int64_t kh, int64_t kw, int stride,
+                                            int64_t wo) {
   auto cfg = [](int co, int px) { return KernelConfig().set("tco", co).set("tpx", px); };
   std::vector<KernelConfig> out;
   auto add = [&](KernelConfig c) {
     if (std::find(out.begin(), out.end(), c) == out.end()) out.push_back(std::move(c));
   };
+  const auto [dco, dpx] = default_conv2d_tile(info, cout, kh, kw, stride, wo);
+  add(cfg(dco, dpx));  // the built-in default first
   const bool cpu = info.is_cpu();
   if (cout <= 4) {
     // The head's last 1x1 conv: 4 channels per invocation, the pixels vary.
-    for (int px : {cpu ? 16 : 8, 32, 8, 16}) add(cfg(4, px));
+    for (int px : {32, 8, 16}) add(cfg(4, px));
     return out;
   }
   if (cpu) {
-    add(cfg(16, kh == 1 && kw == 1 ? 32 : 16));  // the usual default (see record_conv2d)
-    for (auto [co, px] : {std::pair{16, 16}, {16, 32}, {32, 16}, {8, 32}, {16, 8}, {8, 16}}) add(cfg(co, px));
+    for (auto [co, px] : {std::pair{16, 16}, {16, 32}, {32, 16}, {16, 8}, {8, 32}, {8, 16}}) add(cfg(co, px));
   } else {
     for (auto [co, px] : {std::pair{8, 8}, {16, 8}, {8, 16}, {16, 16}, {4, 8}, {8, 4}}) add(cfg(co, px));
   }

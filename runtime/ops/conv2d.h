@@ -40,7 +40,8 @@ PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, co
 std::string conv2d_shape_class(const std::vector<int64_t>& xshape, const PackedConv2dWeight& w, bool bias,
                                const Conv2dParams& params);
 // The tiles tried on `info`, the built-in default first.
-std::vector<KernelConfig> conv2d_candidates(const DeviceInfo& info, int64_t cout, int64_t kh, int64_t kw);
+std::vector<KernelConfig> conv2d_candidates(const DeviceInfo& info, int64_t cout, int64_t kh, int64_t kw, int stride,
+                                            int64_t wo);
 Conv2dParams with_conv2d_config(Conv2dParams params, const KernelConfig& config);
 
 // Output size of one axis: floor((n + 2*pad - k) / stride) + 1.

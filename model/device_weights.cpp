@@ -8,6 +8,10 @@
 #include <chrono>
 #include <cstring>
 
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
 #include "runtime/context.h"
 #include "runtime/parallel.h"
 
@@ -24,6 +28,20 @@ bool is_weight_key(const std::string& key) {
 bool is_linear_weight(const std::string& key, const HostTensor& h) { return h.shape.size() == 2 && is_weight_key(key); }
 
 std::string mib(size_t b) { return std::to_string(b >> 20) + " MiB"; }
+
+// Maps the pages of a source tensor in one call before it is read: checkpoint
+// tensors live in a file mapping, and a page fault per 4 KiB page costs more
+// on our VMs than the packing itself. Advice only; failures are ignored.
+void prefault_for_reading(const void* p, size_t bytes) {
+#if defined(__linux__) && defined(MADV_POPULATE_READ)
+  const uintptr_t page = 4096;
+  const uintptr_t begin = reinterpret_cast<uintptr_t>(p) & ~(page - 1);
+  const uintptr_t end = (reinterpret_cast<uintptr_t>(p) + bytes + page - 1) & ~(page - 1);
+  if (bytes >= (size_t(1) << 20)) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_POPULATE_READ);
+#else
+  (void)p, (void)bytes;
+#endif
+}
 
 // Values of `h` as float32 (a view when they already are).
 std::span<const float> as_floats(const HostTensor& h, std::vector<float>& tmp) {
@@ -142,6 +160,7 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
           const HostTensor& h = *g.tensors[k].second;
           try {
             std::byte* at = dst + offsets[k - i];
+            prefault_for_reading(h.data, h.nbytes);
             stage(key, h, at);
             const size_t used = stored_bytes(key, h), padded = device_bytes(key, h);
             std::memset(at + used, 0, padded - used);

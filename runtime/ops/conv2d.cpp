@@ -58,6 +58,12 @@ std::array<int64_t, 2> check_conv2d(const DeviceTensor& x, int64_t wcout, int64_
 // The built-in register tile (output channels, pixels) where nothing is tuned.
 std::pair<int, int> default_conv2d_tile(const DeviceInfo& info, int64_t Cout, int64_t KH, int64_t KW, int stride,
                                         int64_t Wo) {
+  // CPU devices: 16 output channels by 16 pixels of a row (lavapipe keeps large
+  // tiles in L1); other devices 8 x 8; 4 channels where Cout <= 4 (the head's
+  // last conv). Other tiles win by 10-30% on some shapes in the sweeps
+  // (docs/lavapipe_tuning.md), but within the noise of one machine and at the
+  // price of more variants, each JIT-compiled for ~10 s the first time:
+  // `regist3r tune` picks them per machine instead.
   const bool cpu = info.is_cpu();
   const int tco = Cout <= 4 ? 4 : cpu ? 16 : 8;
   // 1x1 convolutions reuse nothing across taps: 32 pixels per invocation halve
@@ -137,12 +143,9 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   const int64_t B = x.shape[0], Cin = x.shape[1], H = x.shape[2], W = x.shape[3];
   const int64_t Cout = w.cout, KH = w.kh, KW = w.kw;
 
-  // Register tile: 16 output channels by 16 pixels of a row on CPU devices
-  // (lavapipe keeps large tiles in L1; with the 4-channel reduction 16 x 16
-  // measured as fast as 32 x 16 and faster than 16 x 32, 24 x 16, 8 x 32 for
-  // 3x3), 8 x 8 elsewhere, 4 channels where Cout <= 4 (the head's last conv).
-  // Few distinct tiles also keep the number of compiled variants (each
-  // JIT-compiled for seconds on lavapipe) small.
+  // Register tile (output channels x pixels of a row): forced, tuned above, or
+  // the built-in default. Few distinct tiles keep the number of compiled
+  // variants (each JIT-compiled for about a second on lavapipe) small.
   auto [tco, tp] = default_conv2d_tile(ctx.info(), Cout, KH, KW, prm.stride, Wo);
   if (prm.tile_co) tco = prm.tile_co;
   if (prm.tile_px) tp = prm.tile_px;

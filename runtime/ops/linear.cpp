@@ -414,6 +414,8 @@ std::vector<KernelConfig> linear_candidates(const DeviceInfo& info, int64_t M, i
     add(tiled(tm, tn, N >= 8 * tn ? 1 : 0));
     for (int m : {16, 8, 12, 32}) add(tiled(m, tn, N >= 8 * tn ? 1 : 0));
     if (tn == 16) {
+      // Narrower column tiles: Mesa 25's lavapipe runs 8 columns ~25% faster
+      // than 16 (4 columns measured slower again).
       add(tiled(tm, 8, N >= 64 ? 1 : 0));
       add(tiled(32, 8, N >= 64 ? 1 : 0));
     }

@@ -9,7 +9,11 @@
 #include <filesystem>
 #include <fstream>
 
+#include <nlohmann/json.hpp>
+
 #include "model/safetensors.h"
+#include "pipeline/reconstruction.h"
+#include "runtime/context.h"
 #include "tests/support/golden.h"
 
 namespace fs = std::filesystem;
@@ -22,9 +26,10 @@ struct RunResult {
   std::string output;  // stdout + stderr
 };
 
-RunResult run(const std::string& args) {
+// `env`: variable assignments put before the command ("A=1 B=2 ").
+RunResult run(const std::string& args, const std::string& env = "") {
   auto log = fs::temp_directory_path() / ("r3_cli_" + std::to_string(::getpid()) + ".log");
-  std::string cmd = std::string(REGIST3R_BINARY) + " reconstruct " + args + " > '" + log.string() + "' 2>&1";
+  std::string cmd = env + std::string(REGIST3R_BINARY) + " reconstruct " + args + " > '" + log.string() + "' 2>&1";
   RunResult r;
   r.status = std::system(cmd.c_str());
   std::ifstream in(log);
@@ -83,6 +88,32 @@ TEST_F(ReconstructCli, OneAndTwoImagesAndBaseline) {
   auto child_cmp = r3::test::compare({p1.data() + (1 - root) * per, per}, {p2.data() + (1 - root) * per, per});
   EXPECT_LT(root_cmp.rel, 1e-6) << root_cmp.str();
   EXPECT_GT(child_cmp.rel, 1e-3) << child_cmp.str();
+}
+
+// Without --batch, the batch `regist3r tune` stored for the device and image
+// size; without an entry, 8; --batch overrides both.
+TEST_F(ReconstructCli, BatchDefaultsToTheTunedBatch) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const auto devices = Context::list_devices();
+  ASSERT_FALSE(devices.empty());
+  const auto table = tmp_ / "tuning.json";
+  nlohmann::json j = {{"format", 1},
+                      {"devices", {{tuning_device_key(devices[0]),
+                                    {{batch_shape_class(224, 224), {{"config", "batch=3"}, {"ms", 1.0}}}}}}}};
+  std::ofstream(table) << j.dump();
+  const std::string args = " --quiet --size 224 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r) + " --images " +
+                           q(images + "/left01.jpg") + " " + q(images + "/left02.jpg") + " " + q(images + "/left03.jpg");
+  auto batch_of = [&](const std::string& name, const std::string& extra, const std::string& tuning) {
+    auto r = run(args + extra + " --output " + q((tmp_ / name).string()),
+                 "REGIST3R_DEVICE=0 REGIST3R_TUNING=" + q(tuning) + " ");
+    EXPECT_EQ(r.status, 0) << r.output;
+    return SafetensorsFile::open((tmp_ / name / "scene.safetensors").string()).metadata.at("batch");
+  };
+  EXPECT_EQ(batch_of("tuned", "", table.string()), "3");
+  EXPECT_EQ(batch_of("untuned", "", "off"), "8");
+  EXPECT_EQ(batch_of("given", " --batch 2", table.string()), "2");
 }
 
 TEST_F(ReconstructCli, BadInputIsAOneLineErrorAndNothingIsWritten) {

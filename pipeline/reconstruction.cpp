@@ -243,20 +243,36 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
     // pointmap (weights: the parent's DUSt3R confidence) applied to the child.
     // The official infer_then_align applies R transposed and does not correct the
     // scale on a reflection; this is the correct s R x + t (similarity_alignment.h).
+    // The pairs of a level in batches: the encoded features (kept on the host
+    // for the affinity) gathered into one [B*N, C] tensor per view.
     progress.begin("DUSt3R-align", to_register);
-    for (size_t d = 1; d < rec.tree.levels.size(); ++d)
-      for (int v : rec.tree.levels[d]) {
-        const int p = rec.tree.parent[size_t(v)];
-        auto out = dust3r.forward_encoded(features[size_t(p)], features[size_t(v)], grid);
-        auto parent_local = out.at("pts3d_1").to_float();
-        auto weights = out.at("conf_1").to_float();
-        auto sim = umeyama_weighted(parent_local, rec.pts3d[size_t(p)], weights);
-        auto child = out.at("pts3d_2").to_float();
-        apply_similarity(sim, child);
-        rec.pts3d[size_t(v)] = std::move(child);
-        rec.conf[size_t(v)] = out.at("conf_2").to_float();
-        progress.advance();
+    auto gather = [&](const std::vector<int>& ids) {
+      std::vector<float> v;
+      v.reserve(ids.size() * size_t(N * Ce));
+      for (int i : ids) v.insert(v.end(), host_features[size_t(i)].begin(), host_features[size_t(i)].end());
+      return DeviceTensor::from_floats(dust3r.context(), {int64_t(ids.size()) * N, Ce}, v, "encoder features");
+    };
+    for (size_t d = 1; d < rec.tree.levels.size(); ++d) {
+      const auto& level = rec.tree.levels[d];
+      for (size_t start = 0; start < level.size(); start += size_t(batch)) {
+        const size_t end = std::min(level.size(), start + size_t(batch));
+        std::vector<int> parents, children(level.begin() + long(start), level.begin() + long(end));
+        for (int v : children) parents.push_back(rec.tree.parent[size_t(v)]);
+        const auto g = dust3r.grid(int64_t(children.size()), H, W);
+        auto out = dust3r.forward_encoded(gather(parents), gather(children), g);
+        for (size_t k = 0; k < children.size(); ++k) {
+          const int v = children[k], p = parents[k];
+          auto parent_local = sample_values(out.at("pts3d_1"), int64_t(k));
+          auto weights = sample_values(out.at("conf_1"), int64_t(k));
+          auto sim = umeyama_weighted(parent_local, rec.pts3d[size_t(p)], weights);
+          auto child = sample_values(out.at("pts3d_2"), int64_t(k));
+          apply_similarity(sim, child);
+          rec.pts3d[size_t(v)] = std::move(child);
+          rec.conf[size_t(v)] = sample_values(out.at("conf_2"), int64_t(k));
+        }
+        progress.advance(children.size());
       }
+    }
     progress.end();
   }
 

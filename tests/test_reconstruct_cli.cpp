@@ -116,6 +116,27 @@ TEST_F(ReconstructCli, BatchDefaultsToTheTunedBatch) {
   EXPECT_EQ(batch_of("given", " --batch 2", table.string()), "2");
 }
 
+// The DUSt3R-dagger baseline registers a level's pairs in batches: the same
+// pointmaps as one pair at a time.
+TEST_F(ReconstructCli, BaselineBatchesGiveTheSamePointmaps) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  std::string args = " --quiet --size 224 --tree spt --dust3r " + q(dust3r) + " --images";
+  for (const char* name : {"left01.jpg", "left02.jpg", "left03.jpg", "left04.jpg", "left05.jpg"})
+    args += " " + q(images + "/" + name);
+  std::vector<std::vector<float>> pts;
+  for (int batch : {1, 3}) {
+    const auto out = tmp_ / ("baseline_b" + std::to_string(batch));
+    auto r = run(args + " --batch " + std::to_string(batch) + " --output " + q(out.string()));
+    ASSERT_EQ(r.status, 0) << r.output;
+    auto scene = SafetensorsFile::open((out / "scene.safetensors").string());
+    EXPECT_EQ(scene.metadata.at("mode"), "dust3r-dagger");
+    pts.push_back(scene.at("pts3d").to_float());
+  }
+  auto cmp = r3::test::compare(pts[1], pts[0]);
+  EXPECT_TRUE(cmp.within(1e-6)) << cmp.str();
+}
+
 TEST_F(ReconstructCli, BadInputIsAOneLineErrorAndNothingIsWritten) {
   R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
   R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Fused multi-head attention out = softmax(Q K^T * scale) V, flash style: one
 // pass over the keys in blocks of KB with an online softmax in fp32 (running
 // max m, running sum l, output rescaled by exp(m_old - m_new)). Each invocation
@@ -15,9 +16,9 @@ layout(constant_id = 2) const int KB = 4;   // keys per block
 layout(constant_id = 3) const int D = 64;   // head dim (multiple of 4)
 const int D4 = D / 4;
 
-layout(binding = 0) uniform samplerBuffer Qt;
-layout(binding = 1) uniform samplerBuffer Kt;
-layout(binding = 2) uniform samplerBuffer Vt;
+layout(binding = 0) uniform textureBuffer Qt;
+layout(binding = 1) uniform textureBuffer Kt;
+layout(binding = 2) uniform textureBuffer Vt;
 layout(binding = 3) writeonly buffer Out { vec4 o_out[]; };  // [B*nq, H*D] as texels
 
 layout(push_constant) uniform Params {

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // 2D convolution over NCHW as an implicit GEMM: y[b,o,oy,ox] = bias[o] +
 // sum_{c,ky,kx} w[o,c,ky,kx] * x[b,c,oy*S-PAD+ky, ox*S-PAD+kx] (zero padding),
 // optionally ReLU on the input as it is loaded (pre-activation units) and up to
@@ -47,12 +48,12 @@ const int SEG = (TP - 1) * S + KW;             // input values one row of the ti
 const int OFF = (4 - PAD % 4) % 4;             // segment start within its first aligned texel
 const int NV = (OFF + SEG + 3) / 4;            // aligned texels covering the segment
 
-layout(binding = 0) uniform samplerBuffer X;   // [B, Cin, H, W]: RGBA32F if VEC_X, else R32F
-layout(binding = 1) uniform samplerBuffer Wp;  // packed weight, RGBA32F (see above)
-layout(binding = 2) uniform samplerBuffer Bias;  // [Cout] R32F
-layout(binding = 3) uniform samplerBuffer R;   // [B, Cout, Ho, Wo] residual: R32F, RGBA32F if VEC_Y
+layout(binding = 0) uniform textureBuffer X;   // [B, Cin, H, W]: RGBA32F if VEC_X, else R32F
+layout(binding = 1) uniform textureBuffer Wp;  // packed weight, RGBA32F (see above)
+layout(binding = 2) uniform textureBuffer Bias;  // [Cout] R32F
+layout(binding = 3) uniform textureBuffer R;   // [B, Cout, Ho, Wo] residual: R32F, RGBA32F if VEC_Y
 layout(binding = 4) writeonly buffer Y { float y[]; };
-layout(binding = 5) uniform samplerBuffer R2;  // [B, Cout, Ho, Wo] second residual, as R
+layout(binding = 5) uniform textureBuffer R2;  // [B, Cout, Ho, Wo] second residual, as R
 layout(binding = 6, rgba32f) uniform writeonly imageBuffer Yv;  // y as RGBA texels (VEC_Y)
 
 layout(push_constant) uniform Params {

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Transposed convolution with kernel = stride and no padding (PyTorch
 // ConvTranspose2d, weight [Cin, Cout, S, S]): every input pixel expands to its
 // own SxS output block, out[b,o,S*y+i,S*x+j] = bias[o] + sum_c x[b,c,y,x] Wt[c,o,i,j].
@@ -11,9 +12,9 @@ layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 layout(constant_id = 1) const int TCO = 8;
 layout(constant_id = 2) const int TP = 8;
 
-layout(binding = 0) uniform samplerBuffer X;     // [B, Cin, H, W]
-layout(binding = 1) uniform samplerBuffer Wt;    // [Cin, Cout, S, S]
-layout(binding = 2) uniform samplerBuffer Bias;  // [Cout]
+layout(binding = 0) uniform textureBuffer X;     // [B, Cin, H, W]
+layout(binding = 1) uniform textureBuffer Wt;    // [Cin, Cout, S, S]
+layout(binding = 2) uniform textureBuffer Bias;  // [Cout]
 layout(binding = 3) writeonly buffer Y { float y[]; };  // [B, Cout, S*H, S*W]
 
 layout(push_constant) uniform Params {

@@ -1,8 +1,9 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Top-left crop of NCHW planes: y[p, r, c] = x[p, r, c] for r < h, c < w.
 layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 
-layout(binding = 0) uniform samplerBuffer X;  // [P, H, W]
+layout(binding = 0) uniform textureBuffer X;  // [P, H, W]
 layout(binding = 1) writeonly buffer Y { float y[]; };  // [P, h, w]
 
 layout(push_constant) uniform Params {

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Y[M,N] = X[M,K] W[N,K]^T (+ bias[N]) (then GELU) (+ R[M,N]); PyTorch Linear
 // layout for W, row-major activations. Each invocation computes a TM x TN
 // register tile; loads go through uniform texel buffers (the fast load path on
@@ -14,10 +15,10 @@ layout(constant_id = 4) const int HAS_BIAS = 1;
 layout(constant_id = 5) const int ACT = 0;       // 0 none, 1 exact GELU
 layout(constant_id = 6) const int HAS_RESIDUAL = 0;
 
-layout(binding = 0) uniform samplerBuffer X;     // [M, K]
-layout(binding = 1) uniform samplerBuffer W;     // [N, K]
-layout(binding = 2) uniform samplerBuffer B;     // [N] R32F
-layout(binding = 3) uniform samplerBuffer R;     // [M, N] R32F residual
+layout(binding = 0) uniform textureBuffer X;     // [M, K]
+layout(binding = 1) uniform textureBuffer W;     // [N, K]
+layout(binding = 2) uniform textureBuffer B;     // [N] R32F
+layout(binding = 3) uniform textureBuffer R;     // [M, N] R32F residual
 layout(binding = 4) writeonly buffer Y { float y[]; };
 
 layout(push_constant) uniform Params {

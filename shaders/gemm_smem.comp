@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Y[M,N] = X[M,K] W^T (+ bias[N]) (then GELU) (+ R[M,N]): the GPU variant.
 // One workgroup computes a BM x BN block of Y. Per step of BK along K the group
 // stages the BM x BK block of X and the BK x BN block of W in shared memory
@@ -27,10 +28,10 @@ layout(constant_id = 6) const int VEC_X = 1;
 layout(constant_id = 7) const int W_PACKED = 1;
 layout(constant_id = 8) const int ACT = 0;  // 1: exact GELU after the bias
 
-layout(binding = 0) uniform samplerBuffer X;     // [M, K]
-layout(binding = 1) uniform samplerBuffer W;     // see above
-layout(binding = 2) uniform samplerBuffer B;     // [N] R32F
-layout(binding = 3) uniform samplerBuffer R;     // [M, N] R32F residual
+layout(binding = 0) uniform textureBuffer X;     // [M, K]
+layout(binding = 1) uniform textureBuffer W;     // see above
+layout(binding = 2) uniform textureBuffer B;     // [N] R32F
+layout(binding = 3) uniform textureBuffer R;     // [M, N] R32F residual
 layout(binding = 4) writeonly buffer Y { float y[]; };
 
 layout(push_constant) uniform Params {

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Y[M,N] = X[M,K] W^T (+ bias[N]) (then GELU) (+ R[M,N]), large register tiles.
 // Each invocation computes TM rows x TN columns; per step of 4 along K it loads
 // TM RGBA texels of X and TN RGBA texels of W (TM + TN fetches for 4*TM*TN
@@ -27,10 +28,10 @@ layout(constant_id = 5) const int INTERLEAVE = 1;
 // cost every variant JIT time), bias and residual are push-constant flags.
 layout(constant_id = 6) const int ACT = 0;
 
-layout(binding = 0) uniform samplerBuffer X;     // [M, K]
-layout(binding = 1) uniform samplerBuffer W;     // see above, RGBA
-layout(binding = 2) uniform samplerBuffer B;     // [N] R32F
-layout(binding = 3) uniform samplerBuffer R;     // [M, N] R32F residual
+layout(binding = 0) uniform textureBuffer X;     // [M, K]
+layout(binding = 1) uniform textureBuffer W;     // see above, RGBA
+layout(binding = 2) uniform textureBuffer B;     // [N] R32F
+layout(binding = 3) uniform textureBuffer R;     // [M, N] R32F residual
 layout(binding = 4) writeonly buffer Y { float y[]; };
 
 layout(push_constant) uniform Params {

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // LayerNorm over the last dim: y = (x - mean) / sqrt(var + eps) * gamma + beta,
 // biased variance, as torch.nn.LayerNorm. One invocation per row of C values;
 // corrected two-pass statistics in fp32: pass 1 gives a mean m0, pass 2 sums
@@ -11,9 +12,9 @@
 layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 layout(constant_id = 1) const int VEC4 = 1;
 
-layout(binding = 0) uniform samplerBuffer X;      // [M, C]
-layout(binding = 1) uniform samplerBuffer G;      // [C]
-layout(binding = 2) uniform samplerBuffer Bt;     // [C]
+layout(binding = 0) uniform textureBuffer X;      // [M, C]
+layout(binding = 1) uniform textureBuffer G;      // [C]
+layout(binding = 2) uniform textureBuffer Bt;     // [C]
 layout(binding = 3) writeonly buffer Y { float y[]; };    // [M, C]
 layout(binding = 4) writeonly buffer Y4 { vec4 y4[]; };   // the same output as texels (VEC4 writes)
 

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // LayerNorm over the last dim, one subgroup per row: the GPU variant of
 // layer_norm.comp (same statistics: corrected two-pass in fp32, see there).
 // Lane l of a subgroup takes elements l, l + S, ... (S = gl_SubgroupSize), so
@@ -14,9 +15,9 @@
 layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 layout(constant_id = 1) const int VEC4 = 1;
 
-layout(binding = 0) uniform samplerBuffer X;      // [M, C]
-layout(binding = 1) uniform samplerBuffer G;      // [C]
-layout(binding = 2) uniform samplerBuffer Bt;     // [C]
+layout(binding = 0) uniform textureBuffer X;      // [M, C]
+layout(binding = 1) uniform textureBuffer G;      // [C]
+layout(binding = 2) uniform textureBuffer Bt;     // [C]
 layout(binding = 3) writeonly buffer Y { float y[]; };    // [M, C]
 layout(binding = 4) writeonly buffer Y4 { vec4 y4[]; };   // the same output as texels (VEC4 writes)
 

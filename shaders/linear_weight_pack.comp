@@ -1,10 +1,11 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Repacks a Linear weight W[N, K] (PyTorch layout) to [K4][NP][4] (K4 =
 // ceil(K/4), NP = N rounded up to 16, padding zero): float (k4*NP + n)*4 + c
 // holds W[n, 4*k4 + c]. The device-side twin of pack_linear_weight().
 layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 
-layout(binding = 0) uniform samplerBuffer W;  // [N, K] R32F / R16F
+layout(binding = 0) uniform textureBuffer W;  // [N, K] R32F / R16F
 layout(binding = 1) writeonly buffer P { float packed[]; };
 
 layout(push_constant) uniform Params {

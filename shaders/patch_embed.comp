@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Patch embedding: Conv2d(Cin, C, kernel P, stride P) with bias, written as
 // tokens: out[b, ty*w + tx, n] = bias[n] + sum_{c,ky,kx} w[n,c,ky,kx] *
 // img[b, c, ty*P+ky, tx*P+kx]. A GEMM [B*N, K=Cin*P*P] x [C, K]^T whose input
@@ -16,9 +17,9 @@ layout(constant_id = 4) const int VEC4 = 1;
 
 const int PT = VEC4 == 1 ? P / 4 : P;  // texels per patch row
 
-layout(binding = 0) uniform samplerBuffer X;     // [B, Cin, H, W]
-layout(binding = 1) uniform samplerBuffer Wt;    // [C, Cin*P*P]
-layout(binding = 2) uniform samplerBuffer Bias;  // [C] R32F
+layout(binding = 0) uniform textureBuffer X;     // [B, Cin, H, W]
+layout(binding = 1) uniform textureBuffer Wt;    // [C, Cin*P*P]
+layout(binding = 2) uniform textureBuffer Bias;  // [C] R32F
 layout(binding = 3) writeonly buffer Y { float y[]; };  // [B, N, C]
 
 layout(push_constant) uniform Params {

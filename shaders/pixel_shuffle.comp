@@ -1,9 +1,10 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Linear-head pixel shuffle from token rows: x [B, N=h*w, C*r*r] ->
 // y [B, C, h*r, w*r], y[b, c, r*ty+i, r*tx+j] = x[b, ty*w+tx, c*r*r + i*r + j].
 layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 
-layout(binding = 0) uniform samplerBuffer X;
+layout(binding = 0) uniform textureBuffer X;
 layout(binding = 1) writeonly buffer Y { float y[]; };
 
 layout(push_constant) uniform Params {

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // DUSt3R head postprocess (depth_mode 'exp', conf_mode 'exp' with vmin 1):
 // head output [B,4,H,W] -> pts3d [B,H,W,3] and conf [B,H,W]:
 // v = out[0:3], d = |v|, pts = v / max(d, 1e-8) * expm1(d); conf = 1 + exp(out[3]).
@@ -6,7 +7,7 @@
 
 layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 
-layout(binding = 0) uniform samplerBuffer X;  // [B, 4, H, W]
+layout(binding = 0) uniform textureBuffer X;  // [B, 4, H, W]
 layout(binding = 1) writeonly buffer Pts { float pts[]; };
 layout(binding = 2) writeonly buffer Conf { float conf[]; };
 

@@ -1,9 +1,10 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // y = max(x, 0), elementwise (4 values per invocation through RGBA texels when VEC4).
 layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 layout(constant_id = 1) const int VEC4 = 0;
 
-layout(binding = 0) uniform samplerBuffer X;
+layout(binding = 0) uniform textureBuffer X;
 layout(binding = 1) writeonly buffer Y { float y[]; };
 
 layout(push_constant) uniform Params {

@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // 2D RoPE in place (croco RoPE2D / cuRoPE): per head of D dims, dims [0, D/2)
 // rotate with the token's row y = n / grid_w and dims [D/2, D) with its column
 // x = n % grid_w. Within a half u of Q2 = D/2 dims and Q = D/4: element i pairs
@@ -14,8 +15,8 @@
 layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 layout(constant_id = 1) const int VEC4 = 1;  // Q % 4 == 0, offsets and strides multiples of 4
 
-layout(binding = 0) uniform samplerBuffer Tin;     // the tokens (read view)
-layout(binding = 1) uniform samplerBuffer Table;   // [P][2][Q]
+layout(binding = 0) uniform textureBuffer Tin;     // the tokens (read view)
+layout(binding = 1) uniform textureBuffer Table;   // [P][2][Q]
 layout(binding = 2) writeonly buffer Tout { float t[]; };   // the same tokens (write view)
 layout(binding = 3) writeonly buffer Tout4 { vec4 t4[]; };  // the same tokens as texels (VEC4 writes)
 

@@ -1,11 +1,12 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Token rows to NCHW ('b (h w) c -> b c h w'): y[b, c, n] = x[b, n, c].
 // Each invocation writes TN consecutive pixels of one channel.
 #extension GL_EXT_control_flow_attributes : enable
 layout(local_size_x_id = 0, local_size_y = 1, local_size_z = 1) in;
 layout(constant_id = 1) const int TN = 4;
 
-layout(binding = 0) uniform samplerBuffer X;  // [B, N, C]
+layout(binding = 0) uniform textureBuffer X;  // [B, N, C]
 layout(binding = 1) writeonly buffer Y { float y[]; };  // [B, C, N]
 
 layout(push_constant) uniform Params {

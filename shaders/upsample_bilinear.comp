@@ -1,4 +1,5 @@
 #version 450
+#extension GL_EXT_samplerless_texture_functions : require
 // Bilinear upsampling of NCHW planes with align_corners=True, computed like
 // PyTorch's upsample_bilinear2d: src = scale * dst with scale = (in-1)/(out-1)
 // rounded to float (on the host), x0 = min(floor(src), in-1),
@@ -11,7 +12,7 @@ layout(local_size_x = 8, local_size_y = 8, local_size_z = 1) in;
 layout(constant_id = 0) const int TX = 8;     // multiple of 4 when VEC_Y
 layout(constant_id = 1) const int VEC_Y = 0;  // Wo % 4 == 0: store RGBA (one slow store per 4 values)
 
-layout(binding = 0) uniform samplerBuffer X;  // [P, H, W] (P = B*C planes)
+layout(binding = 0) uniform textureBuffer X;  // [P, H, W] (P = B*C planes)
 layout(binding = 1) writeonly buffer Y { float y[]; };  // [P, Ho, Wo]
 layout(binding = 1) writeonly buffer Y4 { vec4 y4[]; };  // the same, as RGBA
 

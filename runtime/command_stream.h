@@ -63,6 +63,14 @@ class CommandStream {
   const std::vector<DispatchTiming>& timings() const { return timings_; }
   size_t last_barrier_count() const { return last_barriers_; }
   double last_submit_ms() const { return last_submit_ms_; }
+  // The last submit's time on the device: the sum of its dispatch times when
+  // profiling, else its submit-to-fence wall time. What benchmarks and the tuner compare.
+  double last_submit_gpu_ms() const {
+    if (!profile_) return last_submit_ms_;
+    double ms = 0;
+    for (auto& d : timings_) ms += d.ms;
+    return ms;
+  }
 
  private:
   struct Op {

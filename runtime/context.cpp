@@ -502,8 +502,6 @@ std::string tuning_device_key(const DeviceInfo& info) {
   return info.name + " | " + info.driver_name + " " + info.driver_info;
 }
 
-void Context::save_tuning() { tuning_.save(); }
-
 void Context::release() {
   if (device_) vkDeviceWaitIdle(device_);
   try {

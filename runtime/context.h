@@ -113,10 +113,9 @@ class Context {
   uint32_t queue_family() const { return queue_family_; }
   VkPipelineCache pipeline_cache() const { return pipeline_cache_; }
   KernelCache& kernels() { return *kernels_; }
-  // The tuned kernel configurations of this device and driver.
+  // The tuned kernel configurations of this device and driver (saved at destruction).
   TuningTable& tuning() { return tuning_; }
   const TuningTable& tuning() const { return tuning_; }
-  void save_tuning();                     // also done at destruction
 
   // Memory type for new buffers: device-local (and host-visible where unified).
   uint32_t device_memory_type() const { return device_memory_type_; }

@@ -52,10 +52,8 @@ std::vector<float> conv2d_ref(const ConvCase& c, const std::vector<float>& x, co
   return y;
 }
 
-class Conv2dTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<ConvCase> {};
-
-TEST_P(Conv2dTest, MatchesReference) {
-  const ConvCase c = GetParam();
+// Runs case `c` (with register tile `config` forced, if any) against the reference.
+void check_conv_case(Context& ctx, const ConvCase& c, const KernelConfig* config = nullptr) {
   const int64_t Ho = ops::conv2d_output_size(c.H, c.kh, c.stride, c.pad);
   const int64_t Wo = ops::conv2d_output_size(c.W, c.kw, c.stride, c.pad);
   auto x = r3::test::random_floats(size_t(c.B * c.Cin * c.H * c.W), 11);
@@ -65,17 +63,22 @@ TEST_P(Conv2dTest, MatchesReference) {
   auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x), dw = r3::test::upload({c.Cout, c.Cin, c.kh, c.kw}, w);
   auto db = r3::test::upload({c.Cout}, b), dr = r3::test::upload({c.B, c.Cout, Ho, Wo}, r);
   auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
-  CommandStream cs(ctx());
+  CommandStream cs(ctx);
   ops::Conv2dParams prm;
   prm.stride = c.stride;
   prm.pad = c.pad;
   prm.relu_input = c.relu_input;
   prm.residual = c.residual ? &dr : nullptr;
-  ops::record_conv2d(cs, ctx(), dx, dw, c.bias ? &db : nullptr, dy, prm);
+  if (config) prm = ops::with_conv2d_config(prm, *config);
+  ops::record_conv2d(cs, ctx, dx, dw, c.bias ? &db : nullptr, dy, prm);
   cs.submit_and_wait();
   auto cmp = compare(dy.download(), conv2d_ref(c, x, w, b, r, Ho, Wo));
-  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+  EXPECT_TRUE(cmp.within(1e-5)) << (config ? config->str() + ": " : std::string()) << cmp.str();
 }
+
+class Conv2dTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<ConvCase> {};
+
+TEST_P(Conv2dTest, MatchesReference) { check_conv_case(ctx(), GetParam()); }
 
 INSTANTIATE_TEST_SUITE_P(
     Shapes, Conv2dTest,
@@ -230,9 +233,7 @@ double median_ms(Context& ctx, const std::function<void(CommandStream&)>& record
     CommandStream cs(ctx, true);
     record(cs);
     cs.submit_and_wait();
-    double t = 0;
-    for (const auto& d : cs.timings()) t += d.ms;
-    if (r > 0) ms.push_back(t);  // the first run warms caches and the pipeline
+    if (r > 0) ms.push_back(cs.last_submit_gpu_ms());  // the first run warms caches and the pipeline
   }
   std::sort(ms.begin(), ms.end());
   return ms[ms.size() / 2];
@@ -319,27 +320,10 @@ TEST_F(Conv2dTuningTest, EveryTuningCandidateMatchesReference) {
       ConvCase{1, 3, 5, 17, 3, 1, 1, 1, 0, true, true, false},  // 3 output channels: the head.4 tiles
   };
   for (const ConvCase& c : cases) {
-    const int64_t Ho = ops::conv2d_output_size(c.H, c.kh, c.stride, c.pad);
     const int64_t Wo = ops::conv2d_output_size(c.W, c.kw, c.stride, c.pad);
-    auto x = r3::test::random_floats(size_t(c.B * c.Cin * c.H * c.W), 21);
-    auto w = r3::test::random_floats(size_t(c.Cout * c.Cin * c.kh * c.kw), 22, -0.3f, 0.3f);
-    auto b = r3::test::random_floats(size_t(c.Cout), 23);
-    auto r = r3::test::random_floats(size_t(c.B * c.Cout * Ho * Wo), 24);
-    auto dx = r3::test::upload({c.B, c.Cin, c.H, c.W}, x), dw = r3::test::upload({c.Cout, c.Cin, c.kh, c.kw}, w);
-    auto db = r3::test::upload({c.Cout}, b), dr = r3::test::upload({c.B, c.Cout, Ho, Wo}, r);
-    const auto ref = conv2d_ref(c, x, w, b, r, Ho, Wo);
     for (const auto& cfg : ops::conv2d_candidates(ctx().info(), c.Cout, c.kh, c.kw, c.stride, Wo)) {
-      auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
-      ops::Conv2dParams prm;
-      prm.stride = c.stride;
-      prm.pad = c.pad;
-      prm.relu_input = c.relu_input;
-      prm.residual = c.residual ? &dr : nullptr;
-      CommandStream cs(ctx());
-      ops::record_conv2d(cs, ctx(), dx, dw, c.bias ? &db : nullptr, dy, ops::with_conv2d_config(prm, cfg));
-      cs.submit_and_wait();
-      auto cmp = compare(dy.download(), ref);
-      EXPECT_TRUE(cmp.within(1e-5)) << cfg.str() << " on " << ::testing::PrintToString(c) << ": " << cmp.str();
+      SCOPED_TRACE(::testing::PrintToString(c));
+      check_conv_case(ctx(), c, &cfg);
     }
   }
 }

@@ -128,10 +128,10 @@ int run_tune(const std::vector<std::string>& argv) {
       r3::bench::BenchModel model(ctx, cfg, random.lookup(), storage, B, H, W);
       model.forward();
       if (kind == r3::NetworkKind::DUSt3R && !args.flag("no-batch")) tune_batch(ctx, *model.net, table, W, H);
-      ctx.save_tuning();  // keep what was measured, even if a later size fails
+      ctx.tuning().save();  // keep what was measured, even if a later size fails
     }
   }
-  ctx.save_tuning();
+  ctx.tuning().save();
   std::printf("measured %d shape classes; %zu in the table %s\n", measured, table.entries().size(), table.path().c_str());
   return 0;
 }

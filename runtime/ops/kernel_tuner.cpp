@@ -39,12 +39,7 @@ std::vector<CandidateTiming> time_candidates(Context& ctx, const std::vector<Ker
       for (int r = 0; r < std::max(1, reps); ++r) {
         record(cs, c);
         cs.submit_and_wait();
-        double ms = 0;
-        if (cs.profiling())
-          for (auto& d : cs.timings()) ms += d.ms;
-        else
-          ms = cs.last_submit_ms();
-        best = std::min(best, ms);
+        best = std::min(best, cs.last_submit_gpu_ms());
       }
       t.ms = best;
       any = true;

@@ -102,12 +102,7 @@ int run_kernel_bench(const std::vector<std::string>& argv) {
     for (int r = 0; r < reps; ++r) {
       record(cs);
       cs.submit_and_wait();
-      double t = 0;
-      if (cs.profiling())
-        for (auto& d : cs.timings()) t += d.ms;
-      else
-        t = cs.last_submit_ms();
-      ms.push_back(t);
+      ms.push_back(cs.last_submit_gpu_ms());
     }
     std::sort(ms.begin(), ms.end());
     double med = ms[ms.size() / 2];

@@ -23,6 +23,7 @@ find_program(GLSLC glslc REQUIRED)
 # Golden data default: ../shared/golden beside the checkout (REGIST3R_GOLDEN_DIR overrides at run time).
 set(REGIST3R_DEFAULT_GOLDEN_DIR "${CMAKE_SOURCE_DIR}/../shared/golden")
 
+add_subdirectory(core)
 add_subdirectory(shaders)
 add_subdirectory(runtime)
 add_subdirectory(model)

@@ -8,12 +8,12 @@
 #include <string>
 #include <vector>
 
-#include "model/checkpoint.h"
-#include "model/model_config.h"
-#include "model/pickle.h"
-#include "model/pth_file.h"
-#include "model/pth_zip.h"
-#include "model/safetensors.h"
+#include "model/architecture/model_config.h"
+#include "model/checkpoint/checkpoint.h"
+#include "model/checkpoint/pickle.h"
+#include "model/checkpoint/pth_file.h"
+#include "model/checkpoint/pth_zip.h"
+#include "model/checkpoint/safetensors.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 1) return 0;

@@ -12,8 +12,8 @@
 #include <sys/mman.h>
 #endif
 
+#include "core/parallel.h"
 #include "runtime/context.h"
-#include "runtime/parallel.h"
 
 namespace r3 {
 namespace {

@@ -18,7 +18,7 @@
 #include <string>
 #include <vector>
 
-#include "model/host_tensor.h"
+#include "core/host_tensor.h"
 #include "runtime/buffer.h"
 #include "runtime/ops/linear.h"
 

@@ -5,8 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "model/checkpoint/safetensors.h"
 #include "model/networks.h"
-#include "model/safetensors.h"
 
 namespace r3 {
 

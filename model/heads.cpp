@@ -2,12 +2,12 @@
 
 #include "runtime/ops/conv2d.h"
 #include "runtime/ops/conv_transpose.h"
+#include "runtime/ops/crop.h"
 #include "runtime/ops/elementwise.h"
 #include "runtime/ops/linear.h"
 #include "runtime/ops/pixel_shuffle.h"
-#include "runtime/ops/crop.h"
-#include "runtime/ops/upsample_bilinear.h"
 #include "runtime/ops/tokens_to_nchw.h"
+#include "runtime/ops/upsample_bilinear.h"
 
 namespace r3 {
 namespace {

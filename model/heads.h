@@ -1,13 +1,13 @@
 #pragma once
-// Prediction heads (reference_spec.md §6): the DPT head (act_postprocess with
+// Prediction heads (dust3r/heads): the DPT head (act_postprocess with
 // transposed convs, layer_rn, four fusion blocks with the crop after the first
 // for odd grids, output convs, bilinear x2 with align_corners=True) and the
 // linear head (pixel shuffle). Both end in head_raw [B, 4, H, W].
 #include <string>
 #include <vector>
 
+#include "model/architecture/network_config.h"
 #include "model/device_weights.h"
-#include "model/network_config.h"
 #include "model/transformer.h"
 #include "model/workspace.h"
 

@@ -4,9 +4,9 @@
 #include <memory>
 #include <string>
 
-#include "model/checkpoint.h"
+#include "model/architecture/network_config.h"
+#include "model/checkpoint/checkpoint.h"
 #include "model/device_weights.h"
-#include "model/network_config.h"
 
 namespace r3 {
 

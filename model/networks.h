@@ -15,9 +15,9 @@
 #include <string>
 #include <vector>
 
+#include "model/architecture/network_config.h"
 #include "model/device_weights.h"
 #include "model/heads.h"
-#include "model/network_config.h"
 #include "model/pointmap_normalization.h"
 #include "model/vit_encoder.h"
 #include "model/workspace.h"

@@ -1,6 +1,6 @@
 #pragma once
-// Regist3R.inference normalisation of the reference pointmap (spec §5.4) and
-// the confidence fed back to the next level (spec §5.5).
+// The normalisation Regist3R.inference applies to the reference pointmap
+// before each step, and the confidence fed back to the next tree level.
 //   m = mean over ALL H*W pixels of P (no mask, no weights), per sample
 //   s = mean over pixels of ||P - m||
 //   P_n = (P - m) / (s + 1e-8)          (normalize)

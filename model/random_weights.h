@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "model/architecture/network_config.h"
 #include "model/device_weights.h"
-#include "model/network_config.h"
 
 namespace r3 {
 

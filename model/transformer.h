@@ -1,5 +1,5 @@
 #pragma once
-// ViT blocks of CroCo/DUSt3R/Regist3R (reference_spec.md §3): the encoder
+// ViT blocks of CroCo/DUSt3R/Regist3R (croco/models/blocks.py): the encoder
 // Block (self-attention + MLP) and the DecoderBlock (self-attention,
 // cross-attention to a memory with its own norm_y, MLP). Pre-norm, LayerNorm
 // eps 1e-6, exact GELU, 2D RoPE on q and k.

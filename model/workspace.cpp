@@ -1,6 +1,6 @@
 #include "model/workspace.h"
 
-#include "runtime/error.h"
+#include "core/error.h"
 #include "runtime/ops/rope2d.h"
 
 namespace r3 {

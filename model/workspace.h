@@ -7,9 +7,9 @@
 #include <string>
 #include <vector>
 
+#include "core/error.h"
 #include "runtime/buffer.h"
 #include "runtime/command_stream.h"
-#include "runtime/error.h"
 #include "runtime/ops/conv2d.h"
 
 namespace r3 {

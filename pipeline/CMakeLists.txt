@@ -1,13 +1,11 @@
+add_subdirectory(image)
+add_subdirectory(geometry)
+add_subdirectory(export)
+add_subdirectory(evaluation)
+
+# The reconstruction itself: images through the networks down the registration
+# tree, and the output folder it writes.
 file(GLOB PIPELINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-if(PIPELINE_SOURCES)
-  add_library(regist3r_pipeline STATIC ${PIPELINE_SOURCES})
-else()
-  add_library(regist3r_pipeline INTERFACE)
-endif()
-if(PIPELINE_SOURCES)
-  target_include_directories(regist3r_pipeline PUBLIC ${CMAKE_SOURCE_DIR})
-  target_link_libraries(regist3r_pipeline PUBLIC regist3r_model Eigen3::Eigen ${OpenCV_LIBS})
-  target_include_directories(regist3r_pipeline SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
-else()
-  target_link_libraries(regist3r_pipeline INTERFACE regist3r_model Eigen3::Eigen ${OpenCV_LIBS})
-endif()
+add_library(regist3r_pipeline STATIC ${PIPELINE_SOURCES})
+target_link_libraries(regist3r_pipeline PUBLIC regist3r_model regist3r_image regist3r_geometry regist3r_export
+                      Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json)

@@ -4,13 +4,13 @@
 #include <cstring>
 #include <map>
 
-#include "model/flops.h"
+#include "model/architecture/flops.h"
 #include "model/pointmap_normalization.h"
-#include "pipeline/affinity.h"
-#include "pipeline/focal.h"
-#include "pipeline/image_io.h"
-#include "pipeline/point_cloud.h"
-#include "pipeline/similarity_alignment.h"
+#include "pipeline/geometry/affinity.h"
+#include "pipeline/geometry/focal.h"
+#include "pipeline/geometry/point_cloud.h"
+#include "pipeline/geometry/similarity_alignment.h"
+#include "pipeline/image/image_io.h"
 #include "runtime/context.h"
 
 namespace r3 {

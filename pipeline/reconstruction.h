@@ -1,5 +1,5 @@
 #pragma once
-// The Regist3R reconstruction (reference_spec.md §8): unordered images in,
+// The Regist3R reconstruction: unordered images in,
 // world pointmaps, one focal and a pose per image out.
 //   1. preprocess (PIL-exact load_images, consistent shape);
 //   2. encode every image once with the DUSt3R encoder; normdist affinity;
@@ -17,10 +17,10 @@
 #include <Eigen/Core>
 
 #include "model/networks.h"
-#include "pipeline/pnp.h"
-#include "pipeline/preprocess.h"
+#include "pipeline/geometry/pnp.h"
+#include "pipeline/geometry/registration_tree.h"
+#include "pipeline/image/preprocess.h"
 #include "pipeline/progress.h"
-#include "pipeline/registration_tree.h"
 
 namespace r3 {
 

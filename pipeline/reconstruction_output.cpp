@@ -7,11 +7,11 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
-#include "model/safetensors.h"
-#include "pipeline/export_cameras_json.h"
-#include "pipeline/export_colmap.h"
-#include "pipeline/export_ply.h"
-#include "pipeline/point_cloud.h"
+#include "model/checkpoint/safetensors.h"
+#include "pipeline/export/export_cameras_json.h"
+#include "pipeline/export/export_colmap.h"
+#include "pipeline/export/export_ply.h"
+#include "pipeline/geometry/point_cloud.h"
 
 namespace fs = std::filesystem;
 

@@ -7,18 +7,12 @@
 #include <sys/mman.h>
 #endif
 
+#include "core/format.h"
 #include "runtime/context.h"
 #include "runtime/vk_check.h"
 
 namespace r3 {
 namespace {
-
-std::string mib(VkDeviceSize b) {
-  std::ostringstream os;
-  os.precision(1);
-  os << std::fixed << double(b) / double(1 << 20) << " MiB";
-  return os.str();
-}
 
 constexpr VkBufferUsageFlags kUsage = VK_BUFFER_USAGE_STORAGE_BUFFER_BIT | VK_BUFFER_USAGE_UNIFORM_TEXEL_BUFFER_BIT |
                                       VK_BUFFER_USAGE_STORAGE_TEXEL_BUFFER_BIT | VK_BUFFER_USAGE_TRANSFER_SRC_BIT |
@@ -42,7 +36,7 @@ struct Staging {
     ai.memoryTypeIndex = ctx.staging_memory_type();
     if (vkAllocateMemory(dev, &ai, nullptr, &mem) != VK_SUCCESS) {
       vkDestroyBuffer(dev, buf, nullptr);
-      throw Error("out of host memory for a " + mib(bytes) + " staging buffer");
+      throw Error("out of host memory for a " + format_mib(bytes) + " staging buffer");
     }
     vkBindBufferMemory(dev, buf, mem, 0);
     R3_VK(vkMapMemory(dev, mem, 0, VK_WHOLE_SIZE, 0, &ptr));
@@ -75,11 +69,11 @@ std::shared_ptr<Buffer> Buffer::create(Context& ctx, VkDeviceSize bytes, const s
   const auto& info = ctx.info();
   bytes = std::max<VkDeviceSize>(16, (bytes + 15) & ~VkDeviceSize(15));
   if (info.max_allocation_size && bytes > info.max_allocation_size)
-    throw OutOfDeviceMemory("out of device memory: buffer '" + label + "' needs " + mib(bytes) +
-                ", more than the device's largest allocation (" + mib(info.max_allocation_size) + ")");
+    throw OutOfDeviceMemory("out of device memory: buffer '" + label + "' needs " + format_mib(bytes) +
+                ", more than the device's largest allocation (" + format_mib(info.max_allocation_size) + ")");
   if (ctx.allocated_bytes() + bytes > ctx.heap_budget())
-    throw OutOfDeviceMemory("out of device memory: buffer '" + label + "' needs " + mib(bytes) + " with " +
-                mib(ctx.allocated_bytes()) + " of the " + mib(ctx.heap_budget()) + " heap in use");
+    throw OutOfDeviceMemory("out of device memory: buffer '" + label + "' needs " + format_mib(bytes) + " with " +
+                format_mib(ctx.allocated_bytes()) + " of the " + format_mib(ctx.heap_budget()) + " heap in use");
   std::shared_ptr<Buffer> b(new Buffer(ctx, label));
   VkDevice dev = ctx.device();
   VkBufferCreateInfo bi{VK_STRUCTURE_TYPE_BUFFER_CREATE_INFO};
@@ -95,8 +89,8 @@ std::shared_ptr<Buffer> Buffer::create(Context& ctx, VkDeviceSize bytes, const s
   ai.memoryTypeIndex = ctx.device_memory_type();
   VkResult r = vkAllocateMemory(dev, &ai, nullptr, &b->memory_);
   if (r == VK_ERROR_OUT_OF_DEVICE_MEMORY || r == VK_ERROR_OUT_OF_HOST_MEMORY)
-    throw OutOfDeviceMemory("out of device memory: buffer '" + label + "' needs " + mib(bytes) + " with " +
-                mib(ctx.allocated_bytes()) + " in use (" + vk_result_name(r) + ")");
+    throw OutOfDeviceMemory("out of device memory: buffer '" + label + "' needs " + format_mib(bytes) + " with " +
+                format_mib(ctx.allocated_bytes()) + " in use (" + vk_result_name(r) + ")");
   vk_check(r, "vkAllocateMemory");
   b->allocated_ = req.size;
   ctx.note_alloc(req.size);
@@ -164,11 +158,7 @@ void Buffer::fill_u32(uint32_t pattern, VkDeviceSize offset, VkDeviceSize bytes)
   ctx_.run_one_shot([&](VkCommandBuffer cb) { vkCmdFillBuffer(cb, buffer_, offset, bytes, pattern); });
 }
 
-int64_t DeviceTensor::numel() const {
-  int64_t n = 1;
-  for (auto d : shape) n *= d;
-  return n;
-}
+int64_t DeviceTensor::numel() const { return shape_numel(shape); }
 
 std::string DeviceTensor::shape_str() const { return shape_string(shape); }
 

@@ -11,7 +11,8 @@
 #include <string>
 #include <vector>
 
-#include "runtime/dtype.h"
+#include "core/dtype.h"
+#include "core/format.h"
 
 namespace r3 {
 

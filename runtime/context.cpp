@@ -10,6 +10,7 @@
 #include <sstream>
 #include <unistd.h>
 
+#include "core/format.h"
 #include "runtime/buffer.h"
 #include "runtime/kernel.h"
 #include "runtime/vk_check.h"
@@ -262,15 +263,6 @@ std::vector<VkPhysicalDevice> physical_devices(VkInstance inst) {
   return pds;
 }
 
-std::string human_bytes(VkDeviceSize b) {
-  std::ostringstream os;
-  os.precision(3);
-  if (b >= (VkDeviceSize(1) << 30)) os << double(b) / double(1 << 30) << " GiB";
-  else if (b >= (VkDeviceSize(1) << 20)) os << double(b) / double(1 << 20) << " MiB";
-  else os << b << " B";
-  return os.str();
-}
-
 }  // namespace
 
 std::string CooperativeMatrixShape::str() const {
@@ -306,17 +298,17 @@ std::string DeviceInfo::summary() const {
      << "    subgroup size " << subgroup_size << (subgroup_arithmetic ? ", arithmetic" : "")
      << (subgroup_shuffle ? ", shuffle" : "") << "; max workgroup " << max_workgroup_invocations << " invocations ("
      << max_workgroup_size[0] << "x" << max_workgroup_size[1] << "x" << max_workgroup_size[2] << "); shared memory "
-     << human_bytes(max_shared_memory) << "\n"
+     << format_bytes(max_shared_memory) << "\n"
      << "    fp16 arithmetic " << (shader_float16 ? "yes" : "no") << ", 16-bit storage "
      << (storage_16bit ? "yes" : "no") << ", f16 texel buffers " << (f16_texel_buffers ? "yes" : "no")
      << ", cooperative matrix " << (cooperative_matrix ? "yes" : "no")
      << ", timestamps " << (timestamps ? "yes" : "no") << "\n"
-     << "    max storage binding " << human_bytes(max_storage_buffer_range) << ", max texel buffer "
-     << max_texel_buffer_elements << " texels, max allocation " << human_bytes(max_allocation_size)
+     << "    max storage binding " << format_bytes(max_storage_buffer_range) << ", max texel buffer "
+     << max_texel_buffer_elements << " texels, max allocation " << format_bytes(max_allocation_size)
      << ", push constants " << max_push_constants << " B\n"
      << "    memory heaps:";
   for (size_t i = 0; i < heaps.size(); ++i)
-    os << (i ? "," : "") << " " << human_bytes(heaps[i].size) << (heaps[i].device_local ? " device-local" : "");
+    os << (i ? "," : "") << " " << format_bytes(heaps[i].size) << (heaps[i].device_local ? " device-local" : "");
   os << (unified_memory ? " (unified: host-visible device memory)" : "") << "\n";
   if (cooperative_matrix) {
     os << "    cooperative matrix shapes (VK_KHR_cooperative_matrix):";

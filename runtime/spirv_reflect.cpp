@@ -5,7 +5,7 @@
 #include <unordered_map>
 #include <vector>
 
-#include "runtime/error.h"
+#include "core/error.h"
 
 namespace r3 {
 namespace {

@@ -1,21 +1,73 @@
 find_package(GTest REQUIRED)
 
-# Shared test support: golden-case lookup, comparison measures, a Vulkan context
-# with the Khronos validation layer that fails the run on any message.
-file(GLOB TEST_SUPPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cpp)
-add_library(regist3r_test_support STATIC ${TEST_SUPPORT_SOURCES})
-target_link_libraries(regist3r_test_support PUBLIC regist3r_pipeline regist3r_model regist3r_runtime GTest::gtest)
-target_compile_definitions(regist3r_test_support PUBLIC
+# Shared test support, in two parts so that a test links only what it tests:
+#  - regist3r_test_golden (Vulkan-free): golden-case lookup, comparison measures, main();
+#  - regist3r_test_vulkan: a Vulkan context with the Khronos validation layer that
+#    fails the run on any message.
+add_library(regist3r_test_golden STATIC support/golden.cpp support/test_main.cpp)
+target_include_directories(regist3r_test_golden PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(regist3r_test_golden PUBLIC GTest::gtest)
+target_compile_definitions(regist3r_test_golden PUBLIC
   REGIST3R_DEFAULT_GOLDEN_DIR="${REGIST3R_DEFAULT_GOLDEN_DIR}"
   REGIST3R_BINARY="$<TARGET_FILE:regist3r>")
+add_library(regist3r_test_vulkan STATIC support/vulkan_env.cpp)
+target_link_libraries(regist3r_test_vulkan PUBLIC regist3r_test_golden regist3r_runtime)
 
-# One executable (and one ctest entry) per tests/test_*.cpp.
+# One executable (and one ctest entry) per tests/test_*.cpp, linked with the
+# rooms it tests. CLI tests also depend on the `regist3r` binary they start.
+function(r3_test name)
+  cmake_parse_arguments(T "CLI" "" "LIBS" ${ARGN})
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE ${T_LIBS} regist3r_test_golden)
+  if(T_CLI)
+    add_dependencies(${name} regist3r)
+  endif()
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES TIMEOUT 1800)
+endfunction()
+
+# core/, model/checkpoint, model/architecture: no Vulkan.
+r3_test(test_pickle LIBS regist3r_checkpoint)
+r3_test(test_safetensors LIBS regist3r_checkpoint)
+r3_test(test_checkpoint LIBS regist3r_checkpoint)
+r3_test(test_checkpoint_config LIBS regist3r_checkpoint)
+r3_test(test_checkpoint_hostile LIBS regist3r_checkpoint)
+r3_test(test_checkpoint_fuzz LIBS regist3r_checkpoint)
+r3_test(test_checkpoint_cli CLI LIBS regist3r_checkpoint)
+
+# runtime/: the Vulkan runtime and one test per kernel.
+foreach(t test_runtime test_tuning test_linear test_attention test_layer_norm test_rope2d test_elementwise
+          test_patch_embed test_conv2d test_conv_transpose test_dpt_ops test_postprocess)
+  r3_test(${t} LIBS regist3r_test_vulkan)
+endforeach()
+r3_test(test_dpt_head_golden LIBS regist3r_test_vulkan regist3r_checkpoint)
+
+# model/: the networks on the device.
+r3_test(test_device_weights LIBS regist3r_model regist3r_test_vulkan)
+r3_test(test_network_golden LIBS regist3r_model regist3r_test_vulkan)
+r3_test(test_network_reuse LIBS regist3r_model regist3r_test_vulkan)
+r3_test(test_forward_cli CLI LIBS regist3r_checkpoint)
+
+# pipeline/image, pipeline/geometry, pipeline/export, pipeline/evaluation: CPU only.
+r3_test(test_preprocess LIBS regist3r_image regist3r_checkpoint)
+r3_test(test_affinity LIBS regist3r_geometry regist3r_checkpoint)
+r3_test(test_tree LIBS regist3r_geometry regist3r_checkpoint)
+r3_test(test_focal LIBS regist3r_geometry regist3r_checkpoint)
+r3_test(test_alignment LIBS regist3r_geometry regist3r_model)
+r3_test(test_pnp LIBS regist3r_geometry regist3r_evaluation regist3r_checkpoint)
+r3_test(test_export LIBS regist3r_export regist3r_evaluation)
+r3_test(test_metrics LIBS regist3r_evaluation)
+
+# pipeline/: the reconstruction end to end.
+r3_test(test_pipeline_golden CLI LIBS regist3r_pipeline regist3r_test_vulkan)
+r3_test(test_pipeline_oracle LIBS regist3r_pipeline regist3r_evaluation)
+r3_test(test_reconstruct_cli CLI LIBS regist3r_pipeline)
+
+# Every tests/test_*.cpp must be listed above (a new file otherwise never runs).
 file(GLOB TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 foreach(src ${TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
-  add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE regist3r_test_support)
-  add_dependencies(${name} regist3r)
-  add_test(NAME ${name} COMMAND ${name})
-  set_tests_properties(${name} PROPERTIES TIMEOUT 1800)
+  if(NOT TARGET ${name})
+    message(FATAL_ERROR "tests/${name}.cpp is not listed in tests/CMakeLists.txt: add an r3_test() line with the rooms it tests")
+  endif()
 endforeach()

@@ -11,10 +11,10 @@
 #include <utility>
 #include <vector>
 
-#include "model/checkpoint.h"
-#include "model/model_config.h"
-#include "model/model_description.h"
-#include "model/pth_writer.h"
+#include "model/architecture/model_config.h"
+#include "model/architecture/model_description.h"
+#include "model/checkpoint/checkpoint.h"
+#include "model/checkpoint/pth_writer.h"
 
 namespace r3::test {
 

@@ -5,10 +5,10 @@
 #include <cmath>
 #include <random>
 
-#include "runtime/error.h"
-#include "model/safetensors.h"
-#include "pipeline/affinity.h"
-#include "pipeline/registration_tree.h"
+#include "core/error.h"
+#include "model/checkpoint/safetensors.h"
+#include "pipeline/geometry/affinity.h"
+#include "pipeline/geometry/registration_tree.h"
 #include "tests/support/golden.h"
 
 using namespace r3;

@@ -9,9 +9,9 @@
 #include <Eigen/LU>
 #include <Eigen/Eigenvalues>
 
-#include "runtime/error.h"
+#include "core/error.h"
 #include "model/pointmap_normalization.h"
-#include "pipeline/similarity_alignment.h"
+#include "pipeline/geometry/similarity_alignment.h"
 
 namespace r3 {
 namespace {

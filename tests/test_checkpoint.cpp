@@ -7,9 +7,9 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "model/checkpoint.h"
-#include "model/pth_file.h"
-#include "model/safetensors.h"
+#include "model/checkpoint/checkpoint.h"
+#include "model/checkpoint/pth_file.h"
+#include "model/checkpoint/safetensors.h"
 #include "tests/checkpoint_fixtures.h"
 #include "tests/support/golden.h"
 

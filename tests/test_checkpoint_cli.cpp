@@ -8,7 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 
-#include "model/checkpoint.h"
+#include "model/checkpoint/checkpoint.h"
 #include "tests/checkpoint_fixtures.h"
 
 using namespace r3;

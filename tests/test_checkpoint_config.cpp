@@ -3,8 +3,8 @@
 
 #include <cmath>
 
-#include "model/model_config.h"
-#include "model/model_description.h"
+#include "model/architecture/model_config.h"
+#include "model/architecture/model_description.h"
 
 using namespace r3;
 
@@ -112,7 +112,7 @@ TEST(ModelConfig, DescriptionRefusals) {
   EXPECT_EQ(ModelDescription::from_json(d.to_json()), d);
 }
 
-#include "model/checkpoint.h"
+#include "model/checkpoint/checkpoint.h"
 
 TEST(ModelConfig, DptAliasNames) {
   EXPECT_EQ(dpt_alias_of("downstream_head1.dpt.scratch.layer1_rn.weight"), "downstream_head1.dpt.scratch.layer_rn.0.weight");

@@ -10,12 +10,12 @@
 #include <functional>
 #include <random>
 
-#include "model/checkpoint.h"
-#include "model/model_config.h"
-#include "model/pickle.h"
-#include "model/pth_file.h"
-#include "model/pth_zip.h"
-#include "model/safetensors.h"
+#include "model/architecture/model_config.h"
+#include "model/checkpoint/checkpoint.h"
+#include "model/checkpoint/pickle.h"
+#include "model/checkpoint/pth_file.h"
+#include "model/checkpoint/pth_zip.h"
+#include "model/checkpoint/safetensors.h"
 #include "tests/checkpoint_fixtures.h"
 #include "tests/support/golden.h"
 

@@ -5,10 +5,10 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
-#include "model/checkpoint.h"
-#include "model/pth_file.h"
-#include "model/pth_zip.h"
-#include "model/safetensors.h"
+#include "model/checkpoint/checkpoint.h"
+#include "model/checkpoint/pth_file.h"
+#include "model/checkpoint/pth_zip.h"
+#include "model/checkpoint/safetensors.h"
 #include "tests/checkpoint_fixtures.h"
 
 using namespace r3;

@@ -8,7 +8,7 @@
 
 #include <map>
 
-#include "model/safetensors.h"
+#include "model/checkpoint/safetensors.h"
 #include "runtime/ops/conv2d.h"
 #include "runtime/ops/conv_transpose.h"
 #include "runtime/ops/crop.h"

@@ -17,14 +17,14 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "runtime/error.h"
-#include "pipeline/colmap_reader.h"
-#include "pipeline/export_cameras_json.h"
-#include "pipeline/export_colmap.h"
-#include "pipeline/export_ply.h"
-#include "pipeline/point_cloud.h"
-#include "pipeline/pose_metrics.h"
-#include "pipeline/synthetic_scene.h"
+#include "core/error.h"
+#include "pipeline/evaluation/colmap_reader.h"
+#include "pipeline/evaluation/pose_metrics.h"
+#include "pipeline/evaluation/synthetic_scene.h"
+#include "pipeline/export/export_cameras_json.h"
+#include "pipeline/export/export_colmap.h"
+#include "pipeline/export/export_ply.h"
+#include "pipeline/geometry/point_cloud.h"
 #include "tests/support/golden.h"
 
 namespace r3 {

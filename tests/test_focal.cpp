@@ -5,9 +5,9 @@
 #include <cmath>
 #include <random>
 
-#include "runtime/error.h"
-#include "model/safetensors.h"
-#include "pipeline/focal.h"
+#include "core/error.h"
+#include "model/checkpoint/safetensors.h"
+#include "pipeline/geometry/focal.h"
 #include "tests/support/golden.h"
 
 using namespace r3;

@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <fstream>
 
-#include "model/safetensors.h"
+#include "model/checkpoint/safetensors.h"
 #include "tests/support/golden.h"
 
 namespace fs = std::filesystem;

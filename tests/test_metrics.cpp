@@ -8,11 +8,11 @@
 
 #include <Eigen/Geometry>
 
-#include "runtime/error.h"
-#include "pipeline/kd_tree3.h"
-#include "pipeline/pointcloud_metrics.h"
-#include "pipeline/pose_metrics.h"
-#include "pipeline/synthetic_scene.h"
+#include "core/error.h"
+#include "pipeline/evaluation/pointcloud_metrics.h"
+#include "pipeline/evaluation/pose_metrics.h"
+#include "pipeline/evaluation/synthetic_scene.h"
+#include "pipeline/geometry/kd_tree3.h"
 
 namespace r3 {
 namespace {

@@ -3,8 +3,8 @@
 
 #include <filesystem>
 
-#include "model/pickle.h"
-#include "model/pth_writer.h"
+#include "model/checkpoint/pickle.h"
+#include "model/checkpoint/pth_writer.h"
 
 using namespace r3;
 using namespace r3::pickle;

@@ -17,11 +17,11 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "model/checkpoint/safetensors.h"
 #include "model/network_from_checkpoint.h"
 #include "model/networks.h"
 #include "model/pointmap_normalization.h"
-#include "model/safetensors.h"
-#include "pipeline/preprocess.h"
+#include "pipeline/image/preprocess.h"
 #include "tests/support/golden.h"
 #include "tests/support/vulkan_env.h"
 

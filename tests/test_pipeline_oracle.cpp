@@ -10,14 +10,14 @@
 #include <filesystem>
 #include <fstream>
 
-#include "model/safetensors.h"
-#include "pipeline/colmap_reader.h"
-#include "pipeline/export_cameras_json.h"
-#include "pipeline/pointcloud_metrics.h"
-#include "pipeline/pose_metrics.h"
+#include "model/checkpoint/safetensors.h"
+#include "pipeline/evaluation/colmap_reader.h"
+#include "pipeline/evaluation/pointcloud_metrics.h"
+#include "pipeline/evaluation/pose_metrics.h"
+#include "pipeline/evaluation/synthetic_scene.h"
+#include "pipeline/export/export_cameras_json.h"
 #include "pipeline/reconstruction.h"
 #include "pipeline/reconstruction_output.h"
-#include "pipeline/synthetic_scene.h"
 #include "tests/support/golden.h"
 
 namespace fs = std::filesystem;

@@ -5,11 +5,11 @@
 #include <random>
 #include <vector>
 
-#include "runtime/error.h"
-#include "model/safetensors.h"
-#include "pipeline/pnp.h"
-#include "pipeline/pose_metrics.h"
-#include "pipeline/synthetic_scene.h"
+#include "core/error.h"
+#include "model/checkpoint/safetensors.h"
+#include "pipeline/evaluation/pose_metrics.h"
+#include "pipeline/evaluation/synthetic_scene.h"
+#include "pipeline/geometry/pnp.h"
 #include "tests/support/golden.h"
 
 namespace r3 {

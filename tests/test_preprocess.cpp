@@ -11,11 +11,11 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "runtime/error.h"
-#include "model/safetensors.h"
-#include "pipeline/image_io.h"
-#include "pipeline/pil_resample.h"
-#include "pipeline/preprocess.h"
+#include "core/error.h"
+#include "model/checkpoint/safetensors.h"
+#include "pipeline/image/image_io.h"
+#include "pipeline/image/pil_resample.h"
+#include "pipeline/image/preprocess.h"
 #include "tests/support/golden.h"
 
 using namespace r3;
@@ -141,7 +141,7 @@ TEST(PilResample, MatchesFloatReferenceWithinRounding) {
 }
 
 TEST(Preprocess, PlanFollowsOfficialRules) {
-  // Spec §1.3 typical outputs: 4:3 -> 512x384, 3:2 -> 512x341 -> 512x336, square -> 512x384.
+  // The official crop rules' typical outputs: 4:3 -> 512x384, 3:2 -> 512x341 -> 512x336, square -> 512x384.
   auto p = plan_resize_crop(1200, 800, 512);
   EXPECT_EQ(p.resized_w, 512);
   EXPECT_EQ(p.resized_h, 341);

@@ -11,7 +11,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "model/safetensors.h"
+#include "model/checkpoint/safetensors.h"
 #include "pipeline/reconstruction.h"
 #include "runtime/context.h"
 #include "tests/support/golden.h"

@@ -6,7 +6,7 @@
 
 #include <filesystem>
 
-#include "model/safetensors.h"
+#include "model/checkpoint/safetensors.h"
 #include "tests/support/golden.h"
 
 using namespace r3;

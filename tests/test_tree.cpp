@@ -9,9 +9,9 @@
 #include <random>
 #include <set>
 
-#include "runtime/error.h"
-#include "model/safetensors.h"
-#include "pipeline/registration_tree.h"
+#include "core/error.h"
+#include "model/checkpoint/safetensors.h"
+#include "pipeline/geometry/registration_tree.h"
 #include "tests/support/golden.h"
 
 using namespace r3;

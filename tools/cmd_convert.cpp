@@ -1,7 +1,7 @@
 // regist3r convert IN OUT.safetensors [--fp16]: a self-describing safetensors file.
 #include <cstdio>
 
-#include "model/checkpoint.h"
+#include "model/checkpoint/checkpoint.h"
 #include "tools/args.h"
 #include "tools/command.h"
 

@@ -6,8 +6,8 @@
 #include <map>
 #include <set>
 
-#include "model/checkpoint.h"
-#include "model/model_description.h"
+#include "model/architecture/model_description.h"
+#include "model/checkpoint/checkpoint.h"
 #include "tools/args.h"
 #include "tools/command.h"
 

@@ -4,11 +4,11 @@
 #include <cmath>
 #include <cstdio>
 
-#include "model/checkpoint.h"
-#include "model/model_config.h"
-#include "model/model_description.h"
-#include "model/pth_writer.h"
-#include "model/safetensors.h"
+#include "model/architecture/model_config.h"
+#include "model/architecture/model_description.h"
+#include "model/checkpoint/checkpoint.h"
+#include "model/checkpoint/pth_writer.h"
+#include "model/checkpoint/safetensors.h"
 #include "tools/args.h"
 #include "tools/command.h"
 

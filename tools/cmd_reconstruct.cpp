@@ -4,7 +4,7 @@
 #include <filesystem>
 
 #include "model/network_from_checkpoint.h"
-#include "pipeline/image_io.h"
+#include "pipeline/image/image_io.h"
 #include "pipeline/reconstruction.h"
 #include "pipeline/reconstruction_output.h"
 #include "runtime/context.h"

@@ -6,7 +6,7 @@
 #include <memory>
 #include <sstream>
 
-#include "model/network_config.h"
+#include "model/architecture/network_config.h"
 #include "model/random_weights.h"
 #include "pipeline/reconstruction.h"
 #include "runtime/context.h"

@@ -4,7 +4,7 @@
 #include <chrono>
 #include <limits>
 
-#include "runtime/error.h"
+#include "core/error.h"
 
 namespace r3::ops {
 namespace {

@@ -2,7 +2,7 @@
 
 #include <algorithm>
 
-#include "runtime/error.h"
+#include "core/error.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {

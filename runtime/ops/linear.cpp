@@ -4,7 +4,7 @@
 #include <memory>
 #include <optional>
 
-#include "runtime/error.h"
+#include "core/error.h"
 #include "runtime/ops/kernel_tuner.h"
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/param_format.h"

@@ -1,6 +1,6 @@
 #include "runtime/ops/op_util.h"
 
-#include "runtime/error.h"
+#include "core/error.h"
 
 namespace r3::ops {
 

@@ -8,7 +8,7 @@
 #include <random>
 #include <vector>
 
-#include "runtime/error.h"
+#include "core/error.h"
 #include "runtime/runtime.h"
 
 namespace r3::test {

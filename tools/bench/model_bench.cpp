@@ -5,8 +5,8 @@
 #include <cstdio>
 #include <memory>
 
+#include "model/architecture/flops.h"
 #include "model/network_from_checkpoint.h"
-#include "model/flops.h"
 #include "model/networks.h"
 #include "model/random_weights.h"
 #include "runtime/context.h"

@@ -1,0 +1,68 @@
+#pragma once
+// A restricted unpickler for torch checkpoints. It understands the opcodes of
+// pickle protocols 0 to 5 but calls nothing: the only globals it accepts are
+// the few a state dict is made of (collections.OrderedDict, torch's tensor
+// rebuild functions and storage classes, argparse.Namespace and a handful of
+// builtins), and it interprets those itself. Any other global (os.system,
+// builtins.eval, ...) is refused with an error naming it.
+//
+// The result is a flat arena of values referenced by index, so shared and even
+// cyclic references (legal in pickle) cost nothing and cannot recurse.
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "core/host_tensor.h"
+
+namespace r3::pickle {
+
+using Ref = int32_t;  // index into Unpickled::values
+
+enum class Kind : uint8_t {
+  None, Bool, Int, Float, String, Bytes, Tuple, List, Dict, Set,
+  Global,   // a whitelisted class or function, `text` = "module.name"
+  Object,   // an instance (argparse.Namespace): class in `text`, attributes in `attrs`
+  Storage,  // a torch storage from a persistent id: key in `text`
+  Tensor,   // the result of torch._utils._rebuild_tensor_v2
+};
+const char* kind_name(Kind k);
+
+struct Value {
+  Kind kind = Kind::None;
+  int64_t i = 0;                 // Bool, Int
+  double f = 0;                  // Float
+  std::string text;              // String, Bytes, Global, Object class, Storage key
+  std::vector<Ref> items;        // Tuple/List/Set elements; Dict: key0, value0, key1, value1, ...
+  std::vector<Ref> attrs;        // Object and Dict attributes set by BUILD: name0, value0, ...
+  // Storage
+  DType dtype = DType::F32;
+  int64_t numel = 0;             // elements of `dtype`
+  std::string location;          // "cpu", "cuda:0"
+  // Tensor
+  Ref storage = -1;
+  int64_t storage_offset = 0;    // in elements
+  std::vector<int64_t> shape, stride;
+};
+
+struct Unpickled {
+  std::vector<Value> values;
+  Ref root = -1;
+
+  const Value& at(Ref r) const { return values.at(size_t(r)); }
+  // Dict lookup by string key (the last binding wins, as in Python); -1 if absent.
+  Ref dict_get(Ref dict, std::string_view key) const;
+  Ref attr_get(Ref obj, std::string_view name) const;
+  std::string describe(Ref r) const;  // "OrderedDict", "str 'abc'", ... for messages
+};
+
+// Throws r3::Error("<name>: ...") on malformed input or a refused global.
+// `name` only labels messages (for example "model.pth:archive/data.pkl").
+Unpickled unpickle(std::span<const std::byte> data, const std::string& name);
+
+// Whether a "module.name" global is on the whitelist (exposed for tests).
+bool global_allowed(std::string_view module, std::string_view name);
+
+}  // namespace r3::pickle

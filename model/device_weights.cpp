@@ -13,6 +13,7 @@
 #endif
 
 #include "runtime/context.h"
+#include "runtime/invalid_setting.h"
 #include "runtime/parallel.h"
 
 namespace r3 {
@@ -58,11 +59,12 @@ WeightStorage parse_weight_storage(const std::string& name, const Context& ctx) 
   if (name == "f32") return WeightStorage::F32;
   if (name == "f16") {
     if (!ctx.info().f16_texel_buffers)
-      throw Error("--weights f16: device '" + ctx.info().name + "' cannot read float16 texel buffers; use --weights f32");
+      throw InvalidSetting("weights", "float16 weight storage: device '" + ctx.info().name +
+                                          "' cannot read float16 texel buffers (float32 storage works everywhere)");
     return WeightStorage::F16;
   }
   if (name == "auto") return ctx.info().f16_texel_buffers ? WeightStorage::F16 : WeightStorage::F32;
-  throw Error("--weights must be auto, f32 or f16, got '" + name + "'");
+  throw InvalidSetting("weights", "weight storage must be auto, f32 or f16, got '" + name + "'");
 }
 
 DeviceWeights::DeviceWeights(Context& ctx, WeightLookup lookup, WeightStorage storage)
@@ -195,10 +197,10 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
     }
   } catch (const OutOfDeviceMemory& e) {
     evict(name, g);
-    std::string hint = storage_ == WeightStorage::F32 ? "--weights f16 or a smaller --batch" : "a smaller --batch or --size";
+    std::string hint = storage_ == WeightStorage::F32 ? "float16 weights or a smaller batch" : "a smaller batch or image size";
     throw OutOfDeviceMemory("stage '" + name + "' needs " + mib(g.bytes) + " of weights (" + weight_storage_name(storage_) +
                 ") on the device, " + mib(ctx_.allocated_bytes()) + " of " + mib(ctx_.heap_budget()) +
-                " in use: " + e.what() + " (try " + hint + ")");
+                " in use: " + e.what() + " (" + hint + " would need less)");
   } catch (...) {
     evict(name, g);  // nothing half-resident
     throw;

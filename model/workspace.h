@@ -50,7 +50,7 @@ class Workspace {
       } catch (const OutOfDeviceMemory& e) {
         if (reclaim_ && reclaim_()) continue;
         throw OutOfDeviceMemory("stage '" + stage_ + "': " + what + " do not fit: " + e.what() +
-                                " (try a smaller --batch or --size, or --weights f16 where the weights are f32)");
+                                " (a smaller batch or image size, or float16 weights where they are float32, would need less)");
       }
     }
   }

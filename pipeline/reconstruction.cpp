@@ -1,50 +1,66 @@
 #include "pipeline/reconstruction.h"
 
-#include <algorithm>
+#include <cmath>
 #include <cstring>
-#include <map>
+#include <sstream>
 
 #include "model/flops.h"
-#include "model/pointmap_normalization.h"
-#include "pipeline/affinity.h"
 #include "pipeline/focal.h"
-#include "pipeline/image_io.h"
-#include "pipeline/point_cloud.h"
-#include "pipeline/similarity_alignment.h"
-#include "runtime/context.h"
+#include "pipeline/reconstruction_steps.h"
 
 namespace r3 {
 namespace {
 
-HostTensor image_tensor(const PreprocessedImage& im) {
-  return HostTensor::from_floats({1, 3, im.height, im.width}, im.chw);
-}
-
-// Images `ids` (all of one size) as one batch [B, 3, H, W].
-HostTensor images_tensor(const std::vector<PreprocessedImage>& images, const std::vector<int>& ids) {
-  const auto& first = images[size_t(ids[0])];
-  std::vector<float> v;
-  v.reserve(ids.size() * first.chw.size());
-  for (int i : ids) v.insert(v.end(), images[size_t(i)].chw.begin(), images[size_t(i)].chw.end());
-  return HostTensor::from_floats({int64_t(ids.size()), 3, first.height, first.width}, std::move(v));
-}
-
-// Values of `per_image` rows of the images `ids`, back to back ([B, ...]).
-HostTensor stacked(const std::vector<std::vector<float>>& per_image, const std::vector<int>& ids,
-                   std::vector<int64_t> item_shape) {
-  std::vector<float> v;
-  for (int i : ids) v.insert(v.end(), per_image[size_t(i)].begin(), per_image[size_t(i)].end());
-  item_shape.insert(item_shape.begin(), int64_t(ids.size()));
-  return HostTensor::from_floats(std::move(item_shape), std::move(v));
-}
-
-std::vector<float> sample_values(const HostTensor& t, int64_t b) {
-  auto v = t.to_float();
-  const int64_t per = t.numel() / t.shape[0];
-  return std::vector<float>(v.begin() + b * per, v.begin() + (b + 1) * per);
+// A number as a person would write it (6, 0.5, -1e-07), for messages.
+std::string number_text(double v) {
+  std::ostringstream os;
+  os << v;
+  return os.str();
 }
 
 }  // namespace
+
+ConfFeedback parse_conf_feedback(const std::string& name) {
+  if (name == "aware") return ConfFeedback::Aware;
+  if (name == "constant") return ConfFeedback::Constant;
+  throw InvalidSetting("conf_feedback", "confidence feedback must be aware or constant, got '" + name + "'");
+}
+
+const char* conf_feedback_name(ConfFeedback f) { return f == ConfFeedback::Aware ? "aware" : "constant"; }
+
+void ReconstructionOptions::check() const {
+  if (size != 512 && size != 224) throw InvalidSetting("size", "image size " + std::to_string(size) + " must be 512 or 224");
+  if (compress < 0)
+    throw InvalidSetting("compress", "tree compression passes " + std::to_string(compress) + " must be >= 0");
+  if (batch && *batch < 1) throw InvalidSetting("batch", "batch size " + std::to_string(*batch) + " must be >= 1");
+  if (std::isnan(min_conf)) throw InvalidSetting("min_conf", "the PnP confidence threshold is not a number");
+  if (focal_px && !(*focal_px > 0))
+    throw InvalidSetting("focal_px", "focal length " + number_text(*focal_px) + " px must be positive");
+}
+
+void check_compatible_networks(const NetworkConfig& d, const NetworkConfig& r) {
+  if (d.enc_dim != r.enc_dim || d.enc_depth != r.enc_depth || d.patch_size != r.patch_size)
+    throw Error("model sizes do not match: DUSt3R encoder " + std::to_string(d.enc_depth) + "x" +
+                std::to_string(d.enc_dim) + " (patch " + std::to_string(d.patch_size) + "), Regist3R encoder " +
+                std::to_string(r.enc_depth) + "x" + std::to_string(r.enc_dim) + " (patch " +
+                std::to_string(r.patch_size) + ")");
+}
+
+PointmapView pointmap_view(const Reconstruction& rec, size_t i, bool with_colours) {
+  const PreprocessedImage& im = rec.images[i];
+  PointmapView v;
+  v.width = im.width;
+  v.height = im.height;
+  v.xyz_world = rec.pts3d[i];
+  v.conf = rec.conf[i];
+  if (with_colours) {
+    if (im.rgb.type() != CV_8UC3 || !im.rgb.isContinuous() || im.rgb.rows != im.height || im.rgb.cols != im.width)
+      throw Error("image " + im.name + ": the processed colours are not a packed " + std::to_string(im.width) + "x" +
+                  std::to_string(im.height) + " RGB image");
+    v.rgb = std::span<const uint8_t>(im.rgb.data, im.rgb.total() * 3);
+  }
+  return v;
+}
 
 std::string batch_shape_class(int width, int height) {
   return "pipeline batch " + std::to_string(width) + "x" + std::to_string(height);
@@ -61,12 +77,12 @@ bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const Net
 }
 
 void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& opt, Progress& progress) {
+  opt.check();
   const int n = int(rec.images.size());
   const int H = rec.images[0].height, W = rec.images[0].width;
   const int root = rec.tree.root;
   // Intrinsics: one focal from the root pointmap.
   if (opt.focal_px) {
-    if (!(*opt.focal_px > 0)) throw Error("--focal must be positive");
     rec.focal_px = *opt.focal_px;
     rec.focal_estimated = false;
   } else {
@@ -76,14 +92,7 @@ void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& opt, Pro
   // Poses.
   progress.begin("PnP", size_t(n));
   std::vector<PointmapView> views;
-  for (int i = 0; i < n; ++i) {
-    PointmapView pv;
-    pv.width = W;
-    pv.height = H;
-    pv.xyz_world = rec.pts3d[size_t(i)];
-    pv.conf = rec.conf[size_t(i)];
-    views.push_back(pv);
-  }
+  for (int i = 0; i < n; ++i) views.push_back(pointmap_view(rec, size_t(i), /*with_colours=*/false));
   PnpOptions po;
   po.min_conf = opt.min_conf;
   rec.poses = solve_pnp_all(views, rec.focal_px, po);
@@ -96,186 +105,35 @@ void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& opt, Pro
 
 Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNetwork& dust3r,
                            Regist3RNetwork* regist3r, const ReconstructionOptions& opt, Progress& progress) {
+  opt.check();
+  if (regist3r) check_compatible_networks(dust3r.config(), regist3r->config());
   Reconstruction rec;
-  if (opt.batch < 0) throw Error("--batch must be >= 1 (or 0: by measurement), got " + std::to_string(opt.batch));
-  if (opt.size != 512 && opt.size != 224) throw Error("--size must be 512 or 224, got " + std::to_string(opt.size));
-  const NetworkConfig& dcfg = dust3r.config();
-  if (regist3r) {
-    const NetworkConfig& rcfg = regist3r->config();
-    if (rcfg.enc_dim != dcfg.enc_dim || rcfg.patch_size != dcfg.patch_size)
-      throw Error("the DUSt3R and Regist3R checkpoints differ in encoder width or patch size (" +
-                  std::to_string(dcfg.enc_dim) + " vs " + std::to_string(rcfg.enc_dim) + ")");
-  }
-
-  // 1. Images.
-  progress.begin("load", image_paths.size());
-  std::vector<std::string> warnings;
-  rec.images = load_images(image_paths, opt.size, opt.consistent_shape, &warnings);
-  progress.advance(rec.images.size());
-  progress.end();
-  for (auto& w : warnings) progress.note(w);
+  rec.images = load_reconstruction_images(image_paths, opt, progress);
   const int n = int(rec.images.size());
-  if (n == 0) throw Error("no images");
   const int H = rec.images[0].height, W = rec.images[0].width;
-  for (auto& im : rec.images)
-    if (im.height != H || im.width != W)
-      throw Error("image " + im.name + " is " + std::to_string(im.width) + "x" + std::to_string(im.height) +
-                  " after preprocessing, the first is " + std::to_string(W) + "x" + std::to_string(H) +
-                  "; use the consistent shape (the default)");
-  const auto grid = dust3r.grid(1, H, W);
-  // Images per network call: as given, else measured for this device and size
-  // (`regist3r tune`), else 8.
-  int batch = opt.batch;
-  if (batch == 0) {
-    const TunedEntry* e = dust3r.context().tuning().find(batch_shape_class(W, H));
-    batch = e ? std::max(1, e->config.get("batch", 8)) : 8;
-  }
-  rec.batch = batch;
-  const int64_t Ce = dcfg.enc_dim;
-  const StageFlops fl = stage_flops(dcfg, H, W);
-
-  // 2. Encode every image once (DUSt3R encoder), affinity from the features.
-  // In batches of `batch` images: one encoder pass per batch (per-row ops and
-  // per-image attention: the same numbers as one image at a time).
-  progress.begin("encode", size_t(n));
-  std::vector<DeviceTensor> features(static_cast<size_t>(n));
-  std::vector<std::vector<float>> host_features(static_cast<size_t>(n));
-  const int64_t N = grid.tokens();
-  for (int start = 0; start < n; start += batch) {
-    const int count = std::min(batch, n - start);
-    std::vector<int> ids(static_cast<size_t>(count));
-    for (int k = 0; k < count; ++k) ids[size_t(k)] = start + k;
-    auto enc = dust3r.encode(dust3r.upload_image(images_tensor(rec.images, ids), "images"));
-    for (int k = 0; k < count; ++k) {
-      features[size_t(start + k)] = enc.view(k * N * Ce, {N, Ce});
-      host_features[size_t(start + k)] = features[size_t(start + k)].download();
+  rec.batch = choose_batch(opt, dust3r.context(), W, H);
+  try {
+    const StageFlops flops = stage_flops(dust3r.config(), H, W);
+    const EncodedImages encoded = encode_images(dust3r, rec.images, rec.batch, progress);
+    rec.affinity = image_affinity(encoded, int(dust3r.config().enc_dim), progress);
+    rec.tree = choose_tree(rec.affinity, opt, progress);
+    RegisteredPointmaps maps(static_cast<size_t>(n));
+    bootstrap_root(dust3r, encoded, rec.tree, flops, maps, rec.flops_saved, progress);
+    if (regist3r) {
+      dust3r.release_device_memory();  // Regist3R's stages need the heap
+      register_with_regist3r(*regist3r, rec.images, encoded, rec.tree, opt, rec.batch, flops, maps, rec.flops_saved,
+                             progress);
+    } else {
+      register_with_dust3r_dagger(dust3r, encoded, rec.tree, rec.batch, maps, progress);
     }
-    progress.advance(size_t(count));
+    rec.pts3d = std::move(maps.pts3d);
+    rec.conf = std::move(maps.conf);
+  } catch (const OutOfDeviceMemory& e) {
+    throw ReconstructionOutOfMemory(std::string(e.what()) + "; batch size " + std::to_string(rec.batch) + " of " +
+                                        std::to_string(W) + "x" + std::to_string(H) +
+                                        " images does not fit in device memory",
+                                    rec.batch, opt.size);
   }
-  progress.end();
-  progress.begin("affinity");
-  rec.affinity = normdist_affinity(host_features, int(grid.h), int(grid.w), int(Ce));
-  progress.end();
-
-  // 3. Tree.
-  progress.begin("tree");
-  if (opt.root >= n) throw Error("--root " + std::to_string(opt.root) + " out of range: " + std::to_string(n) + " images");
-  rec.tree = build_registration_tree(rec.affinity, opt.tree, opt.compress, opt.root);
-  progress.end();
-  const int root = rec.tree.root;
-
-  // 4. Bootstrap: DUSt3R on (root, first child); the official demo pairs a single image with itself.
-  progress.begin("DUSt3R", 1);
-  rec.pts3d.assign(size_t(n), {});
-  rec.conf.assign(size_t(n), {});
-  std::vector<std::vector<float>> conf_in(static_cast<size_t>(n));  // the confidence channel fed to Regist3R
-  const int partner = rec.tree.children[size_t(root)].empty() ? root : rec.tree.children[size_t(root)][0];
-  {
-    // The official bootstrap re-encodes both images.
-    rec.flops_saved += 2 * fl.target_encoder;
-    auto out = dust3r.forward_encoded(features[size_t(root)], features[size_t(partner)], grid);
-    rec.pts3d[size_t(root)] = out.at("pts3d_1").to_float();
-    rec.conf[size_t(root)] = out.at("conf_1").to_float();
-    conf_in[size_t(root)].assign(size_t(H * W), 1.0f);  // the root's confidence input is all ones
-  }
-  progress.advance();
-  progress.end();
-
-  // 5. Registration, breadth-first by depth.
-  const size_t to_register = size_t(n - 1);
-  if (regist3r) {
-    dust3r.release_device_memory();  // Regist3R's stages need the heap
-    progress.begin("Regist3R", to_register);
-    Regist3RNetwork& net = *regist3r;
-    std::map<int, ReferenceSide> sides;      // parent -> its reference side
-    std::map<int, int> children_left;        // parent -> children not yet registered
-    std::vector<DeviceTensor> reg_features(static_cast<size_t>(n));
-    auto target_features = [&](int i) -> const DeviceTensor& {
-      if (opt.shared_target_encoder) return features[size_t(i)];
-      if (!reg_features[size_t(i)].valid())
-        reg_features[size_t(i)] = net.encode(net.upload_image(image_tensor(rec.images[size_t(i)]), "image"));
-      return reg_features[size_t(i)];
-    };
-    if (opt.shared_target_encoder) rec.flops_saved += double(to_register) * fl.target_encoder;
-    for (size_t d = 1; d < rec.tree.levels.size(); ++d) {
-      const auto& level = rec.tree.levels[d];
-      for (int v : level) ++children_left[rec.tree.parent[size_t(v)]];
-      for (size_t start = 0; start < level.size(); start += size_t(batch)) {
-        const size_t end = std::min(level.size(), start + size_t(batch));
-        // The reference sides of this batch's new parents, in one batch of their own.
-        std::vector<int> new_parents;
-        for (size_t k = start; k < end; ++k) {
-          const int p = rec.tree.parent[size_t(level[k])];
-          if (sides.count(p) || std::find(new_parents.begin(), new_parents.end(), p) != new_parents.end())
-            rec.flops_saved += fl.reference_encoder + fl.reference_decoder;  // the official code re-encodes it
-          else
-            new_parents.push_back(p);
-        }
-        if (!new_parents.empty()) {
-          auto side = net.reference_side(images_tensor(rec.images, new_parents), stacked(rec.pts3d, new_parents, {H, W, 3}),
-                                         stacked(conf_in, new_parents, {H, W}));
-          for (size_t k = 0; k < new_parents.size(); ++k) sides.emplace(new_parents[k], side.sample(int64_t(k)));
-        }
-        std::vector<const ReferenceSide*> refs;
-        std::vector<DeviceTensor> targets;
-        for (size_t k = start; k < end; ++k) {
-          const int v = level[k], p = rec.tree.parent[size_t(v)];
-          refs.push_back(&sides.at(p));
-          targets.push_back(target_features(v));
-        }
-        auto out = net.register_targets(refs, targets);
-        for (size_t k = start; k < end; ++k) {
-          const int v = level[k], p = rec.tree.parent[size_t(v)];
-          rec.pts3d[size_t(v)] = sample_values(out.at("pts3d"), int64_t(k - start));
-          rec.conf[size_t(v)] = sample_values(out.at("conf"), int64_t(k - start));
-          conf_in[size_t(v)] = opt.conf_feedback == ConfFeedback::Aware ? confidence_feedback(rec.conf[size_t(v)])
-                                                                         : std::vector<float>(size_t(H * W), 1.0f);
-          if (--children_left[p] == 0) sides.erase(p);  // no child of p left: release its side
-          reg_features[size_t(v)] = DeviceTensor();
-        }
-        progress.advance(end - start);
-      }
-    }
-    progress.end();
-  } else {
-    // DUSt3R-dagger baseline (infer-then-align): DUSt3R on (parent, child), then the
-    // weighted similarity mapping the parent's DUSt3R pointmap onto its world
-    // pointmap (weights: the parent's DUSt3R confidence) applied to the child.
-    // The official infer_then_align applies R transposed and does not correct the
-    // scale on a reflection; this is the correct s R x + t (similarity_alignment.h).
-    // The pairs of a level in batches: the encoded features (kept on the host
-    // for the affinity) gathered into one [B*N, C] tensor per view.
-    progress.begin("DUSt3R-align", to_register);
-    auto gather = [&](const std::vector<int>& ids) {
-      std::vector<float> v;
-      v.reserve(ids.size() * size_t(N * Ce));
-      for (int i : ids) v.insert(v.end(), host_features[size_t(i)].begin(), host_features[size_t(i)].end());
-      return DeviceTensor::from_floats(dust3r.context(), {int64_t(ids.size()) * N, Ce}, v, "encoder features");
-    };
-    for (size_t d = 1; d < rec.tree.levels.size(); ++d) {
-      const auto& level = rec.tree.levels[d];
-      for (size_t start = 0; start < level.size(); start += size_t(batch)) {
-        const size_t end = std::min(level.size(), start + size_t(batch));
-        std::vector<int> parents, children(level.begin() + long(start), level.begin() + long(end));
-        for (int v : children) parents.push_back(rec.tree.parent[size_t(v)]);
-        const auto g = dust3r.grid(int64_t(children.size()), H, W);
-        auto out = dust3r.forward_encoded(gather(parents), gather(children), g);
-        for (size_t k = 0; k < children.size(); ++k) {
-          const int v = children[k], p = parents[k];
-          auto parent_local = sample_values(out.at("pts3d_1"), int64_t(k));
-          auto weights = sample_values(out.at("conf_1"), int64_t(k));
-          auto sim = umeyama_weighted(parent_local, rec.pts3d[size_t(p)], weights);
-          auto child = sample_values(out.at("pts3d_2"), int64_t(k));
-          apply_similarity(sim, child);
-          rec.pts3d[size_t(v)] = std::move(child);
-          rec.conf[size_t(v)] = sample_values(out.at("conf_2"), int64_t(k));
-        }
-        progress.advance(children.size());
-      }
-    }
-    progress.end();
-  }
-
   estimate_cameras(rec, opt, progress);
   return rec;
 }

@@ -1,5 +1,5 @@
 #pragma once
-// The Regist3R reconstruction (reference_spec.md §8): unordered images in,
+// The Regist3R reconstruction: unordered images in,
 // world pointmaps, one focal and a pose per image out.
 //   1. preprocess (PIL-exact load_images, consistent shape);
 //   2. encode every image once with the DUSt3R encoder; normdist affinity;
@@ -17,7 +17,9 @@
 #include <Eigen/Core>
 
 #include "model/networks.h"
+#include "runtime/invalid_setting.h"
 #include "pipeline/pnp.h"
+#include "pipeline/point_cloud.h"
 #include "pipeline/preprocess.h"
 #include "pipeline/progress.h"
 #include "pipeline/registration_tree.h"
@@ -26,21 +28,29 @@ namespace r3 {
 
 enum class ConfFeedback { Aware, Constant };
 
+// "aware" or "constant"; anything else is an InvalidSetting of conf_feedback.
+ConfFeedback parse_conf_feedback(const std::string& name);
+const char* conf_feedback_name(ConfFeedback f);
+
 struct ReconstructionOptions {
   int size = 512;                  // 512 or 224 (load_images modes)
   bool consistent_shape = true;
   TreeType tree = TreeType::MST;
   int compress = 0;                // depth compression passes
-  int root = -1;                   // -1: argmax of the affinity's column sums
+  int root = -1;                   // negative: argmax of the affinity's column sums
   // Images per encoder pass, reference sides and registrations per batch;
-  // 0: the tuning table's measured batch for the image size, else 8.
-  int batch = 0;
+  // unset: the tuning table's measured batch for the image size, else 8.
+  std::optional<int> batch;
   ConfFeedback conf_feedback = ConfFeedback::Aware;
   std::optional<double> focal_px;  // at the processed resolution
   double min_conf = 6.0;           // PnP: raw confidence threshold
   // Regist3R's target encoder is bit-identical to DUSt3R's (see
   // same_target_encoder): the features computed for the affinity are reused.
   bool shared_target_encoder = false;
+
+  // Throws InvalidSetting naming the first setting whose value cannot work
+  // (the root's range needs the image count and is checked when it is known).
+  void check() const;
 };
 
 struct Reconstruction {
@@ -57,11 +67,23 @@ struct Reconstruction {
   int batch = 0;                          // the batch size used
 };
 
+// Out of device memory during reconstruct(): the message names the batch size
+// and image size that did not fit; the fields let a front end suggest smaller ones.
+class ReconstructionOutOfMemory : public OutOfDeviceMemory {
+ public:
+  ReconstructionOutOfMemory(const std::string& what, int batch, int size)
+      : OutOfDeviceMemory(what), batch(batch), size(size) {}
+  int batch;  // images per network call
+  int size;   // ReconstructionOptions::size
+};
+
 // Tuning-table key of the measured batch size for WxH images (`regist3r tune`).
 std::string batch_shape_class(int width, int height);
 
 // `regist3r` may be null: the DUSt3R-dagger baseline registers every image.
-// Throws r3::Error with a one-line reason on bad input.
+// Checks `options` and the two networks first; throws r3::Error with a
+// one-line reason on bad input (InvalidSetting for a bad setting), and
+// ReconstructionOutOfMemory when the device runs out of memory.
 Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNetwork& dust3r,
                            Regist3RNetwork* regist3r, const ReconstructionOptions& options, Progress& progress);
 
@@ -69,6 +91,14 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
 // the focal (estimated from the root pointmap unless options.focal_px) and a
 // PnP pose per image; failures are reported through `progress` and pnp_ok.
 void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& options, Progress& progress);
+
+// Throws unless the two networks' encoders have the same depth, width and patch
+// size (Regist3R registers targets against DUSt3R's pointmaps and features).
+void check_compatible_networks(const NetworkConfig& dust3r, const NetworkConfig& regist3r);
+
+// Image i's predicted pointmap and confidence as a view, with the processed
+// image's colours when `with_colours` (views into `rec`).
+PointmapView pointmap_view(const Reconstruction& rec, size_t i, bool with_colours);
 
 // True when the two checkpoints' target encoders (patch_embed, enc_blocks, enc_norm) are bit-identical.
 bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const NetworkConfig& cfg);

@@ -49,15 +49,21 @@ std::vector<std::string> output_names(const Reconstruction& rec) {
 
 }  // namespace
 
+void OutputOptions::check() const {
+  if (std::isnan(min_conf)) throw InvalidSetting("min_conf", "the exported points' confidence threshold is not a number");
+}
+
 void check_output_dir(const std::string& dir, bool overwrite) {
-  if (dir.empty()) throw Error("--output is empty");
+  if (dir.empty()) throw InvalidSetting("output", "the output folder name is empty");
   fs::path p = fs::absolute(dir);
-  if (fs::exists(p) && !overwrite) throw Error("output folder " + dir + " exists (pass --overwrite to replace it)");
-  if (fs::exists(p) && !fs::is_directory(p)) throw Error("output " + dir + " exists and is not a folder");
-  if (!fs::is_directory(p.parent_path())) throw Error("parent folder of " + dir + " does not exist");
+  if (fs::exists(p) && !overwrite) throw InvalidSetting("overwrite", "output folder " + dir + " exists");
+  if (fs::exists(p) && !fs::is_directory(p)) throw InvalidSetting("output", "output " + dir + " exists and is not a folder");
+  if (!fs::is_directory(p.parent_path()))
+    throw InvalidSetting("output", "parent folder of " + dir + " does not exist");
 }
 
 void write_reconstruction(const Reconstruction& rec, const std::string& dir, const OutputOptions& opt) {
+  opt.check();
   check_output_dir(dir, opt.overwrite);
   const fs::path final_dir = fs::absolute(dir);
   const fs::path tmp = final_dir.string() + ".partial";
@@ -102,18 +108,10 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
                       meta);
 
     // Views with colours, the point cloud.
-    std::vector<std::vector<uint8_t>> rgb(static_cast<size_t>(n));
     std::vector<PointmapView> views, registered_views;
     std::vector<RegisteredImage> registered;
     for (int i = 0; i < n; ++i) {
-      const cv::Mat& m = rec.images[size_t(i)].rgb;
-      rgb[size_t(i)].assign(m.data, m.data + size_t(H) * W * 3);
-      PointmapView v;
-      v.width = W;
-      v.height = H;
-      v.xyz_world = rec.pts3d[size_t(i)];
-      v.conf = rec.conf[size_t(i)];
-      v.rgb = rgb[size_t(i)];
+      const PointmapView v = pointmap_view(rec, size_t(i), /*with_colours=*/true);
       views.push_back(v);
       if (!rec.poses[size_t(i)].ok) continue;
       RegisteredImage ri;

@@ -24,11 +24,15 @@ struct OutputOptions {
   size_t max_points = 0;  // 0: all
   bool overwrite = false;
   std::map<std::string, std::string> settings;  // recorded in scene.safetensors metadata
+
+  // Throws InvalidSetting naming a setting whose value cannot work.
+  void check() const;
 };
 
 void write_reconstruction(const Reconstruction& rec, const std::string& dir, const OutputOptions& options);
 
-// Fails early (before any work) when `dir` exists and overwrite is off, or its parent is missing.
+// Fails early (before any work) when `dir` exists and overwrite is off, or its
+// parent is missing: InvalidSetting of "overwrite" or "output" (the folder).
 void check_output_dir(const std::string& dir, bool overwrite);
 
 }  // namespace r3

@@ -153,7 +153,8 @@ TEST_F(DeviceWeightsTest, StagesTakeTurnsUnderAMemoryLimitAndOverflowIsNamed) {
   } catch (const Error& e) {
     const std::string m = e.what();
     EXPECT_NE(m.find("stage 'stage big' needs 8 MiB"), std::string::npos) << m;
-    EXPECT_NE(m.find("--weights f16"), std::string::npos) << m;
+    EXPECT_NE(m.find("float16 weights"), std::string::npos) << m;
+    EXPECT_EQ(m.find("--"), std::string::npos) << "the library names no flags: " << m;
   }
   EXPECT_THROW(w.linear("big.fc.weight"), Error);  // nothing half-resident
 }
@@ -189,7 +190,8 @@ TEST_F(DeviceWeightsTest, NetworkOutOfMemoryNamesTheStage) {
     EXPECT_NE(m.find("stage '"), std::string::npos) << m;
     EXPECT_NE(m.find("activations"), std::string::npos) << m;
     std::printf("[ message  ] %s\n", m.c_str());
-    EXPECT_NE(m.find("--batch"), std::string::npos) << m;
+    EXPECT_NE(m.find("smaller batch"), std::string::npos) << m;
+    EXPECT_EQ(m.find("--"), std::string::npos) << "the library names no flags: " << m;
   }
   ctx().set_memory_limit(0);
   auto out = net.forward(large[0], large[1], large[2], large[0]);  // recovers once memory is there

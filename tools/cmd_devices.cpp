@@ -6,15 +6,19 @@
 #include "runtime/ops/layer_norm.h"
 #include "runtime/ops/linear.h"
 #include "runtime/tuning.h"
-#include "tools/args.h"
+#include "tools/flag_set.h"
 #include "tools/command.h"
 
 namespace {
 
+struct DevicesSettings {};
+
 int run_devices(const std::vector<std::string>& argv) {
-  r3::tools::Args args(argv, {"help"}, {});
-  if (args.flag("help")) {
-    std::printf("usage: regist3r devices\n  Lists the Vulkan devices (select one with --device INDEX|NAME or REGIST3R_DEVICE).\n");
+  static const r3::tools::FlagSet<DevicesSettings> flags(
+      "devices", "", "Lists the Vulkan devices (select one with --device INDEX|NAME or REGIST3R_DEVICE).", {});
+  DevicesSettings s;
+  if (flags.parse(argv, s).help) {
+    std::printf("%s", flags.usage().c_str());
     return 0;
   }
   auto devices = r3::Context::list_devices();

@@ -8,7 +8,7 @@
 
 #include "model/checkpoint.h"
 #include "model/model_description.h"
-#include "tools/args.h"
+#include "tools/flag_set.h"
 #include "tools/command.h"
 
 namespace r3::tools {
@@ -32,20 +32,33 @@ std::string with_commas(int64_t n) {
   return out;
 }
 
+struct InspectSettings {
+  bool json = false, read_all = false;
+};
+
+const FlagSet<InspectSettings>& inspect_flags() {
+  using Flag = FlagSpec<InspectSettings>;
+  static const FlagSet<InspectSettings> flags(
+      "inspect", "MODEL",
+      "MODEL: a .pth (torch.save), a .safetensors, or a Hugging Face folder (config.json + model.safetensors). "
+      "Prints the model kind, constructor, dims, parameter counts and dtypes.",
+      {Flag{"json", "", "", "print the model description as JSON only",
+            [](InspectSettings& s, const std::string&) { s.json = true; }},
+       Flag{"read-all", "", "", "also read every weight byte (prints a checksum; for load measurements)",
+            [](InspectSettings& s, const std::string&) { s.read_all = true; }}});
+  return flags;
+}
+
 int inspect(const std::vector<std::string>& argv) {
-  Args a(argv, {"help", "json", "read-all"}, {});
-  if (a.flag("help") || a.positional().size() != 1) {
-    std::fprintf(stderr,
-                 "usage: regist3r inspect MODEL [--json] [--read-all]\n"
-                 "  MODEL: a .pth (torch.save), a .safetensors, or a Hugging Face folder (config.json +\n"
-                 "  model.safetensors). Prints the model kind, constructor, dims, parameter counts and dtypes.\n"
-                 "  --json      print the model description as JSON only\n"
-                 "  --read-all  also read every weight byte (prints a checksum; for load measurements)\n");
-    return a.flag("help") ? 0 : 2;
+  InspectSettings s;
+  const auto parsed = inspect_flags().parse(argv, s);
+  if (parsed.help || parsed.positional.size() != 1) {
+    std::fprintf(stderr, "%s", inspect_flags().usage().c_str());
+    return parsed.help ? 0 : 2;
   }
-  const Checkpoint c = load_checkpoint(a.positional()[0]);
+  const Checkpoint c = load_checkpoint(parsed.positional[0]);
   const ModelDescription& d = c.desc;
-  if (a.flag("json")) {
+  if (s.json) {
     std::printf("%s\n", d.to_json().c_str());
     return 0;
   }
@@ -102,7 +115,7 @@ int inspect(const std::vector<std::string>& argv) {
     if (unused.size() > 6) u += ", ...";
     std::printf("not used:     %zu (%s)\n", unused.size(), u.c_str());
   }
-  if (a.flag("read-all")) {
+  if (s.read_all) {
     uint64_t sum = 0;
     for (auto& [k, t] : c.weights) {
       uint64_t h = 1469598103934665603ull;

@@ -3,13 +3,14 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 
 #include "model/checkpoint.h"
 #include "model/model_config.h"
 #include "model/model_description.h"
 #include "model/pth_writer.h"
 #include "model/safetensors.h"
-#include "tools/args.h"
+#include "tools/flag_set.h"
 #include "tools/command.h"
 
 namespace r3::tools {
@@ -30,22 +31,55 @@ bool ends_with(const std::string& s, const std::string& t) {
   return s.size() >= t.size() && s.compare(s.size() - t.size(), t.size(), t) == 0;
 }
 
-int make_random(const std::vector<std::string>& argv) {
-  Args a(argv, {"help", "fp16"}, {"arch", "head", "out", "pth", "seed", "enc-depth", "dec-depth"});
-  if (a.flag("help") || (!a.get("out") && !a.get("pth"))) {
-    std::fprintf(stderr,
-                 "usage: regist3r make-random-checkpoint --arch dust3r|regist3r [--head dpt|linear]\n"
-                 "         [--out X.safetensors] [--pth X.pth] [--fp16] [--seed N]\n"
-                 "  Writes the official architecture (ViT-L encoder 24x1024, 16 heads; ViT-B decoder 12x768,\n"
-                 "  12 heads; DPT 256/128/[96,192,384,768]) with random weights: a self-describing\n"
-                 "  safetensors (--out) and/or a torch.save-format .pth (--pth).\n"
-                 "  --enc-depth/--dec-depth shrink the depths (for quick tests).\n");
-    return a.flag("help") ? 0 : 2;
+struct RandomCheckpointSettings {
+  std::string arch = "dust3r", head = "dpt";
+  std::optional<std::string> out, pth;
+  bool fp16 = false;
+  int seed = 1, enc_depth = 24, dec_depth = 12;
+
+  void check() const {
+    if (arch != "dust3r" && arch != "regist3r")
+      throw InvalidSetting("arch", "architecture '" + arch + "' must be dust3r or regist3r");
+    if (head != "dpt" && head != "linear") throw InvalidSetting("head", "head '" + head + "' must be dpt or linear");
   }
-  const std::string arch = a.get_or("arch", "dust3r"), head = a.get_or("head", "dpt");
-  if (arch != "dust3r" && arch != "regist3r") throw Error("--arch must be dust3r or regist3r");
-  if (head != "dpt" && head != "linear") throw Error("--head must be dpt or linear");
-  const int enc_depth = a.get_int("enc-depth", 24), dec_depth = a.get_int("dec-depth", 12);
+};
+
+const FlagSet<RandomCheckpointSettings>& random_checkpoint_flags() {
+  using S = RandomCheckpointSettings;
+  using Flag = FlagSpec<S>;
+  static const FlagSet<S> flags(
+      "make-random-checkpoint", "",
+      "Writes the official architecture (ViT-L encoder 24x1024, 16 heads; ViT-B decoder 12x768, 12 heads; DPT "
+      "256/128/[96,192,384,768]) with random weights: a self-describing safetensors (--out) and/or a "
+      "torch.save-format .pth (--pth).",
+      {
+          Flag{"arch", "dust3r|regist3r", "dust3r", "the network",
+               [](S& s, const std::string& v) { s.arch = v; }, "arch"},
+          Flag{"head", "dpt|linear", "dpt", "the heads", [](S& s, const std::string& v) { s.head = v; }, "head"},
+          Flag{"out", "X.safetensors", "", "write a self-describing safetensors file",
+               [](S& s, const std::string& v) { s.out = v; }},
+          Flag{"pth", "X.pth", "", "write a torch.save-format file", [](S& s, const std::string& v) { s.pth = v; }},
+          Flag{"fp16", "", "", "store the weights as float16", [](S& s, const std::string&) { s.fp16 = true; }},
+          Flag{"seed", "N", "1", "random seed", [](S& s, const std::string& v) { s.seed = parse_int(v); }},
+          Flag{"enc-depth", "N", "24", "encoder blocks (fewer for quick tests)",
+               [](S& s, const std::string& v) { s.enc_depth = parse_int(v); }},
+          Flag{"dec-depth", "N", "12", "decoder blocks (fewer for quick tests)",
+               [](S& s, const std::string& v) { s.dec_depth = parse_int(v); }},
+      });
+  return flags;
+}
+
+int make_random_command(const std::vector<std::string>& argv) {
+  RandomCheckpointSettings s;
+  const bool help = random_checkpoint_flags().parse(argv, s).help;
+  if (help || (!s.out && !s.pth)) {
+    std::fprintf(stderr, "%s", random_checkpoint_flags().usage().c_str());
+    return help ? 0 : 2;
+  }
+  s.check();
+  const std::string& arch = s.arch;
+  const std::string& head = s.head;
+  const int enc_depth = s.enc_depth, dec_depth = s.dec_depth;
   const std::string ctor = std::string(arch == "dust3r" ? "AsymmetricCroCo3DStereo" : "Regist3R") +
                            "(pos_embed='RoPE100', patch_embed_cls='ManyAR_PatchEmbed', img_size=(512, 512), "
                            "head_type='" + head + "', output_mode='pts3d', depth_mode=('exp', -inf, inf), "
@@ -54,8 +88,8 @@ int make_random(const std::vector<std::string>& argv) {
                            ", dec_num_heads=12)";
   const ModelConfig cfg = parse_constructor(ctor);
   const ModelDescription d = describe_config(cfg);
-  const bool fp16 = a.flag("fp16");
-  Rng rng{uint64_t(a.get_int("seed", 1)) * 0x9e3779b97f4a7c15ull + 1};
+  const bool fp16 = s.fp16;
+  Rng rng{uint64_t(s.seed) * 0x9e3779b97f4a7c15ull + 1};
 
   auto t0 = std::chrono::steady_clock::now();
   std::vector<std::pair<std::string, HostTensor>> tensors;
@@ -83,17 +117,21 @@ int make_random(const std::vector<std::string>& argv) {
   auto t1 = std::chrono::steady_clock::now();
   std::printf("generated %s (%s head): %lld parameters in %.1f s\n", ckpt.desc.kind_name(), head.c_str(),
               static_cast<long long>(ckpt.desc.param_count), std::chrono::duration<double>(t1 - t0).count());
-  if (auto out = a.get("out")) {
+  if (const auto& out = s.out) {
     save_checkpoint_safetensors(ckpt, *out, false);
     std::printf("wrote %s\n", out->c_str());
   }
-  if (auto pth = a.get("pth")) {
+  if (const auto& pth = s.pth) {
     // Like torch: the DPT's layer_rn.{k} share the storage of layer{k+1}_rn.
     std::vector<std::pair<std::string, HostTensor>> with_aliases(ckpt.weights.begin(), ckpt.weights.end());
     write_pth(*pth, ctor, with_aliases, 0);
     std::printf("wrote %s\n", pth->c_str());
   }
   return 0;
+}
+
+int make_random(const std::vector<std::string>& argv) {
+  return random_checkpoint_flags().run([&] { return make_random_command(argv); });
 }
 
 }  // namespace

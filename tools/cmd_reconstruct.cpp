@@ -8,92 +8,150 @@
 #include "pipeline/reconstruction.h"
 #include "pipeline/reconstruction_output.h"
 #include "runtime/context.h"
-#include "tools/args.h"
+#include "tools/flag_set.h"
 #include "tools/command.h"
 #include "tools/host_memory.h"
 
 namespace r3::tools {
 namespace {
 
-const char* kUsage =
-    "usage: regist3r reconstruct --images DIR|FILE... --dust3r MODEL [--regist3r MODEL] --output DIR\n"
-    "         [--size 512|224] [--tree mst|spt] [--compress K] [--root I] [--batch N]\n"
-    "         [--conf-feedback aware|constant] [--focal F] [--min-conf C] [--max-points N]\n"
-    "         [--no-consistent-shape] [--overwrite] [--quiet] [--device D] [--weights auto|f32|f16]\n"
-    "  --images     a folder (files in code-point order) or image files (jpg, png, webp, tif, bmp)\n"
-    "  --dust3r     DUSt3R checkpoint (.pth, .safetensors or Hugging Face folder): affinity + bootstrap\n"
-    "  --regist3r   Regist3R checkpoint; without it every image is registered with the DUSt3R-dagger\n"
-    "               baseline (DUSt3R on parent/child, then a confidence-weighted similarity)\n"
-    "  --size       512 (long side, default) or 224 (square crops)\n"
-    "  --tree       mst (default) or spt; --compress K depth-compression passes (default 0)\n"
-    "  --root       root image index (default: argmax of the affinity's column sums)\n"
-    "  --batch      images per network call: encoder passes, reference sides, registrations (default:\n"
-    "               measured for this device by `regist3r tune`, else 8)\n"
-    "  --conf-feedback  aware (c/(1+c), default) or constant (ones: the paper's ablation)\n"
-    "  --focal      focal length in pixels at the processed resolution (default: Weiszfeld estimate)\n"
-    "  --min-conf   raw confidence threshold for PnP and the exported points (default 6)\n"
-    "  --max-points subsample the exported point cloud (default: all)\n"
-    "  --weights    device storage of the weight matrices: auto (default: f16 where the device reads\n"
-    "               float16 texel buffers), f32 (the reference computation) or f16; accumulation is fp32\n";
+// What `regist3r reconstruct` is told: the library's options plus the tool's own.
+struct ReconstructSettings {
+  std::vector<std::string> images;
+  std::string dust3r, regist3r, output, device;
+  std::string weights = "auto";
+  std::string min_conf_text = "6";  // recorded in the scene metadata as given
+  bool overwrite = false, quiet = false;
+  ReconstructionOptions reconstruction;
+  OutputOptions export_options;
+};
 
-int run_reconstruct(const std::vector<std::string>& argv) {
-  Args a(argv, {"help", "overwrite", "quiet", "no-consistent-shape"},
-         {"images", "dust3r", "regist3r", "output", "size", "tree", "compress", "root", "batch", "conf-feedback",
-          "focal", "min-conf", "max-points", "device", "weights"});
-  if (a.flag("help")) {
-    std::printf("%s", kUsage);
+using Flag = FlagSpec<ReconstructSettings>;
+
+const FlagSet<ReconstructSettings>& reconstruct_flags() {
+  static const FlagSet<ReconstructSettings> flags(
+      "reconstruct", "", "",
+      {
+          Flag{"images", "DIR|FILE...", "",
+               "a folder (files in code-point order) or image files (jpg, png, webp, tif, bmp); image paths may "
+               "also follow the flags",
+               [](ReconstructSettings& s, const std::string& v) { s.images.push_back(v); }, "", true, true, true},
+          Flag{"dust3r", "MODEL", "",
+               "DUSt3R checkpoint (.pth, .safetensors or Hugging Face folder): affinity and bootstrap",
+               [](ReconstructSettings& s, const std::string& v) { s.dust3r = v; }, "", true},
+          Flag{"regist3r", "MODEL", "",
+               "Regist3R checkpoint; without it every image is registered with the DUSt3R-dagger baseline "
+               "(DUSt3R on parent and child, then a confidence-weighted similarity)",
+               [](ReconstructSettings& s, const std::string& v) { s.regist3r = v; }},
+          Flag{"output", "DIR", "", "the output folder (written as DIR.partial, renamed when complete)",
+               [](ReconstructSettings& s, const std::string& v) { s.output = v; }, "output", true},
+          Flag{"size", "512|224", "512", "512 (long side) or 224 (square crops)",
+               [](ReconstructSettings& s, const std::string& v) { s.reconstruction.size = parse_int(v); }, "size"},
+          Flag{"tree", "mst|spt", "mst", "registration tree: minimum spanning or shortest-path tree",
+               [](ReconstructSettings& s, const std::string& v) { s.reconstruction.tree = parse_tree_type(v); },
+               "tree"},
+          Flag{"compress", "K", "0", "depth-compression passes on the tree",
+               [](ReconstructSettings& s, const std::string& v) { s.reconstruction.compress = parse_int(v); },
+               "compress"},
+          Flag{"root", "I", "argmax of the affinity's column sums", "root image index",
+               [](ReconstructSettings& s, const std::string& v) { s.reconstruction.root = parse_int(v); }, "root"},
+          Flag{"batch", "N", "measured for this device by `regist3r tune`, else 8",
+               "images per network call: encoder passes, reference sides, registrations",
+               [](ReconstructSettings& s, const std::string& v) { s.reconstruction.batch = parse_int(v); }, "batch"},
+          Flag{"conf-feedback", "aware|constant", "aware",
+               "the confidence Regist3R gets back for a parent: aware (c/(1+c)) or constant (ones: the paper's "
+               "ablation)",
+               [](ReconstructSettings& s, const std::string& v) {
+                 s.reconstruction.conf_feedback = parse_conf_feedback(v);
+               },
+               "conf_feedback"},
+          Flag{"focal", "F", "Weiszfeld estimate", "focal length in pixels at the processed resolution",
+               [](ReconstructSettings& s, const std::string& v) { s.reconstruction.focal_px = parse_double(v); },
+               "focal_px"},
+          Flag{"min-conf", "C", "6", "raw confidence threshold for PnP and the exported points",
+               [](ReconstructSettings& s, const std::string& v) {
+                 s.reconstruction.min_conf = s.export_options.min_conf = parse_double(v);
+                 s.min_conf_text = v;
+               },
+               "min_conf"},
+          Flag{"max-points", "N", "all", "subsample the exported point cloud to N points",
+               [](ReconstructSettings& s, const std::string& v) { s.export_options.max_points = parse_count(v); }},
+          Flag{"no-consistent-shape", "", "",
+               "preprocess each image on its own (fails unless all come out the same size)",
+               [](ReconstructSettings& s, const std::string&) { s.reconstruction.consistent_shape = false; },
+               "consistent_shape", false, false, false, "drop --no-consistent-shape"},
+          Flag{"overwrite", "", "", "replace an existing output folder",
+               [](ReconstructSettings& s, const std::string&) { s.overwrite = s.export_options.overwrite = true; },
+               "overwrite", false, false, false, "pass --overwrite to replace it"},
+          Flag{"quiet", "", "", "no progress and no summary (warnings are still printed)",
+               [](ReconstructSettings& s, const std::string&) { s.quiet = true; }},
+          Flag{"device", "D", "", "Vulkan device index or name (`regist3r devices` lists them)",
+               [](ReconstructSettings& s, const std::string& v) { s.device = v; }},
+          Flag{"weights", "auto|f32|f16", "auto: f16 where the device reads float16 texel buffers",
+               "device storage of the weight matrices: f32 (the reference computation) or f16 (half the memory); "
+               "accumulation is fp32",
+               [](ReconstructSettings& s, const std::string& v) { s.weights = v; }, "weights"},
+      });
+  return flags;
+}
+
+// "a, b or c"
+std::string either(const std::vector<std::string>& items) {
+  std::string out;
+  for (size_t i = 0; i < items.size(); ++i)
+    out += (i == 0 ? "" : i + 1 == items.size() ? " or " : ", ") + items[i];
+  return out;
+}
+
+// The flags that would make a reconstruction that ran out of memory need less.
+std::string out_of_memory_hint(const ReconstructionOutOfMemory& e, WeightStorage storage, const Context& ctx) {
+  std::vector<std::string> tries;
+  if (e.batch > 1) tries.push_back("--batch " + std::to_string(e.batch / 2));
+  if (e.size == 512) tries.push_back("--size 224");
+  if (storage == WeightStorage::F32 && ctx.info().f16_texel_buffers) tries.push_back("--weights f16");
+  return tries.empty() ? std::string() : " (try " + either(tries) + ")";
+}
+
+int reconstruct_command(const std::vector<std::string>& argv) {
+  const auto& flags = reconstruct_flags();
+  ReconstructSettings s;
+  if (flags.parse(argv, s).help) {
+    std::printf("%s", flags.usage().c_str());
     return 0;
   }
   const auto t_start = std::chrono::steady_clock::now();
-  std::vector<std::string> inputs = a.all("images");
-  for (auto& p : a.positional()) inputs.push_back(p);
-  if (inputs.empty()) throw Error("missing --images");
-  const std::string output = a.required("output");
-  const bool overwrite = a.flag("overwrite");
-  check_output_dir(output, overwrite);
+  ReconstructionOptions& opt = s.reconstruction;
+  // Checked here as well as by the library, so a bad setting fails before the
+  // checkpoints (gigabytes) are read.
+  opt.check();
+  s.export_options.check();
+  check_output_dir(s.output, s.overwrite);
+  const std::string& output = s.output;
 
-  ReconstructionOptions opt;
-  opt.size = a.get_int("size", 512);
-  opt.consistent_shape = !a.flag("no-consistent-shape");
-  opt.tree = parse_tree_type(a.get_or("tree", "mst"));
-  opt.compress = a.get_int("compress", 0);
-  if (opt.compress < 0) throw Error("--compress must be >= 0");
-  opt.root = a.get_int("root", -1);
-  opt.batch = a.get_int("batch", 0);
-  if (a.get("batch") && opt.batch < 1) throw Error("--batch must be >= 1, got " + std::to_string(opt.batch));
-  const std::string fb = a.get_or("conf-feedback", "aware");
-  if (fb != "aware" && fb != "constant") throw Error("--conf-feedback must be aware or constant, got '" + fb + "'");
-  opt.conf_feedback = fb == "aware" ? ConfFeedback::Aware : ConfFeedback::Constant;
-  if (a.get("focal")) opt.focal_px = a.get_double("focal", 0);
-  opt.min_conf = a.get_double("min-conf", 6.0);
-  const int max_points = a.get_int("max-points", 0);
-  if (max_points < 0) throw Error("--max-points must be >= 0");
-
-  const auto paths = resolve_image_inputs(inputs);
-  Progress progress(a.flag("quiet"));
+  const auto paths = resolve_image_inputs(s.images);
+  Progress progress(s.quiet);
   progress.begin("checkpoints");
-  auto dust3r_model = load_model(a.required("dust3r"));
+  auto dust3r_model = load_model(s.dust3r);
   if (dust3r_model.config.kind != NetworkKind::DUSt3R)
-    throw Error(a.required("dust3r") + " is a Regist3R checkpoint; --dust3r needs a DUSt3R one");
+    throw Error(s.dust3r + " is a Regist3R checkpoint; --dust3r needs a DUSt3R one");
   std::unique_ptr<LoadedModel> regist3r_model;
-  if (a.get("regist3r")) {
-    regist3r_model = std::make_unique<LoadedModel>(load_model(*a.get("regist3r")));
+  if (!s.regist3r.empty()) {
+    regist3r_model = std::make_unique<LoadedModel>(load_model(s.regist3r));
     if (regist3r_model->config.kind != NetworkKind::Regist3R)
-      throw Error(*a.get("regist3r") + " is a DUSt3R checkpoint; --regist3r needs a Regist3R one");
-    const auto &d = dust3r_model.config, &r = regist3r_model->config;
-    if (d.enc_dim != r.enc_dim || d.enc_depth != r.enc_depth || d.patch_size != r.patch_size)
-      throw Error("model sizes do not match: DUSt3R encoder " + std::to_string(d.enc_depth) + "x" +
-                  std::to_string(d.enc_dim) + ", Regist3R encoder " + std::to_string(r.enc_depth) + "x" +
-                  std::to_string(r.enc_dim));
-    opt.shared_target_encoder = same_target_encoder(dust3r_model.lookup(), regist3r_model->lookup(), d);
+      throw Error(s.regist3r + " is a DUSt3R checkpoint; --regist3r needs a Regist3R one");
+    check_compatible_networks(dust3r_model.config, regist3r_model->config);
+    opt.shared_target_encoder = same_target_encoder(dust3r_model.lookup(), regist3r_model->lookup(), dust3r_model.config);
   }
   progress.end();
 
   ContextOptions copt;
-  copt.device = a.get_or("device", "");
+  copt.device = s.device;
   Context ctx(copt);
-  const WeightStorage storage = parse_weight_storage(a.get_or("weights", "auto"), ctx);
-  Dust3rNetwork dust3r(ctx, dust3r_model.config, dust3r_model.lookup(), std::getenv("R3_DW") ? parse_weight_storage(std::getenv("R3_DW"), ctx) : storage);
+  const WeightStorage storage = parse_weight_storage(s.weights, ctx);
+  // R3_DW overrides the DUSt3R network's weight storage alone (for comparing the two storages' effect).
+  const char* dust3r_weights = std::getenv("R3_DW");
+  Dust3rNetwork dust3r(ctx, dust3r_model.config, dust3r_model.lookup(),
+                       dust3r_weights ? parse_weight_storage(dust3r_weights, ctx) : storage);
   std::unique_ptr<Regist3RNetwork> regist3r;
   if (regist3r_model)
     regist3r = std::make_unique<Regist3RNetwork>(ctx, regist3r_model->config, regist3r_model->lookup(), storage);
@@ -101,23 +159,25 @@ int run_reconstruct(const std::vector<std::string>& argv) {
   // Per network stage wall times (each stage submitted on its own) for the summary.
   dust3r.set_stage_timing(true);
   if (regist3r) regist3r->set_stage_timing(true);
-  auto rec = reconstruct(paths, dust3r, regist3r.get(), opt, progress);
+  Reconstruction rec;
+  try {
+    rec = reconstruct(paths, dust3r, regist3r.get(), opt, progress);
+  } catch (const ReconstructionOutOfMemory& e) {
+    throw Error(e.what() + out_of_memory_hint(e, storage, ctx));
+  }
 
   progress.begin("export");
-  OutputOptions oo;
-  oo.min_conf = opt.min_conf;
-  oo.max_points = size_t(max_points);
-  oo.overwrite = overwrite;
-  oo.settings = {{"dust3r", a.required("dust3r")},
-                 {"regist3r", a.get_or("regist3r", "")},
+  OutputOptions& oo = s.export_options;
+  oo.settings = {{"dust3r", s.dust3r},
+                 {"regist3r", s.regist3r},
                  {"mode", regist3r ? "regist3r" : "dust3r-dagger"},
                  {"size", std::to_string(opt.size)},
                  {"tree", tree_type_name(opt.tree)},
                  {"compress", std::to_string(opt.compress)},
                  {"root", std::to_string(rec.tree.root)},
                  {"batch", std::to_string(rec.batch)},
-                 {"conf_feedback", fb},
-                 {"min_conf", a.get_or("min-conf", "6")},
+                 {"conf_feedback", conf_feedback_name(opt.conf_feedback)},
+                 {"min_conf", s.min_conf_text},
                  {"weights", weight_storage_name(storage)},
                  {"device", ctx.info().name}};
   write_reconstruction(rec, output, oo);
@@ -126,7 +186,7 @@ int run_reconstruct(const std::vector<std::string>& argv) {
   int failed = 0;
   for (auto& p : rec.poses) failed += !p.ok;
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  if (!a.flag("quiet")) {
+  if (!s.quiet) {
     std::fprintf(stderr, "\n%-14s %10s\n", "stage", "seconds");
     for (auto& t : progress.times()) std::fprintf(stderr, "%-14s %10.2f\n", t.stage.c_str(), t.seconds);
     std::fprintf(stderr, "%-14s %10.2f\n", "total", total);
@@ -151,6 +211,10 @@ int run_reconstruct(const std::vector<std::string>& argv) {
     std::fprintf(stderr, "wrote %s\n", output.c_str());
   }
   return 0;
+}
+
+int run_reconstruct(const std::vector<std::string>& argv) {
+  return reconstruct_flags().run([&] { return reconstruct_command(argv); });
 }
 
 }  // namespace

@@ -11,7 +11,7 @@
 #include "pipeline/reconstruction.h"
 #include "runtime/context.h"
 #include "runtime/ops/kernel_tuner.h"
-#include "tools/args.h"
+#include "tools/flag_set.h"
 #include "tools/bench/bench_model.h"
 #include "tools/command.h"
 
@@ -58,47 +58,83 @@ void tune_batch(r3::Context& ctx, r3::NetworkBase& net, r3::TuningTable& table, 
   table.set(cls, r3::TunedEntry{r3::KernelConfig().set("batch", best), best_ms});
 }
 
-int run_tune(const std::vector<std::string>& argv) {
-  r3::tools::Args args(argv, {"help", "retune", "no-batch"}, {"arch", "size", "batch", "device", "weights"});
-  if (args.flag("help")) {
-    std::printf(
-        "usage: regist3r tune [--arch regist3r|dust3r|both] [--size WxH[,WxH...]] [--batch B] [--device D]\n"
-        "                     [--weights auto|f32|f16] [--retune] [--no-batch]\n"
-        "  Runs one forward of the official full-size architectures (random weights) at each size and, for\n"
-        "  every GEMM, convolution and attention shape it records, times each candidate configuration and\n"
-        "  keeps the fastest in the tuning table of this device and driver version (%s; REGIST3R_TUNING\n"
-        "  names another file). Later runs of every command use it. Shapes already in the table are kept\n"
-        "  unless --retune. With DUSt3R it also times the encoder at 1, 2, 4 and 8 images per call and keeps\n"
-        "  the fastest per image as `reconstruct`'s default --batch for that size (--no-batch skips it).\n"
-        "  Defaults: --arch both, --size 512x384,224x224, --batch 1.\n",
-        r3::default_tuning_path().c_str());
-    return 0;
+struct TuneSettings {
+  std::string arch = "both";
+  std::vector<std::pair<int, int>> sizes = {{512, 384}, {224, 224}};  // W, H
+  int batch = 1;
+  std::string device, weights = "auto";
+  bool retune = false, no_batch = false;
+
+  void check() const {
+    if (arch != "regist3r" && arch != "dust3r" && arch != "both")
+      throw r3::InvalidSetting("arch", "architecture must be regist3r, dust3r or both, got '" + arch + "'");
+    if (batch < 1) throw r3::InvalidSetting("batch", "batch size " + std::to_string(batch) + " must be >= 1");
   }
-  const std::string arch = args.get_or("arch", "both");
-  if (arch != "regist3r" && arch != "dust3r" && arch != "both")
-    throw r3::Error("--arch must be regist3r, dust3r or both, got '" + arch + "'");
+};
+
+// "512x384,224x224" as (W, H) pairs.
+std::vector<std::pair<int, int>> parse_sizes(const std::string& list) {
   std::vector<std::pair<int, int>> sizes;
-  for (auto& sz : split(args.get_or("size", "512x384,224x224"), ',')) {
+  for (auto& sz : split(list, ',')) {
     int W = 0, H = 0;
     if (std::sscanf(sz.c_str(), "%dx%d", &W, &H) != 2 || W <= 0 || H <= 0)
-      throw r3::Error("--size must be WxH[,WxH...] (e.g. 512x384), got '" + sz + "'");
+      throw r3::Error("sizes must be WxH[,WxH...] (e.g. 512x384), got '" + sz + "'");
     sizes.push_back({W, H});
   }
-  const int B = args.get_int("batch", 1);
-  if (B < 1) throw r3::Error("--batch must be >= 1");
+  return sizes;
+}
 
+const r3::tools::FlagSet<TuneSettings>& tune_flags() {
+  using Flag = r3::tools::FlagSpec<TuneSettings>;
+  static const r3::tools::FlagSet<TuneSettings> flags(
+      "tune", "",
+      "Runs one forward of the official full-size architectures (random weights) at each size and, for every "
+      "GEMM, convolution and attention shape it records, times each candidate configuration and keeps the "
+      "fastest in the tuning table of this device and driver version (" + r3::default_tuning_path() +
+          "; REGIST3R_TUNING names another file). Later runs of every command use it. Shapes already in the table "
+          "are kept unless --retune. With DUSt3R it also times the encoder at 1, 2, 4 and 8 images per call and "
+          "keeps the fastest per image as `reconstruct`'s default --batch for that size (--no-batch skips it).",
+      {
+          Flag{"arch", "regist3r|dust3r|both", "both", "the networks to tune",
+               [](TuneSettings& s, const std::string& v) { s.arch = v; }, "arch"},
+          Flag{"size", "WxH[,WxH...]", "512x384,224x224", "image sizes",
+               [](TuneSettings& s, const std::string& v) { s.sizes = parse_sizes(v); }},
+          Flag{"batch", "B", "1", "images per forward",
+               [](TuneSettings& s, const std::string& v) { s.batch = r3::tools::parse_int(v); }, "batch"},
+          Flag{"device", "D", "", "Vulkan device index or name (`regist3r devices` lists them)",
+               [](TuneSettings& s, const std::string& v) { s.device = v; }},
+          Flag{"weights", "auto|f32|f16", "auto", "device storage of the weight matrices",
+               [](TuneSettings& s, const std::string& v) { s.weights = v; }, "weights"},
+          Flag{"retune", "", "", "measure the shapes already in the table again",
+               [](TuneSettings& s, const std::string&) { s.retune = true; }},
+          Flag{"no-batch", "", "", "skip timing the images per network call",
+               [](TuneSettings& s, const std::string&) { s.no_batch = true; }},
+      });
+  return flags;
+}
+
+int tune_command(const std::vector<std::string>& argv) {
+  TuneSettings s;
+  if (tune_flags().parse(argv, s).help) {
+    std::printf("%s", tune_flags().usage().c_str());
+    return 0;
+  }
+  s.check();
+  const std::string& arch = s.arch;
+  const auto& sizes = s.sizes;
+  const int B = s.batch;
   r3::ContextOptions opt;
-  opt.device = args.get_or("device", "");
+  opt.device = s.device;
   opt.tune_on_first_use = true;
   r3::Context ctx(opt);
   auto& table = ctx.tuning();
   if (table.path().empty())
     throw r3::Error("no tuning table to write: set REGIST3R_TUNING=FILE (or HOME / XDG_CACHE_HOME)");
-  if (args.flag("retune")) {
+  if (s.retune) {
     auto entries = table.entries();
     for (auto& [cls, e] : entries) table.erase(cls);
   }
-  const auto storage = r3::parse_weight_storage(args.get_or("weights", "auto"), ctx);
+  const auto storage = r3::parse_weight_storage(s.weights, ctx);
   std::printf("tuning %s (driver %s %s), %s weights, into %s (%zu shape classes there)\n", ctx.info().name.c_str(),
               ctx.info().driver_name.c_str(), ctx.info().driver_info.c_str(), r3::weight_storage_name(storage),
               table.path().c_str(), table.entries().size());
@@ -127,13 +163,17 @@ int run_tune(const std::vector<std::string>& argv) {
       std::fflush(stdout);
       r3::bench::BenchModel model(ctx, cfg, random.lookup(), storage, B, H, W);
       model.forward();
-      if (kind == r3::NetworkKind::DUSt3R && !args.flag("no-batch")) tune_batch(ctx, *model.net, table, W, H);
+      if (kind == r3::NetworkKind::DUSt3R && !s.no_batch) tune_batch(ctx, *model.net, table, W, H);
       ctx.tuning().save();  // keep what was measured, even if a later size fails
     }
   }
   ctx.tuning().save();
   std::printf("measured %d shape classes; %zu in the table %s\n", measured, table.entries().size(), table.path().c_str());
   return 0;
+}
+
+int run_tune(const std::vector<std::string>& argv) {
+  return tune_flags().run([&] { return tune_command(argv); });
 }
 
 }  // namespace

@@ -1,0 +1,81 @@
+#pragma once
+// The steps reconstruct() runs, each on its own with explicit inputs and
+// outputs, so other drivers (several trees, ensembles) can recombine them:
+//   load_reconstruction_images -> choose_batch -> encode_images -> image_affinity
+//   -> choose_tree -> bootstrap_root -> register_with_regist3r (or
+//   register_with_dust3r_dagger) -> estimate_cameras (reconstruction.h).
+// Each step opens and closes its own progress stage(s).
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "model/flops.h"
+#include "model/networks.h"
+#include "pipeline/preprocess.h"
+#include "pipeline/progress.h"
+#include "pipeline/reconstruction.h"
+#include "pipeline/registration_tree.h"
+
+namespace r3 {
+
+// The images, preprocessed at options.size; all must come out the same size
+// (the consistent shape guarantees it). Throws on none or on mixed sizes.
+std::vector<PreprocessedImage> load_reconstruction_images(const std::vector<std::string>& image_paths,
+                                                          const ReconstructionOptions& options, Progress& progress);
+
+// Images per network call for WxH images: options.batch, else the batch
+// `regist3r tune` measured on this device, else 8.
+int choose_batch(const ReconstructionOptions& options, Context& ctx, int width, int height);
+
+// Every image encoded once by the DUSt3R encoder.
+struct EncodedImages {
+  int width = 0, height = 0;                // pixels of one image
+  TokenGrid grid;                           // of one image
+  std::vector<DeviceTensor> features;       // per image [N, enc_dim], views into the batch outputs
+  std::vector<std::vector<float>> host;     // the same on the host (affinity, baseline batches)
+};
+
+// Encodes the images `batch` at a time (one encoder pass per batch: per-row
+// ops and per-image attention give the same numbers as one at a time).
+EncodedImages encode_images(Dust3rNetwork& dust3r, const std::vector<PreprocessedImage>& images, int batch,
+                            Progress& progress);
+
+// The normdist affinity of the encoded images.
+Eigen::MatrixXd image_affinity(const EncodedImages& encoded, int enc_dim, Progress& progress);
+
+// The registration tree of options.tree, options.compress and options.root
+// (InvalidSetting of root when it is not an image index).
+RegistrationTree choose_tree(const Eigen::MatrixXd& affinity, const ReconstructionOptions& options,
+                             Progress& progress);
+
+// Per image, filled as images are registered: world pointmap, raw confidence
+// and the confidence channel fed to Regist3R when the image is a parent.
+struct RegisteredPointmaps {
+  std::vector<std::vector<float>> pts3d;     // [H*W*3], world = root camera frame
+  std::vector<std::vector<float>> conf;      // [H*W]
+  std::vector<std::vector<float>> conf_in;   // [H*W]
+  explicit RegisteredPointmaps(size_t n) : pts3d(n), conf(n), conf_in(n) {}
+};
+
+// DUSt3R on (root, its first child; the root itself when it has none): the
+// root's pointmap defines the world. Adds the work the official code spends
+// re-encoding both images to `flops_saved`.
+void bootstrap_root(Dust3rNetwork& dust3r, const EncodedImages& encoded, const RegistrationTree& tree,
+                    const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved, Progress& progress);
+
+// Regist3R registration, breadth-first by depth in batches of `batch`: each
+// parent's reference side is computed once for all its children; with
+// options.shared_target_encoder the DUSt3R features are the targets'.
+void register_with_regist3r(Regist3RNetwork& regist3r, const std::vector<PreprocessedImage>& images,
+                            const EncodedImages& encoded, const RegistrationTree& tree,
+                            const ReconstructionOptions& options, int batch, const StageFlops& flops,
+                            RegisteredPointmaps& maps, double& flops_saved, Progress& progress);
+
+// The DUSt3R-dagger baseline (infer-then-align): DUSt3R on (parent, child),
+// then the confidence-weighted similarity taking the parent's DUSt3R pointmap
+// onto its world pointmap, applied to the child. A level's pairs in batches.
+void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& encoded, const RegistrationTree& tree,
+                                 int batch, RegisteredPointmaps& maps, Progress& progress);
+
+}  // namespace r3

@@ -2,12 +2,15 @@
 // mode, and bad input (one-line errors, non-zero exit, nothing half-written).
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <set>
+#include <sstream>
 
 #include <nlohmann/json.hpp>
 
@@ -166,6 +169,62 @@ TEST_F(ReconstructCli, BadInputIsAOneLineErrorAndNothingIsWritten) {
   EXPECT_NE(r.status, 0);
   EXPECT_NE(r.output.find("--overwrite"), std::string::npos) << r.output;
   EXPECT_TRUE(fs::exists(fs::path(out) / "keep.txt"));
+}
+
+// A bad setting: the library's words name the setting and its value, the CLI
+// adds the flag; nothing is written.
+TEST_F(ReconstructCli, SettingErrorsPointAtTheFlag) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  const std::string out = (tmp_ / "out").string();
+  auto expect_error = [&](const std::string& args, const std::vector<std::string>& needles) {
+    auto r = run(" --quiet --dust3r " + q(dust3r) + " --output " + q(out) + args + " --images " +
+                 q(images + "/left01.jpg"));
+    EXPECT_EQ(WEXITSTATUS(r.status), 1) << args << ": " << r.output;
+    for (auto& n : needles) EXPECT_NE(r.output.find(n), std::string::npos) << "expected '" << n << "' in: " << r.output;
+    EXPECT_FALSE(fs::exists(out)) << args;
+  };
+  expect_error(" --size 224 --batch 0", {"batch size 0 must be >= 1", "--batch"});
+  expect_error(" --size 300", {"image size 300 must be 512 or 224", "--size"});
+  expect_error(" --size 224 --compress -2", {"compression passes -2", "--compress"});
+  expect_error(" --size 224 --focal 0", {"focal length 0 px must be positive", "--focal"});
+  expect_error(" --size 224 --conf-feedback ones", {"'ones'", "--conf-feedback"});
+  expect_error(" --size 224 --max-points -1", {"--max-points"});
+  expect_error(" --size 224 --weights f8", {"'f8'", "--weights"});
+  expect_error(" --size 224 --root 4", {"root image 4 out of range: 1 images", "--root"});
+}
+
+// The usage text lists every flag the command takes, and every flag it lists
+// (and every flag README.md's synopsis shows) is accepted.
+TEST_F(ReconstructCli, UsageListsEveryFlag) {
+  auto help = run(" --help");
+  ASSERT_EQ(help.status, 0) << help.output;
+  const std::string synopsis = help.output.substr(0, help.output.find("\n  --"));
+  std::vector<std::pair<std::string, bool>> entries;  // flag, takes a value
+  std::istringstream lines(help.output);
+  for (std::string line; std::getline(lines, line);) {
+    if (line.rfind("  --", 0) != 0) continue;
+    // "  --flag VALUE  help": a value follows after one space, the help after two or more.
+    const size_t end = line.find(' ', 2);
+    const std::string flag = line.substr(2, end == std::string::npos ? std::string::npos : end - 2);
+    const bool takes_value = end != std::string::npos && end + 1 < line.size() && line[end + 1] != ' ';
+    entries.push_back({flag, takes_value});
+  }
+  std::set<std::string> listed;
+  for (auto& [flag, takes_value] : entries) listed.insert(flag);
+  for (const char* documented : {"--images", "--dust3r", "--regist3r", "--output", "--size", "--tree", "--compress",
+                                 "--root", "--batch", "--conf-feedback", "--focal", "--min-conf", "--max-points",
+                                 "--no-consistent-shape", "--overwrite", "--quiet", "--device", "--weights", "--help"})
+    EXPECT_TRUE(listed.count(documented)) << documented << " not in:\n" << help.output;
+  for (auto& [flag, takes_value] : entries) {
+    if (flag != "--help") {
+      EXPECT_NE(synopsis.find(flag), std::string::npos) << flag << " not in the synopsis";
+    }
+    // Unknown flags are refused even with --help; a listed one must pass.
+    auto r = run(flag + (takes_value ? " x" : "") + " --help");
+    EXPECT_EQ(r.status, 0) << flag << ": " << r.output;
+  }
+  EXPECT_NE(run(" --no-such-flag --help").output.find("unknown option --no-such-flag"), std::string::npos);
 }
 
 }  // namespace

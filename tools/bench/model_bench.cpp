@@ -4,13 +4,14 @@
 #include <chrono>
 #include <cstdio>
 #include <memory>
+#include <optional>
 
 #include "model/network_from_checkpoint.h"
 #include "model/flops.h"
 #include "model/networks.h"
 #include "model/random_weights.h"
 #include "runtime/context.h"
-#include "tools/args.h"
+#include "tools/flag_set.h"
 #include "tools/bench/bench.h"
 #include "tools/bench/bench_model.h"
 #include "tools/host_memory.h"
@@ -43,59 +44,95 @@ void print_profile(const std::vector<DispatchTiming>& timings) {
   print("slowest dispatch labels (all calls)", by_label, 25);
 }
 
-}  // namespace
+struct ModelBenchSettings {
+  std::string arch = "regist3r";
+  int width = 512, height = 384;
+  int batch = 1, reps = 1;
+  bool random = false, profile = false;
+  std::optional<std::string> model;
+  std::string device, weights = "auto";
 
-int run_model_bench(const std::vector<std::string>& argv) {
-  tools::Args args(argv, {"help", "random", "profile"}, {"arch", "size", "batch", "model", "device", "reps", "weights"});
-  if (args.flag("help")) {
-    std::printf(
-        "usage: regist3r bench model --arch regist3r|dust3r [--size HxW] [--batch B] (--model MODEL | --random)\n"
-        "                            [--device D] [--reps N] [--weights auto|f32|f16] [--profile]\n"
-        "  --random builds the official full-size architecture (ViT-L/16 encoder 24x1024x16 heads, ViT-B decoder\n"
-        "  12x768x12 heads, DPT head 256/128/[96,192,384,768]) with random weights. Prints the time, FLOPs and\n"
-        "  GFLOP/s per stage and per pair, and the peak device memory. Default size 512x384 (HxW = 384x512).\n"
-        "  --weights: device storage of the weight matrices (auto: f16 where the device reads float16 texel\n"
-        "  buffers, as `reconstruct` does; accumulation is fp32 either way).\n"
-        "  --profile: GPU time per kernel kind and the slowest dispatches of the last run (timestamps).\n");
+  void check() const {
+    if (arch != "regist3r" && arch != "dust3r")
+      throw InvalidSetting("arch", "architecture must be regist3r or dust3r, got '" + arch + "'");
+    if (batch < 1) throw InvalidSetting("batch", "batch size " + std::to_string(batch) + " must be >= 1");
+    if (random == model.has_value()) throw Error("give exactly one of --random and --model");
+  }
+};
+
+const tools::FlagSet<ModelBenchSettings>& model_bench_flags() {
+  using S = ModelBenchSettings;
+  using Flag = tools::FlagSpec<S>;
+  static const tools::FlagSet<S> flags(
+      "bench model", "",
+      "Prints the time, FLOPs and GFLOP/s per stage and per pair, and the peak device memory.",
+      {
+          Flag{"arch", "regist3r|dust3r", "regist3r", "the network", [](S& s, const std::string& v) { s.arch = v; },
+               "arch"},
+          Flag{"size", "WxH", "512x384", "image size",
+               [](S& s, const std::string& v) {
+                 if (std::sscanf(v.c_str(), "%dx%d", &s.width, &s.height) != 2 || s.width <= 0 || s.height <= 0)
+                   throw Error("size must be WxH (e.g. 512x384), got '" + v + "'");
+               }},
+          Flag{"batch", "B", "1", "pairs per forward",
+               [](S& s, const std::string& v) { s.batch = tools::parse_int(v); }, "batch"},
+          Flag{"model", "MODEL", "", "a checkpoint (.pth, .safetensors or Hugging Face folder); or --random",
+               [](S& s, const std::string& v) { s.model = v; }},
+          Flag{"random", "", "",
+               "the official full-size architecture (ViT-L/16 encoder 24x1024x16 heads, ViT-B decoder 12x768x12 "
+               "heads, DPT head 256/128/[96,192,384,768]) with random weights",
+               [](S& s, const std::string&) { s.random = true; }},
+          Flag{"device", "D", "", "Vulkan device index or name (`regist3r devices` lists them)",
+               [](S& s, const std::string& v) { s.device = v; }},
+          Flag{"reps", "N", "1", "forwards timed (the first is cold, the others warm)",
+               [](S& s, const std::string& v) { s.reps = std::max(1, tools::parse_int(v)); }},
+          Flag{"weights", "auto|f32|f16", "auto: f16 where the device reads float16 texel buffers, as `reconstruct`",
+               "device storage of the weight matrices; accumulation is fp32 either way",
+               [](S& s, const std::string& v) { s.weights = v; }, "weights"},
+          Flag{"profile", "", "", "GPU time per kernel kind and the slowest dispatches of the last run (timestamps)",
+               [](S& s, const std::string&) { s.profile = true; }},
+      });
+  return flags;
+}
+
+int model_bench(const std::vector<std::string>& argv) {
+  ModelBenchSettings s;
+  if (model_bench_flags().parse(argv, s).help) {
+    std::printf("%s", model_bench_flags().usage().c_str());
     return 0;
   }
-  const std::string arch = args.get_or("arch", "regist3r");
-  if (arch != "regist3r" && arch != "dust3r") throw Error("--arch must be regist3r or dust3r, got '" + arch + "'");
-  const std::string size = args.get_or("size", "512x384");
-  int W = 0, H = 0;
-  if (std::sscanf(size.c_str(), "%dx%d", &W, &H) != 2 || W <= 0 || H <= 0)
-    throw Error("--size must be WxH (e.g. 512x384), got '" + size + "'");
-  const int B = args.get_int("batch", 1);
-  if (B < 1) throw Error("--batch must be >= 1");
-  const int reps = std::max(1, args.get_int("reps", 1));
-  if (args.flag("random") == args.get("model").has_value()) throw Error("give exactly one of --random and --model");
+  s.check();
+  const std::string& arch = s.arch;
+  const int W = s.width, H = s.height;
+  const int B = s.batch;
+  const int reps = s.reps;
 
   ContextOptions opt;
-  opt.device = args.get_or("device", "");
+  opt.device = s.device;
   Context ctx(opt);
   const auto& info = ctx.info();
-  const WeightStorage storage = parse_weight_storage(args.get_or("weights", "auto"), ctx);
+  const WeightStorage storage = parse_weight_storage(s.weights, ctx);
 
   NetworkConfig cfg;
   std::unique_ptr<RandomWeights> random;
   std::unique_ptr<LoadedModel> loaded;
   WeightLookup lookup;
   const NetworkKind kind = arch == "dust3r" ? NetworkKind::DUSt3R : NetworkKind::Regist3R;
-  if (args.flag("random")) {
+  if (s.random) {
     cfg = NetworkConfig::official(kind);
     random = std::make_unique<RandomWeights>(cfg);
     lookup = random->lookup();
   } else {
-    loaded = std::make_unique<LoadedModel>(load_model(*args.get("model")));
+    loaded = std::make_unique<LoadedModel>(load_model(*s.model));
     cfg = loaded->config;
-    if (cfg.kind != kind) throw Error(*args.get("model") + " is not a " + arch + " checkpoint");
+    if (cfg.kind != kind) throw Error(*s.model + " is not a " + arch + " checkpoint");
     lookup = loaded->lookup();
   }
   std::printf("device: %s (%s), driver %s %s; %s weight matrices, fp32 activations and accumulation\n",
               info.name.c_str(), info.type_name().c_str(), info.driver_name.c_str(), info.driver_info.c_str(),
               weight_storage_name(storage));
   std::printf("model: %s %s, enc %dx%d/%d heads, dec %dx%d/%d heads, %s head; size %dx%d (WxH), batch %d\n",
-              arch.c_str(), args.flag("random") ? "(random weights)" : args.get("model")->c_str(), cfg.enc_depth,
+              arch.c_str(), s.random ? "(random weights)" : s.model->c_str(), cfg.enc_depth,
               cfg.enc_dim, cfg.enc_heads, cfg.dec_depth, cfg.dec_dim, cfg.dec_heads,
               cfg.head == HeadKind::Dpt ? "DPT" : "linear", W, H, B);
   std::fflush(stdout);
@@ -119,7 +156,7 @@ int run_model_bench(const std::vector<std::string>& argv) {
   std::fflush(stdout);
 
   net->set_stage_timing(true);
-  net->set_profiling(args.flag("profile"));
+  net->set_profiling(s.profile);
   std::vector<double> totals;
   std::printf("\n%-6s %10s %14s %12s %14s\n", "run", "wall ms", "pipelines ms", "uploads ms", "pipelines made");
   for (int r = 0; r < reps; ++r) {
@@ -161,8 +198,14 @@ int run_model_bench(const std::vector<std::string>& argv) {
               mib(double(net->weights().resident_bytes())), mib(double(net->workspace_bytes())));
   std::printf("host memory: peak RSS %.0f MiB (on unified-memory devices it includes the device memory)\n",
               mib(double(peak_rss_bytes())));
-  if (args.flag("profile")) print_profile(net->profile());
+  if (s.profile) print_profile(net->profile());
   return 0;
+}
+
+}  // namespace
+
+int run_model_bench(const std::vector<std::string>& argv) {
+  return model_bench_flags().run([&] { return model_bench(argv); });
 }
 
 }  // namespace r3::bench

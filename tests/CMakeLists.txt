@@ -62,6 +62,7 @@ r3_test(test_metrics LIBS regist3r_evaluation)
 r3_test(test_pipeline_golden CLI LIBS regist3r_pipeline regist3r_test_vulkan)
 r3_test(test_pipeline_oracle LIBS regist3r_pipeline regist3r_evaluation)
 r3_test(test_reconstruct_cli CLI LIBS regist3r_pipeline)
+r3_test(test_options LIBS regist3r_pipeline regist3r_test_vulkan)
 
 # Every tests/test_*.cpp must be listed above (a new file otherwise never runs).
 file(GLOB TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)

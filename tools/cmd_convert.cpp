@@ -2,8 +2,8 @@
 #include <cstdio>
 
 #include "model/checkpoint.h"
-#include "tools/flag_set.h"
 #include "tools/command.h"
+#include "tools/flag_set.h"
 
 namespace r3::tools {
 namespace {

@@ -6,8 +6,8 @@
 #include "runtime/ops/layer_norm.h"
 #include "runtime/ops/linear.h"
 #include "runtime/tuning.h"
-#include "tools/flag_set.h"
 #include "tools/command.h"
+#include "tools/flag_set.h"
 
 namespace {
 

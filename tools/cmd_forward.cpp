@@ -4,8 +4,8 @@
 #include "model/golden_io.h"
 #include "model/network_from_checkpoint.h"
 #include "runtime/context.h"
-#include "tools/flag_set.h"
 #include "tools/command.h"
+#include "tools/flag_set.h"
 
 namespace {
 

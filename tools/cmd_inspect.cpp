@@ -8,8 +8,8 @@
 
 #include "model/checkpoint.h"
 #include "model/model_description.h"
-#include "tools/flag_set.h"
 #include "tools/command.h"
+#include "tools/flag_set.h"
 
 namespace r3::tools {
 namespace {

@@ -10,8 +10,8 @@
 #include "model/model_description.h"
 #include "model/pth_writer.h"
 #include "model/safetensors.h"
-#include "tools/flag_set.h"
 #include "tools/command.h"
+#include "tools/flag_set.h"
 
 namespace r3::tools {
 namespace {

@@ -2,14 +2,15 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 
 #include "model/network_from_checkpoint.h"
 #include "pipeline/image_io.h"
 #include "pipeline/reconstruction.h"
 #include "pipeline/reconstruction_output.h"
 #include "runtime/context.h"
-#include "tools/flag_set.h"
 #include "tools/command.h"
+#include "tools/flag_set.h"
 #include "tools/host_memory.h"
 
 namespace r3::tools {
@@ -18,7 +19,8 @@ namespace {
 // What `regist3r reconstruct` is told: the library's options plus the tool's own.
 struct ReconstructSettings {
   std::vector<std::string> images;
-  std::string dust3r, regist3r, output, device;
+  std::string dust3r, output, device;
+  std::optional<std::string> regist3r;  // unset: the DUSt3R-dagger baseline
   std::string weights = "auto";
   std::string min_conf_text = "6";  // recorded in the scene metadata as given
   bool overwrite = false, quiet = false;
@@ -135,10 +137,10 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   if (dust3r_model.config.kind != NetworkKind::DUSt3R)
     throw Error(s.dust3r + " is a Regist3R checkpoint; --dust3r needs a DUSt3R one");
   std::unique_ptr<LoadedModel> regist3r_model;
-  if (!s.regist3r.empty()) {
-    regist3r_model = std::make_unique<LoadedModel>(load_model(s.regist3r));
+  if (s.regist3r) {
+    regist3r_model = std::make_unique<LoadedModel>(load_model(*s.regist3r));
     if (regist3r_model->config.kind != NetworkKind::Regist3R)
-      throw Error(s.regist3r + " is a DUSt3R checkpoint; --regist3r needs a Regist3R one");
+      throw Error(*s.regist3r + " is a DUSt3R checkpoint; --regist3r needs a Regist3R one");
     check_compatible_networks(dust3r_model.config, regist3r_model->config);
     opt.shared_target_encoder = same_target_encoder(dust3r_model.lookup(), regist3r_model->lookup(), dust3r_model.config);
   }
@@ -169,7 +171,7 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   progress.begin("export");
   OutputOptions& oo = s.export_options;
   oo.settings = {{"dust3r", s.dust3r},
-                 {"regist3r", s.regist3r},
+                 {"regist3r", s.regist3r.value_or("")},
                  {"mode", regist3r ? "regist3r" : "dust3r-dagger"},
                  {"size", std::to_string(opt.size)},
                  {"tree", tree_type_name(opt.tree)},

@@ -11,9 +11,9 @@
 #include "pipeline/reconstruction.h"
 #include "runtime/context.h"
 #include "runtime/ops/kernel_tuner.h"
-#include "tools/flag_set.h"
 #include "tools/bench/bench_model.h"
 #include "tools/command.h"
+#include "tools/flag_set.h"
 
 namespace {
 

@@ -43,10 +43,6 @@ struct FlagSpec {
 
 // Values of flags: the messages say what is wrong with the value; the flag
 // set adds which flag it was.
-int parse_int(const std::string& v);
-double parse_double(const std::string& v);
-size_t parse_count(const std::string& v);  // a whole number >= 0
-
 inline int parse_int(const std::string& v) {
   try {
     size_t pos = 0;
@@ -67,6 +63,7 @@ inline double parse_double(const std::string& v) {
   throw Error("'" + v + "' is not a number");
 }
 
+// A whole number >= 0.
 inline size_t parse_count(const std::string& v) {
   const int n = parse_int(v);
   if (n < 0) throw Error(v + " must be >= 0");

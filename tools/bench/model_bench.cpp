@@ -11,9 +11,9 @@
 #include "model/networks.h"
 #include "model/random_weights.h"
 #include "runtime/context.h"
-#include "tools/flag_set.h"
 #include "tools/bench/bench.h"
 #include "tools/bench/bench_model.h"
+#include "tools/flag_set.h"
 #include "tools/host_memory.h"
 
 namespace r3::bench {

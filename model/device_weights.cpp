@@ -13,6 +13,7 @@
 #endif
 
 #include "runtime/context.h"
+#include "runtime/ops/conv2d_weight_layout.h"
 #include "runtime/parallel.h"
 
 namespace r3 {
@@ -24,8 +25,6 @@ constexpr size_t kChunk = size_t(256) << 20;
 bool is_weight_key(const std::string& key) {
   return key.size() > 7 && key.compare(key.size() - 7, 7, ".weight") == 0;
 }
-// A Linear weight [out, in]: packed for the tiled GEMM.
-bool is_linear_weight(const std::string& key, const HostTensor& h) { return h.shape.size() == 2 && is_weight_key(key); }
 
 std::string mib(size_t b) { return std::to_string(b >> 20) + " MiB"; }
 
@@ -68,23 +67,27 @@ WeightStorage parse_weight_storage(const std::string& name, const Context& ctx) 
 DeviceWeights::DeviceWeights(Context& ctx, WeightLookup lookup, WeightStorage storage)
     : ctx_(ctx), lookup_(std::move(lookup)), storage_(storage) {}
 
-DType DeviceWeights::stored_dtype(const std::string& key, const HostTensor& h) const {
-  return storage_ == WeightStorage::F16 && h.shape.size() >= 2 && is_weight_key(key) ? DType::F16 : DType::F32;
+DType DeviceWeights::stored_dtype(const Entry& e) const {
+  return storage_ == WeightStorage::F16 && e.source->shape.size() >= 2 && is_weight_key(e.key) ? DType::F16 : DType::F32;
 }
 
-size_t DeviceWeights::stored_bytes(const std::string& key, const HostTensor& h) const {
-  const size_t n = is_linear_weight(key, h) ? size_t(ops::linear_packed_size(h.shape[0], h.shape[1])) : size_t(h.numel());
-  return n * dtype_size(stored_dtype(key, h));
+size_t DeviceWeights::stored_bytes(const Entry& e) const {
+  const auto& s = e.source->shape;
+  size_t n = size_t(e.source->numel());
+  if (e.layout == WeightLayout::Linear) n = size_t(ops::linear_packed_size(s[0], s[1]));
+  if (e.layout == WeightLayout::Conv2d) n = size_t(ops::conv2d_packed_size(s[0], s[1], s[2], s[3]));
+  return n * dtype_size(stored_dtype(e));
 }
 
-size_t DeviceWeights::device_bytes(const std::string& key, const HostTensor& h) const {
-  return (stored_bytes(key, h) + kAlign - 1) / kAlign * kAlign;
+size_t DeviceWeights::device_bytes(const Entry& e) const {
+  return (stored_bytes(e) + kAlign - 1) / kAlign * kAlign;
 }
 
-void DeviceWeights::stage(const std::string& key, const HostTensor& h, std::byte* dst) const {
-  const bool half = stored_dtype(key, h) == DType::F16;
+void DeviceWeights::stage(const Entry& e, std::byte* dst) const {
+  const HostTensor& h = *e.source;
+  const bool half = stored_dtype(e) == DType::F16;
   std::vector<float> tmp;
-  if (is_linear_weight(key, h)) {
+  if (e.layout == WeightLayout::Linear) {
     const int64_t N = h.shape[0], K = h.shape[1];
     if (half && h.dtype == DType::F16) {
       ops::pack_linear_weight_into(h.view<uint16_t>().data(), N, K, reinterpret_cast<uint16_t*>(dst));
@@ -92,6 +95,17 @@ void DeviceWeights::stage(const std::string& key, const HostTensor& h, std::byte
       ops::pack_linear_weight_into(as_floats(h, tmp).data(), N, K, reinterpret_cast<float*>(dst));
     } else {
       ops::pack_linear_weight_to_f16(as_floats(h, tmp).data(), N, K, reinterpret_cast<uint16_t*>(dst));
+    }
+    return;
+  }
+  if (e.layout == WeightLayout::Conv2d) {
+    const int64_t O = h.shape[0], C = h.shape[1], KH = h.shape[2], KW = h.shape[3];
+    if (half && h.dtype == DType::F16) {
+      ops::pack_conv2d_weight_into(h.view<uint16_t>().data(), O, C, KH, KW, reinterpret_cast<uint16_t*>(dst));
+    } else if (!half) {
+      ops::pack_conv2d_weight_into(as_floats(h, tmp).data(), O, C, KH, KW, reinterpret_cast<float*>(dst));
+    } else {
+      ops::pack_conv2d_weight_to_f16(as_floats(h, tmp).data(), O, C, KH, KW, reinterpret_cast<uint16_t*>(dst));
     }
     return;
   }
@@ -106,19 +120,45 @@ void DeviceWeights::stage(const std::string& key, const HostTensor& h, std::byte
   }
 }
 
-void DeviceWeights::add_group(const std::string& name, const WeightKeys& keys) {
-  Group& g = groups_[name];
-  for (auto& [key, shape] : keys) {
-    if (group_of_.count(key)) continue;  // shared tensors live in their first group
-    const HostTensor& h = lookup_(key);
-    if (h.shape != shape)
-      throw Error("checkpoint tensor '" + key + "' has shape " + h.shape_str() + ", the architecture needs " +
-                  shape_string(shape));
+void DeviceWeights::add(const std::vector<WeightSpec>& specs) {
+  for (const WeightSpec& spec : specs) {
+    if (group_of_.count(spec.name)) throw Error("weight '" + spec.name + "' is listed twice");
+    const HostTensor& h = lookup_(spec.name);
+    if (h.shape != spec.shape)
+      throw Error("checkpoint tensor '" + spec.name + "' has shape " + h.shape_str() + ", the architecture needs " +
+                  shape_string(spec.shape));
     if (h.dtype != DType::F32 && h.dtype != DType::F16 && h.dtype != DType::BF16 && h.dtype != DType::F64)
-      throw Error("checkpoint tensor '" + key + "' has dtype " + dtype_name(h.dtype) + "; floats are needed");
-    g.tensors.push_back({key, &h});
-    g.bytes += device_bytes(key, h);
-    group_of_[key] = name;
+      throw Error("checkpoint tensor '" + spec.name + "' has dtype " + dtype_name(h.dtype) + "; floats are needed");
+    const size_t rank = spec.layout == WeightLayout::Linear ? 2 : spec.layout == WeightLayout::Conv2d ? 4 : h.shape.size();
+    if (h.shape.size() != rank)
+      throw Error("weight '" + spec.name + "' of shape " + h.shape_str() + " cannot take the " +
+                  weight_layout_name(spec.layout) + " layout");
+    Group& g = groups_[spec.stage];
+    g.tensors.push_back({spec.name, &h, spec.layout});
+    g.bytes += device_bytes(g.tensors.back());
+    group_of_[spec.name] = spec.stage;
+  }
+}
+
+void DeviceWeights::make_resident(const Entry& e, const std::shared_ptr<Buffer>& buf, size_t offset) {
+  const auto& s = e.source->shape;
+  DeviceTensor t;
+  t.buffer = buf;
+  t.offset = offset;
+  t.dtype = stored_dtype(e);
+  switch (e.layout) {
+    case WeightLayout::Linear:
+      t.shape = {(s[1] + 3) / 4, ops::linear_packed_columns(s[0]), 4};
+      resident_linear_[e.key] = ops::PackedLinearWeight{std::move(t), s[0], s[1]};
+      break;
+    case WeightLayout::Conv2d:
+      t.shape = ops::conv2d_packed_shape(s[0], s[1], s[2], s[3]);
+      resident_conv_[e.key] = ops::PackedConv2dWeight{std::move(t), s[0], s[1], s[2], s[3]};
+      break;
+    case WeightLayout::Plain:
+      t.shape = s;
+      resident_[e.key] = std::move(t);
+      break;
   }
 }
 
@@ -129,7 +169,7 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
     while (i < g.tensors.size()) {
       size_t j = i, size = 0;
       while (j < g.tensors.size()) {
-        size_t b = device_bytes(g.tensors[j].first, *g.tensors[j].second);
+        size_t b = device_bytes(g.tensors[j]);
         if (j > i && size + b > kChunk) break;
         size += b;
         ++j;
@@ -149,20 +189,19 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
       std::vector<size_t> offsets;
       for (size_t k = i, off = 0; k < j; ++k) {
         offsets.push_back(off);
-        off += device_bytes(g.tensors[k].first, *g.tensors[k].second);
+        off += device_bytes(g.tensors[k]);
       }
       std::atomic<size_t> next{i};
       std::exception_ptr failure;
       std::mutex failure_mutex;
       auto work = [&] {
         for (size_t k; (k = next.fetch_add(1)) < j;) {
-          const std::string& key = g.tensors[k].first;
-          const HostTensor& h = *g.tensors[k].second;
+          const Entry& e = g.tensors[k];
           try {
             std::byte* at = dst + offsets[k - i];
-            prefault_for_reading(h.data, h.nbytes);
-            stage(key, h, at);
-            const size_t used = stored_bytes(key, h), padded = device_bytes(key, h);
+            prefault_for_reading(e.source->data, e.source->nbytes);
+            stage(e, at);
+            const size_t used = stored_bytes(e), padded = device_bytes(e);
             std::memset(at + used, 0, padded - used);
           } catch (...) {
             std::lock_guard<std::mutex> lock(failure_mutex);
@@ -172,24 +211,7 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
       };
       run_on_threads(std::clamp(std::thread::hardware_concurrency(), 1u, 8u), work);
       if (failure) std::rethrow_exception(failure);
-      for (size_t k = i, off = 0; k < j; ++k) {
-        const std::string& key = g.tensors[k].first;
-        const HostTensor& h = *g.tensors[k].second;
-        const size_t padded = device_bytes(key, h);
-        DeviceTensor t;
-        t.buffer = buf;
-        t.offset = off;
-        t.dtype = stored_dtype(key, h);
-        if (is_linear_weight(key, h)) {
-          const int64_t N = h.shape[0], K = h.shape[1];
-          t.shape = {(K + 3) / 4, ops::linear_packed_columns(N), 4};
-          resident_linear_[key] = ops::PackedLinearWeight{t, N, K};
-        } else {
-          t.shape = h.shape;
-          resident_[key] = std::move(t);
-        }
-        off += padded;
-      }
+      for (size_t k = i; k < j; ++k) make_resident(g.tensors[k], buf, offsets[k - i]);
       if (!buf->mapped_data()) buf->upload(dst, size, 0);
       i = j;
     }
@@ -210,9 +232,10 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
 }
 
 void DeviceWeights::evict(const std::string& name, Group& g) {
-  for (auto& [key, h] : g.tensors) {
-    resident_.erase(key);
-    resident_linear_.erase(key);
+  for (const Entry& e : g.tensors) {
+    resident_.erase(e.key);
+    resident_linear_.erase(e.key);
+    resident_conv_.erase(e.key);
   }
   g.buffers.clear();
   g.resident = false;
@@ -282,6 +305,14 @@ const ops::PackedLinearWeight& DeviceWeights::linear(const std::string& key) con
   auto g = group_of_.find(key);
   if (g == group_of_.end()) throw Error("weight '" + key + "' is not part of the architecture");
   throw Error("linear weight '" + key + "' of stage '" + g->second + "' is not resident on the device");
+}
+
+const ops::PackedConv2dWeight& DeviceWeights::conv2d(const std::string& key) const {
+  auto it = resident_conv_.find(key);
+  if (it != resident_conv_.end()) return it->second;
+  auto g = group_of_.find(key);
+  if (g == group_of_.end()) throw Error("weight '" + key + "' is not part of the architecture");
+  throw Error("conv2d weight '" + key + "' of stage '" + g->second + "' is not resident on the device");
 }
 
 size_t DeviceWeights::group_bytes(const std::string& group) const {

@@ -5,9 +5,12 @@
 // tensor a 256-byte aligned range), and evicted (least recently used first)
 // when another stage needs the memory: full-size checkpoints exceed small
 // device heaps (lavapipe: 2 GiB) but every single stage fits.
-// Linear weights (every 2-D ".weight") are repacked on the host while they are
-// uploaded, into the layout of the tiled GEMM (ops::pack_linear_weight), so
-// the device holds one copy and reads it at full speed.
+// Each tensor is stored in the layout its weight-table row names
+// (model/weight_spec.h): Linear weights repacked on the host while they are
+// uploaded into the tiled GEMM's layout (ops::pack_linear_weight), Conv2d
+// filters into the conv kernel's (ops::pack_conv2d_weight_into), the rest as
+// they are. The device holds one copy of each, counted in its group's bytes
+// and evicted with it.
 // Storage: float32, or float16 for the large weight matrices and filters
 // (every ".weight" with 2 or more dims; biases, norms and embeddings stay
 // float32): half the memory, accumulation stays float32 in every kernel.
@@ -19,7 +22,9 @@
 #include <vector>
 
 #include "model/host_tensor.h"
+#include "model/weight_spec.h"
 #include "runtime/buffer.h"
+#include "runtime/ops/conv2d.h"
 #include "runtime/ops/linear.h"
 
 namespace r3 {
@@ -28,7 +33,6 @@ class Context;
 
 // Returns the host tensor stored under a key; throws r3::Error naming a missing key.
 using WeightLookup = std::function<const HostTensor&(const std::string& key)>;
-using WeightKeys = std::vector<std::pair<std::string, std::vector<int64_t>>>;
 
 enum class WeightStorage { F32, F16 };
 const char* weight_storage_name(WeightStorage s);  // "f32" / "f16"
@@ -41,9 +45,10 @@ class DeviceWeights {
   DeviceWeights(Context& ctx, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
   WeightStorage storage() const { return storage_; }
 
-  // Registers a group; every key is looked up and its shape checked now, so a
-  // bad checkpoint fails before any device work. Nothing is uploaded yet.
-  void add_group(const std::string& group, const WeightKeys& keys);
+  // Registers weight-table rows, each in the group named by its stage; every
+  // key is looked up and its shape checked now, so a bad checkpoint fails
+  // before any device work. Nothing is uploaded yet.
+  void add(const std::vector<WeightSpec>& specs);
   // Makes the groups resident, evicting others if the device heap would
   // otherwise overflow (keeping `reserve_bytes` free for activations).
   void require(const std::vector<std::string>& groups, size_t reserve_bytes = size_t(384) << 20);
@@ -56,7 +61,8 @@ class DeviceWeights {
 
   const DeviceTensor& get(const std::string& key) const;  // throws if absent or not resident
   const ops::PackedLinearWeight& linear(const std::string& key) const;  // a packed Linear weight
-  size_t group_bytes(const std::string& group) const;
+  const ops::PackedConv2dWeight& conv2d(const std::string& key) const;  // a packed Conv2d filter
+  size_t group_bytes(const std::string& group) const;  // on the device when resident, layouts included
   size_t total_bytes() const;       // all groups
   size_t resident_bytes() const;
   size_t upload_count() const { return uploads_; }
@@ -64,16 +70,22 @@ class DeviceWeights {
   std::vector<std::string> groups() const;
 
  private:
+  struct Entry {
+    std::string key;           // checkpoint key
+    const HostTensor* source;
+    WeightLayout layout;
+  };
   struct Group {
-    std::vector<std::pair<std::string, const HostTensor*>> tensors;  // checkpoint key, source
+    std::vector<Entry> tensors;
     size_t bytes = 0;
     bool resident = false;
     std::vector<std::shared_ptr<Buffer>> buffers;
   };
-  DType stored_dtype(const std::string& key, const HostTensor& h) const;
-  size_t stored_bytes(const std::string& key, const HostTensor& h) const;
-  size_t device_bytes(const std::string& key, const HostTensor& h) const;  // padded to the alignment
-  void stage(const std::string& key, const HostTensor& h, std::byte* dst) const;
+  DType stored_dtype(const Entry& e) const;
+  size_t stored_bytes(const Entry& e) const;
+  size_t device_bytes(const Entry& e) const;  // padded to the alignment
+  void stage(const Entry& e, std::byte* dst) const;
+  void make_resident(const Entry& e, const std::shared_ptr<Buffer>& buf, size_t offset);
   void upload(const std::string& name, Group& g);
   void evict(const std::string& name, Group& g);
 
@@ -84,6 +96,7 @@ class DeviceWeights {
   std::map<std::string, std::string> group_of_;    // key -> group (first registration wins)
   std::map<std::string, DeviceTensor> resident_;   // key -> tensor
   std::map<std::string, ops::PackedLinearWeight> resident_linear_;  // packed Linear weights
+  std::map<std::string, ops::PackedConv2dWeight> resident_conv_;    // packed Conv2d filters
   std::list<std::string> lru_;                     // resident groups, most recent at the back
   size_t uploads_ = 0;
   double upload_seconds_ = 0;

@@ -13,18 +13,18 @@ double conv(double cout, double cin, double k, double ho, double wo) { return 2 
 
 }  // namespace
 
-StageFlops stage_flops(const NetworkConfig& c, int64_t H, int64_t W) {
+StageFlops stage_flops(const ModelDescription& c, int64_t H, int64_t W) {
   StageFlops s;
   const double P = c.patch_size, h = double(H / c.patch_size), w = double(W / c.patch_size), N = h * w;
-  const double Ce = c.enc_dim, Cd = c.dec_dim;
+  const double Ce = c.enc_embed_dim, Cd = c.dec_embed_dim;
   auto encoder = [&](double cin) { return 2 * N * Ce * cin * P * P + c.enc_depth * block_flops(N, Ce, c.enc_mlp_dim, false, 0); };
   s.target_encoder = encoder(3);
-  if (c.kind == NetworkKind::Regist3R) {
+  if (c.kind == ModelDescription::Kind::Regist3R) {
     s.reference_encoder = encoder(c.ref_in_channels);
     s.reference_decoder = 2 * N * Ce * Cd + (c.dec_depth - 1) * block_flops(N, Cd, c.dec_mlp_dim, false, 0);
   }
   s.target_decoder = 2 * N * Ce * Cd + c.dec_depth * block_flops(N, Cd, c.dec_mlp_dim, true, N);
-  if (c.head == HeadKind::Linear) {
+  if (c.head_type == ModelDescription::HeadType::Linear) {
     s.head = 2 * N * Cd * 4 * P * P;
   } else {
     const auto& L = c.dpt_layer_dims;

@@ -3,7 +3,7 @@
 // image pair at H x W, used by `regist3r bench model` to report GFLOP/s.
 #include <cstdint>
 
-#include "model/network_config.h"
+#include "model/model_description.h"
 
 namespace r3 {
 
@@ -15,6 +15,6 @@ struct StageFlops {
   double head = 0;               // one head
 };
 
-StageFlops stage_flops(const NetworkConfig& cfg, int64_t H, int64_t W);
+StageFlops stage_flops(const ModelDescription& cfg, int64_t H, int64_t W);
 
 }  // namespace r3

@@ -2,10 +2,10 @@
 
 namespace r3 {
 
-std::vector<std::string> forward_tensor_order(const NetworkConfig& cfg) {
+std::vector<std::string> forward_tensor_order(const ModelDescription& cfg) {
   std::vector<std::string> order;
   const int D = cfg.dec_depth;
-  if (cfg.kind == NetworkKind::Regist3R) {
+  if (cfg.kind == ModelDescription::Kind::Regist3R) {
     order = {"ref_input_normalized", "enc_ref", "enc"};
     for (int i = 0; i <= D; ++i) order.push_back("dec_" + std::to_string(i));
     order.insert(order.end(), {"head_raw", "pts3d", "conf"});
@@ -20,14 +20,14 @@ std::vector<std::string> forward_tensor_order(const NetworkConfig& cfg) {
   return order;
 }
 
-std::unique_ptr<NetworkBase> make_network(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup,
+std::unique_ptr<NetworkBase> make_network(Context& ctx, const ModelDescription& cfg, WeightLookup lookup,
                                           WeightStorage storage) {
-  if (cfg.kind == NetworkKind::Regist3R) return std::make_unique<Regist3RNetwork>(ctx, cfg, std::move(lookup), storage);
+  if (cfg.kind == ModelDescription::Kind::Regist3R) return std::make_unique<Regist3RNetwork>(ctx, cfg, std::move(lookup), storage);
   return std::make_unique<Dust3rNetwork>(ctx, cfg, std::move(lookup), storage);
 }
 
 TensorMap run_forward(NetworkBase& net, const SafetensorsFile& in, bool intermediates) {
-  if (net.config().kind == NetworkKind::Regist3R) {
+  if (net.config().kind == ModelDescription::Kind::Regist3R) {
     auto& r = static_cast<Regist3RNetwork&>(net);
     return r.forward(in.at("img_ref"), in.at("pts_ref"), in.at("conf_ref"), in.at("img"), intermediates);
   }

@@ -12,12 +12,12 @@ namespace r3 {
 
 // The order in which intermediates are compared: the first that diverges names
 // the layer at fault.
-std::vector<std::string> forward_tensor_order(const NetworkConfig& cfg);
+std::vector<std::string> forward_tensor_order(const ModelDescription& cfg);
 
 TensorMap run_forward(NetworkBase& net, const SafetensorsFile& inputs, bool intermediates);
 
 // Builds the network for a checkpoint's kind.
-std::unique_ptr<NetworkBase> make_network(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup,
+std::unique_ptr<NetworkBase> make_network(Context& ctx, const ModelDescription& cfg, WeightLookup lookup,
                                           WeightStorage storage = WeightStorage::F32);
 
 }  // namespace r3

@@ -1,5 +1,5 @@
 #pragma once
-// Prediction heads (reference_spec.md §6): the DPT head (act_postprocess with
+// Prediction heads: the DPT head (act_postprocess with
 // transposed convs, layer_rn, four fusion blocks with the crop after the first
 // for odd grids, output convs, bilinear x2 with align_corners=True) and the
 // linear head (pixel shuffle). Both end in head_raw [B, 4, H, W].
@@ -7,20 +7,17 @@
 #include <vector>
 
 #include "model/device_weights.h"
-#include "model/network_config.h"
+#include "model/model_description.h"
 #include "model/transformer.h"
 #include "model/workspace.h"
 
 namespace r3 {
 
-// Checkpoint keys and shapes of a head under `prefix` ("downstream_head." or "downstream_head1.").
-std::vector<std::pair<std::string, std::vector<int64_t>>> head_weight_keys(const std::string& prefix,
-                                                                           const NetworkConfig& cfg);
-
+// The head under `prefix` ("downstream_head." or "downstream_head1.").
 // decout: the decoder token list [enc, blk1, ..., blk_D] (D = dec_depth), each [B*N, dim].
 // Writes head_raw [B, 4, H, W] with H = 16 h, W = 16 w.
 void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
-                 const NetworkConfig& cfg, const TokenGrid& grid, const std::vector<DeviceTensor>& decout,
+                 const ModelDescription& cfg, const TokenGrid& grid, const std::vector<DeviceTensor>& decout,
                  const DeviceTensor& head_raw);
 
 }  // namespace r3

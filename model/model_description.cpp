@@ -3,6 +3,8 @@
 #include <cmath>
 #include <nlohmann/json.hpp>
 
+#include "model/weight_names.h"
+#include "model/weight_schema.h"
 #include "runtime/error.h"
 
 namespace r3 {
@@ -24,67 +26,6 @@ const Shape& derive_from(const WeightMap& w, const std::string& key, size_t rank
     throw Error("checkpoint: tensor '" + key + "' has shape " + it->second.shape_str() + ", expected " +
                 std::to_string(rank) + " dimensions");
   return it->second.shape;
-}
-
-void add_linear(std::vector<TensorSpec>& v, const std::string& name, int64_t out, int64_t in, const std::string& part) {
-  v.push_back({name + ".weight", {out, in}, part});
-  v.push_back({name + ".bias", {out}, part});
-}
-void add_norm(std::vector<TensorSpec>& v, const std::string& name, int64_t c, const std::string& part) {
-  v.push_back({name + ".weight", {c}, part});
-  v.push_back({name + ".bias", {c}, part});
-}
-void add_conv(std::vector<TensorSpec>& v, const std::string& name, int64_t out, int64_t in, int64_t k,
-              const std::string& part, bool bias = true) {
-  v.push_back({name + ".weight", {out, in, k, k}, part});
-  if (bias) v.push_back({name + ".bias", {out}, part});
-}
-void add_block(std::vector<TensorSpec>& v, const std::string& p, int64_t c, int64_t mlp, bool decoder,
-               const std::string& part) {
-  add_norm(v, p + "norm1", c, part);
-  add_linear(v, p + "attn.qkv", 3 * c, c, part);
-  add_linear(v, p + "attn.proj", c, c, part);
-  if (decoder) {
-    for (const char* n : {"projq", "projk", "projv", "proj"}) add_linear(v, p + "cross_attn." + n, c, c, part);
-    add_norm(v, p + "norm2", c, part);
-    add_norm(v, p + "norm3", c, part);
-    add_norm(v, p + "norm_y", c, part);
-  } else {
-    add_norm(v, p + "norm2", c, part);
-  }
-  add_linear(v, p + "mlp.fc1", mlp, c, part);
-  add_linear(v, p + "mlp.fc2", c, mlp, part);
-}
-
-void add_head(std::vector<TensorSpec>& v, const ModelDescription& d, const std::string& p, const std::string& part) {
-  const int64_t C = d.head_out_channels, E = d.enc_embed_dim, D = d.dec_embed_dim;
-  if (d.head_type == ModelDescription::HeadType::Linear) {
-    add_linear(v, p + "proj", C * d.patch_size * d.patch_size, D, part);
-    return;
-  }
-  const std::string q = p + "dpt.";
-  const auto& L = d.dpt_layer_dims;
-  const int64_t F = d.dpt_feature_dim;
-  add_conv(v, q + "act_postprocess.0.0", L[0], E, 1, part);
-  v.push_back({q + "act_postprocess.0.1.weight", {L[0], L[0], 4, 4}, part});  // ConvTranspose: [in, out, k, k]
-  v.push_back({q + "act_postprocess.0.1.bias", {L[0]}, part});
-  add_conv(v, q + "act_postprocess.1.0", L[1], D, 1, part);
-  v.push_back({q + "act_postprocess.1.1.weight", {L[1], L[1], 2, 2}, part});
-  v.push_back({q + "act_postprocess.1.1.bias", {L[1]}, part});
-  add_conv(v, q + "act_postprocess.2.0", L[2], D, 1, part);
-  add_conv(v, q + "act_postprocess.3.0", L[3], D, 1, part);
-  add_conv(v, q + "act_postprocess.3.1", L[3], L[3], 3, part);
-  for (int k = 0; k < 4; ++k)
-    add_conv(v, q + "scratch.layer" + std::to_string(k + 1) + "_rn", F, L[size_t(k)], 3, part, false);
-  for (int r = 1; r <= 4; ++r) {
-    const std::string rn = q + "scratch.refinenet" + std::to_string(r) + ".";
-    add_conv(v, rn + "out_conv", F, F, 1, part);
-    for (const char* u : {"resConfUnit1", "resConfUnit2"})
-      for (const char* c : {"conv1", "conv2"}) add_conv(v, rn + u + "." + c, F, F, 3, part);
-  }
-  add_conv(v, q + "head.0", d.dpt_head_mid_dim, F, 3, part);
-  add_conv(v, q + "head.2", d.dpt_last_dim, d.dpt_head_mid_dim, 3, part);
-  add_conv(v, q + "head.4", C, d.dpt_last_dim, 1, part);
 }
 
 std::pair<std::string, std::pair<double, double>> read_mode(const ModelConfig& c, const std::string& name,
@@ -127,40 +68,22 @@ double json_number(const nlohmann::ordered_json& j) {
 }  // namespace
 
 std::vector<std::string> ModelDescription::head_prefixes() const {
-  if (kind == Kind::Regist3R) return {"downstream_head."};
-  return {"downstream_head1.", "downstream_head2."};
+  if (kind == Kind::Regist3R) return {keys::kHead};
+  return {keys::kHead1, keys::kHead2};
 }
 
-std::vector<TensorSpec> required_tensors(const ModelDescription& d) {
-  std::vector<TensorSpec> v;
-  const int64_t E = d.enc_embed_dim, D = d.dec_embed_dim, p = d.patch_size;
-  const bool regist3r = d.kind == ModelDescription::Kind::Regist3R;
-  add_conv(v, "patch_embed.proj", E, 3, p, "encoder");
-  for (int i = 0; i < d.enc_depth; ++i)
-    add_block(v, "enc_blocks." + std::to_string(i) + ".", E, d.enc_mlp_dim, false, "encoder");
-  add_norm(v, "enc_norm", E, "encoder");
-  if (regist3r) {
-    add_conv(v, "patch_embed_ref.proj", E, d.ref_in_channels, p, "ref_encoder");
-    for (int i = 0; i < d.enc_depth; ++i)
-      add_block(v, "enc_blocks_ref." + std::to_string(i) + ".", E, d.enc_mlp_dim, false, "ref_encoder");
-    add_norm(v, "enc_norm_ref", E, "ref_encoder");
-  }
-  add_linear(v, "decoder_embed", D, E, "decoder");
-  for (int i = 0; i < d.dec_depth; ++i)
-    add_block(v, "dec_blocks." + std::to_string(i) + ".", D, d.dec_mlp_dim, true, "decoder");
-  add_norm(v, "dec_norm", D, "decoder");
-  if (regist3r) {
-    add_linear(v, "decoder_embed_ref", D, E, "ref_decoder");
-    for (int i = 0; i + 1 < d.dec_depth; ++i)
-      add_block(v, "dec_blocks_ref." + std::to_string(i) + ".", D, d.dec_mlp_dim, false, "ref_decoder");
-    add_head(v, d, "downstream_head.", "head");
-  } else {
-    for (int i = 0; i < d.dec_depth; ++i)
-      add_block(v, "dec_blocks2." + std::to_string(i) + ".", D, d.dec_mlp_dim, true, "decoder2");
-    add_head(v, d, "downstream_head1.", "head1");
-    add_head(v, d, "downstream_head2.", "head2");
-  }
-  return v;
+std::string official_constructor(ModelDescription::Kind kind, ModelDescription::HeadType head, int enc_depth,
+                                 int dec_depth) {
+  return std::string(kind == ModelDescription::Kind::DUSt3R ? "AsymmetricCroCo3DStereo" : "Regist3R") +
+         "(pos_embed='RoPE100', patch_embed_cls='ManyAR_PatchEmbed', img_size=(512, 512), head_type='" +
+         (head == ModelDescription::HeadType::Dpt ? "dpt" : "linear") +
+         "', output_mode='pts3d', depth_mode=('exp', -inf, inf), conf_mode=('exp', 1, inf), enc_embed_dim=1024, "
+         "enc_depth=" + std::to_string(enc_depth) + ", enc_num_heads=16, dec_embed_dim=768, dec_depth=" +
+         std::to_string(dec_depth) + ", dec_num_heads=12)";
+}
+
+ModelDescription ModelDescription::official(Kind kind) {
+  return describe_config(parse_constructor(official_constructor(kind, HeadType::Dpt)));
 }
 
 ModelDescription describe_config(const ModelConfig& c) {
@@ -237,8 +160,6 @@ ModelDescription describe_config(const ModelConfig& c) {
   if (d.head_type == ModelDescription::HeadType::Dpt) {
     if (d.dec_depth <= 9) throw Error("model config: a DPT head needs dec_depth > 9, got " + std::to_string(d.dec_depth));
     if (d.patch_size != 16) throw Error("model config: a DPT head needs patch_size 16");
-    const int D = d.dec_depth;
-    d.dpt_hooks = {0, D * 2 / 4, D * 3 / 4, D};
     // The official DPT dims (dust3r/heads/dpt_head.py); describe_model replaces them with the tensors' dims.
     d.dpt_feature_dim = 256;
     d.dpt_head_mid_dim = 128;
@@ -264,7 +185,7 @@ ModelDescription describe_model(const ModelConfig& c, const WeightMap& w) {
   }
 
   // Validate every tensor and count parameters per part.
-  for (const TensorSpec& s : required_tensors(d)) {
+  for (const WeightSpec& s : weight_schema(d)) {
     auto it = w.find(s.name);
     if (it == w.end())
       throw Error("checkpoint: missing tensor '" + s.name + "' (the architecture needs shape " + shape_str(s.shape) + ")");
@@ -303,7 +224,7 @@ std::string ModelDescription::to_json() const {
     j["dpt_head_mid_dim"] = dpt_head_mid_dim;
     j["dpt_last_dim"] = dpt_last_dim;
     j["dpt_layer_dims"] = dpt_layer_dims;
-    j["dpt_hooks"] = dpt_hooks;
+    j["dpt_hooks"] = dpt_hooks();  // derived from dec_depth; kept for readers of the metadata
   }
   j["ref_in_channels"] = ref_in_channels;
   j["param_count"] = param_count;
@@ -355,7 +276,8 @@ ModelDescription ModelDescription::from_json(const std::string& text) {
       d.dpt_head_mid_dim = j.at("dpt_head_mid_dim").get<int>();
       d.dpt_last_dim = j.at("dpt_last_dim").get<int>();
       d.dpt_layer_dims = j.at("dpt_layer_dims").get<std::array<int, 4>>();
-      d.dpt_hooks = j.at("dpt_hooks").get<std::array<int, 4>>();
+      if (j.at("dpt_hooks").get<std::array<int, 4>>() != d.dpt_hooks())
+        throw Error("dpt_hooks do not match dec_depth " + std::to_string(d.dec_depth));
     }
     d.ref_in_channels = j.at("ref_in_channels").get<int>();
     d.param_count = j.at("param_count").get<int64_t>();

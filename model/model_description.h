@@ -1,7 +1,10 @@
 #pragma once
-// What a checkpoint's network is: derived from its constructor arguments and
-// checked against its tensors. Dims the constructor does not carry (the DPT
-// head's feature_dim, last_dim and layer_dims) are read from tensor shapes.
+// What a network is: the one architecture description that the checkpoint
+// loader derives (from the constructor arguments, checked against the
+// tensors), the networks run and the tools print. Dims the constructor does
+// not carry (the DPT head's feature_dim, last_dim and layer_dims) are read
+// from tensor shapes. The tensors themselves are listed by weight_schema()
+// (model/weight_schema.h).
 #include <array>
 #include <cstdint>
 #include <map>
@@ -38,11 +41,12 @@ struct ModelDescription {
   int dpt_head_mid_dim = 0;                    // head.0 output channels (feature_dim / 2 upstream)
   int dpt_last_dim = 0;                        // head.2 output channels
   std::array<int, 4> dpt_layer_dims{};         // act_postprocess.{k}.0 output channels
-  std::array<int, 4> dpt_hooks{};              // [0, D/2, 3D/4, D], D = dec_depth
   int ref_in_channels = 0;                     // Regist3R reference patch embedding input: 7
   int64_t param_count = 0;                     // tensors the architecture uses (shared ones once)
   std::vector<std::pair<std::string, int64_t>> part_params;  // "encoder", "decoder", "head1", ...
 
+  // DPT hooks into the decoder token list [enc, blk1, ..., blk_D]: [0, D/2, 3D/4, D], D = dec_depth.
+  std::array<int, 4> dpt_hooks() const { return {0, dec_depth * 2 / 4, dec_depth * 3 / 4, dec_depth}; }
   int enc_head_dim() const { return enc_embed_dim / enc_num_heads; }
   int dec_head_dim() const { return dec_embed_dim / dec_num_heads; }
   const char* kind_name() const { return kind == Kind::Regist3R ? "Regist3R" : "DUSt3R"; }
@@ -50,20 +54,19 @@ struct ModelDescription {
   // "downstream_head1.", "downstream_head2." (DUSt3R) or "downstream_head." (Regist3R).
   std::vector<std::string> head_prefixes() const;
 
+  // The official full-size architecture (ViT-L/16 encoder 24x1024, ViT-B
+  // decoder 12x768, DPT head 256/128/[96, 192, 384, 768]), from its constructor.
+  static ModelDescription official(Kind kind);
+
   std::string to_json() const;                 // what `convert` stores in __metadata__
   static ModelDescription from_json(const std::string& text);  // throws r3::Error
   bool operator==(const ModelDescription&) const = default;
 };
 
-struct TensorSpec {
-  std::string name;
-  std::vector<int64_t> shape;
-  std::string part;  // which part's parameter count it adds to
-};
-
-// Every tensor the architecture reads, with its shape, in a fixed order. For a
-// DPT head only the `scratch.layer{k}_rn` name of each aliased pair is listed.
-std::vector<TensorSpec> required_tensors(const ModelDescription& d);
+// The official constructor string of `kind` with `head` and the given depths
+// (the full-size model at 24 / 12; smaller depths for quick tests).
+std::string official_constructor(ModelDescription::Kind kind, ModelDescription::HeadType head, int enc_depth = 24,
+                                 int dec_depth = 12);
 
 // Builds the description from the constructor (class name and kwargs, with the
 // official defaults for absent ones) and the tensor shapes, then validates:

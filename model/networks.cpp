@@ -1,7 +1,10 @@
 #include "model/networks.h"
 
 #include "model/pointmap_normalization.h"
+#include "model/weight_names.h"
+#include "model/weight_schema.h"
 
+#include <chrono>
 #include <cmath>
 
 #include "runtime/context.h"
@@ -11,25 +14,12 @@
 namespace r3 {
 namespace {
 
-constexpr const char* kTargetEncoder = "target encoder";
-constexpr const char* kReferenceEncoder = "reference encoder";
-constexpr const char* kReferenceDecoder = "reference decoder";
-constexpr const char* kTargetDecoder = "target decoder";
-constexpr const char* kHead = "head";
-
-using KeyList = std::vector<std::pair<std::string, std::vector<int64_t>>>;
-
-void append(KeyList& a, const KeyList& b) { a.insert(a.end(), b.begin(), b.end()); }
-
-void linear_keys(KeyList& k, const std::string& p, int64_t out, int64_t in) {
-  k.push_back({p + "weight", {out, in}});
-  k.push_back({p + "bias", {out}});
-}
-
-ops::LinearOptions with_bias(const DeviceWeights& w, const std::string& p) {
+// y = x W^T + b with the Linear layer under `p` ("decoder_embed.").
+void record_linear_layer(CommandStream& cs, Context& ctx, const DeviceWeights& w, const std::string& p,
+                         const DeviceTensor& x, const DeviceTensor& y) {
   ops::LinearOptions o;
-  o.bias = &w.get(p + "bias");
-  return o;
+  o.bias = &w.get(keys::bias(p));
+  ops::record_linear(cs, ctx, x, w.linear(keys::weight(p)), y, o);
 }
 
 DeviceTensor new_tensor(Context& ctx, std::vector<int64_t> shape, const std::string& label) {
@@ -51,48 +41,22 @@ HostTensor download_host(const DeviceTensor& t, std::vector<int64_t> shape) {
   return host_floats(std::move(shape), t.download());
 }
 
-std::vector<std::pair<std::string, KeyList>> network_weight_groups(const NetworkConfig& cfg) {
-  std::vector<std::pair<std::string, KeyList>> groups;
-  groups.push_back({kTargetEncoder, encoder_weight_keys(EncoderNames::target(), cfg, 3)});
-  KeyList dec;
-  linear_keys(dec, "decoder_embed.", cfg.dec_dim, cfg.enc_dim);
-  for (int i = 0; i < cfg.dec_depth; ++i)
-    append(dec, block_weight_keys("dec_blocks." + std::to_string(i) + ".", cfg.dec_dim, cfg.dec_mlp_dim, true));
-  dec.push_back({"dec_norm.weight", {cfg.dec_dim}});
-  dec.push_back({"dec_norm.bias", {cfg.dec_dim}});
-  if (cfg.kind == NetworkKind::DUSt3R) {
-    for (int i = 0; i < cfg.dec_depth; ++i)
-      append(dec, block_weight_keys("dec_blocks2." + std::to_string(i) + ".", cfg.dec_dim, cfg.dec_mlp_dim, true));
-    groups.push_back({kTargetDecoder, dec});
-    KeyList heads = head_weight_keys("downstream_head1.", cfg);
-    append(heads, head_weight_keys("downstream_head2.", cfg));
-    groups.push_back({kHead, heads});
-  } else {
-    groups.push_back({kReferenceEncoder, encoder_weight_keys(EncoderNames::reference(), cfg, cfg.ref_in_channels)});
-    KeyList ref;
-    linear_keys(ref, "decoder_embed_ref.", cfg.dec_dim, cfg.enc_dim);
-    for (int j = 0; j + 1 < cfg.dec_depth; ++j)
-      append(ref, block_weight_keys("dec_blocks_ref." + std::to_string(j) + ".", cfg.dec_dim, cfg.dec_mlp_dim, false));
-    groups.push_back({kReferenceDecoder, ref});
-    groups.push_back({kTargetDecoder, dec});
-    groups.push_back({kHead, head_weight_keys("downstream_head.", cfg)});
-  }
-  return groups;
-}
-
-KeyList network_weight_keys(const NetworkConfig& cfg) {
-  KeyList all;
-  for (auto& [name, keys] : network_weight_groups(cfg)) append(all, keys);
-  return all;
-}
-
-NetworkBase::NetworkBase(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage)
-    : ctx_(ctx), cfg_(cfg), weights_(ctx, std::move(lookup), storage), ws_(ctx) {
-  if (cfg.enc_dim % cfg.enc_heads || cfg.dec_dim % cfg.dec_heads)
+void require_runnable(const ModelDescription& d) {
+  if (d.enc_embed_dim % d.enc_num_heads || d.dec_embed_dim % d.dec_num_heads)
     throw Error("model dims are not divisible by the head counts");
-  if (cfg.head == HeadKind::Dpt && cfg.dec_depth <= 9)
-    throw Error("a DPT head needs dec_depth > 9 (got " + std::to_string(cfg.dec_depth) + ")");
-  for (auto& [name, keys] : network_weight_groups(cfg)) weights_.add_group(name, keys);
+  if (d.head_type == ModelDescription::HeadType::Dpt && d.dec_depth <= 9)
+    throw Error("a DPT head needs dec_depth > 9 (got " + std::to_string(d.dec_depth) + ")");
+  if (d.depth_mode != "exp" || d.conf_mode != "exp" || d.head_out_channels != 4)
+    throw Error("unsupported output modes: depth_mode '" + d.depth_mode + "', conf_mode '" + d.conf_mode +
+                "' (only the public ('exp', -inf, inf) / ('exp', 1, inf) are implemented)");
+  if (!(d.depth_min < -1e300 && d.depth_max > 1e300) || d.conf_min != 1 || !(d.conf_max > 1e300))
+    throw Error("unsupported output mode bounds (only depth ('exp', -inf, inf) and conf ('exp', 1, inf))");
+}
+
+NetworkBase::NetworkBase(Context& ctx, const ModelDescription& cfg, WeightLookup lookup, WeightStorage storage)
+    : ctx_(ctx), cfg_(cfg), weights_(ctx, std::move(lookup), storage), ws_(ctx) {
+  require_runnable(cfg);
+  weights_.add(weight_schema(cfg));
 }
 
 TokenGrid NetworkBase::grid(int64_t batch, int64_t H, int64_t W) const {
@@ -110,7 +74,7 @@ DeviceTensor NetworkBase::upload_image(const HostTensor& img, const char* label)
   return DeviceTensor::from_floats(ctx_, img.shape, v, label);
 }
 
-void NetworkBase::require_stage(const std::vector<std::string>& groups) {
+void NetworkBase::run_stage(const std::vector<std::string>& groups, const std::vector<StagePart>& parts) {
   // Room for the activations still to come: a workspace that has reached its
   // size (from earlier calls) needs little more, a fresh one up to 384 MiB.
   const size_t want = size_t(384) << 20, floor = size_t(64) << 20, have = ws_.bytes();
@@ -120,36 +84,35 @@ void NetworkBase::require_stage(const std::vector<std::string>& groups) {
   ws_.set_stage(stage);
   // Activations that outgrow the estimate push out weights this stage does not use.
   ws_.set_reclaimer([this, groups] { return weights_.evict_lru_except(groups); });
-}
 
-void NetworkBase::stage_begin() { stage_start_ = std::chrono::steady_clock::now(); }
-
-void NetworkBase::stage_end(CommandStream& cs, const std::string& stage) {
-  if (!stage_timing_) return;
+  CommandStream cs(ctx_, profiling_, &profile_);
+  auto start = std::chrono::steady_clock::now();
+  for (const StagePart& part : parts) {
+    part.record(cs);
+    if (!stage_timing_) continue;
+    cs.submit_and_wait();
+    const auto now = std::chrono::steady_clock::now();
+    stage_ms_[part.timing_name] += std::chrono::duration<double, std::milli>(now - start).count();
+    start = now;
+  }
   cs.submit_and_wait();
-  auto now = std::chrono::steady_clock::now();
-  stage_ms_[stage] += std::chrono::duration<double, std::milli>(now - stage_start_).count();
-  stage_start_ = now;
 }
 
 DeviceTensor NetworkBase::encode(const DeviceTensor& img) {
   if (img.shape.size() != 4 || img.shape[1] != 3) throw Error("encode: image must be [B, 3, H, W], got " + img.shape_str());
   auto g = grid(img.shape[0], img.shape[2], img.shape[3]);
-  auto out = new_tensor(ctx_, {g.rows(), cfg_.enc_dim}, "encoder features");
-  require_stage({kTargetEncoder});
-  stage_begin();
-  CommandStream cs(ctx_, profiling_, &profile_);
-  record_encoder(cs, ctx_, ws_, weights_, EncoderNames::target(), cfg_, g, img, out);
-  stage_end(cs, "target encoder");
-  cs.submit_and_wait();
+  auto out = new_tensor(ctx_, {g.rows(), cfg_.enc_embed_dim}, "encoder features");
+  run_stage({kStageTargetEncoder}, {{"target encoder", [&](CommandStream& cs) {
+               record_encoder(cs, ctx_, ws_, weights_, EncoderNames::target(), cfg_, g, img, out);
+             }}});
   return out;
 }
 
 // ---------------------------------------------------------------- DUSt3R
 
-Dust3rNetwork::Dust3rNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage)
+Dust3rNetwork::Dust3rNetwork(Context& ctx, const ModelDescription& cfg, WeightLookup lookup, WeightStorage storage)
     : NetworkBase(ctx, cfg, std::move(lookup), storage) {
-  if (cfg.kind != NetworkKind::DUSt3R) throw Error("not a DUSt3R configuration");
+  if (cfg.kind != ModelDescription::Kind::DUSt3R) throw Error("not a DUSt3R configuration");
 }
 
 TensorMap Dust3rNetwork::forward(const HostTensor& img1, const HostTensor& img2, bool intermediates) {
@@ -162,60 +125,58 @@ TensorMap Dust3rNetwork::forward(const HostTensor& img1, const HostTensor& img2,
   both.insert(both.end(), v2.begin(), v2.end());
   auto imgs = DeviceTensor::from_floats(ctx_, {2 * g.batch, 3, img1.shape[2], img1.shape[3]}, both, "images");
   auto enc = encode(imgs);
-  const int64_t M = g.rows(), Ce = cfg_.enc_dim;
+  const int64_t M = g.rows(), Ce = cfg_.enc_embed_dim;
   return forward_encoded(enc.view(0, {M, Ce}), enc.view(M * Ce, {M, Ce}), g, intermediates);
 }
 
 TensorMap Dust3rNetwork::forward_encoded(const DeviceTensor& enc1, const DeviceTensor& enc2, const TokenGrid& g,
                                          bool intermediates) {
-  const int64_t M = g.rows(), Cd = cfg_.dec_dim, D = cfg_.dec_depth;
+  const int64_t M = g.rows(), Cd = cfg_.dec_embed_dim, D = cfg_.dec_depth;
   const int64_t H = g.h * cfg_.patch_size, W = g.w * cfg_.patch_size;
-  require_stage({kTargetDecoder, kHead});
-  stage_begin();
-  CommandStream cs(ctx_, profiling_, &profile_);
   std::vector<DeviceTensor> dec1{enc1}, dec2{enc2};
-  auto f1 = new_tensor(ctx_, {M, Cd}, "dec1_embed"), f2 = new_tensor(ctx_, {M, Cd}, "dec2_embed");
-  ops::record_linear(cs, ctx_, enc1, weights_.linear("decoder_embed.weight"), f1, with_bias(weights_, "decoder_embed."));
-  ops::record_linear(cs, ctx_, enc2, weights_.linear("decoder_embed.weight"), f2, with_bias(weights_, "decoder_embed."));
-  const BlockShape shape{cfg_.dec_dim, cfg_.dec_heads, cfg_.rope_base};
-  DeviceTensor x1 = f1, x2 = f2;
-  for (int64_t i = 0; i < D; ++i) {
-    // Simultaneous update: both blocks read the previous layer's outputs.
-    auto g1 = new_tensor(ctx_, {M, Cd}, "dec1_" + std::to_string(i + 1));
-    auto g2 = new_tensor(ctx_, {M, Cd}, "dec2_" + std::to_string(i + 1));
-    record_decoder_block(cs, ctx_, ws_, weights_, "dec_blocks." + std::to_string(i) + ".", shape, g, x1, g, x2, g1);
-    record_decoder_block(cs, ctx_, ws_, weights_, "dec_blocks2." + std::to_string(i) + ".", shape, g, x2, g, x1, g2);
-    dec1.push_back(g1);
-    dec2.push_back(g2);
-    x1 = g1;
-    x2 = g2;
-  }
-  auto n1 = new_tensor(ctx_, {M, Cd}, "dec1_norm"), n2 = new_tensor(ctx_, {M, Cd}, "dec2_norm");
-  record_norm(cs, ctx_, weights_, "dec_norm.", dec1.back(), n1);
-  record_norm(cs, ctx_, weights_, "dec_norm.", dec2.back(), n2);
-  dec1.back() = n1;
-  dec2.back() = n2;
-  stage_end(cs, "decoders");
+  DeviceTensor raw[2], pts[2], conf[2];
+  auto decoders = [&](CommandStream& cs) {
+    auto f1 = new_tensor(ctx_, {M, Cd}, "dec1_embed"), f2 = new_tensor(ctx_, {M, Cd}, "dec2_embed");
+    record_linear_layer(cs, ctx_, weights_, keys::kDecoderEmbed, enc1, f1);
+    record_linear_layer(cs, ctx_, weights_, keys::kDecoderEmbed, enc2, f2);
+    const BlockShape shape{cfg_.dec_embed_dim, cfg_.dec_num_heads, cfg_.rope_base};
+    DeviceTensor x1 = f1, x2 = f2;
+    for (int i = 0; i < D; ++i) {
+      // Simultaneous update: both blocks read the previous layer's outputs.
+      auto g1 = new_tensor(ctx_, {M, Cd}, "dec1_" + std::to_string(i + 1));
+      auto g2 = new_tensor(ctx_, {M, Cd}, "dec2_" + std::to_string(i + 1));
+      record_decoder_block(cs, ctx_, ws_, weights_, keys::indexed(keys::kDecoderBlocks, i), shape, g, x1, g, x2, g1);
+      record_decoder_block(cs, ctx_, ws_, weights_, keys::indexed(keys::kDecoderBlocks2, i), shape, g, x2, g, x1, g2);
+      dec1.push_back(g1);
+      dec2.push_back(g2);
+      x1 = g1;
+      x2 = g2;
+    }
+    auto n1 = new_tensor(ctx_, {M, Cd}, "dec1_norm"), n2 = new_tensor(ctx_, {M, Cd}, "dec2_norm");
+    record_norm(cs, ctx_, weights_, keys::kDecoderNorm, dec1.back(), n1);
+    record_norm(cs, ctx_, weights_, keys::kDecoderNorm, dec2.back(), n2);
+    dec1.back() = n1;
+    dec2.back() = n2;
+  };
+  auto heads = [&](CommandStream& cs) {
+    for (int v = 0; v < 2; ++v) {
+      raw[v] = new_tensor(ctx_, {g.batch, 4, H, W}, "head_raw");
+      pts[v] = new_tensor(ctx_, {g.batch, H, W, 3}, "pts3d");
+      conf[v] = new_tensor(ctx_, {g.batch, H, W}, "conf");
+      record_head(cs, ctx_, ws_, weights_, v == 0 ? keys::kHead1 : keys::kHead2, cfg_, g, v == 0 ? dec1 : dec2, raw[v]);
+      ops::record_postprocess(cs, ctx_, raw[v], pts[v], conf[v]);
+    }
+  };
+  run_stage({kStageTargetDecoder, kStageHead}, {{"decoders", decoders}, {"heads", heads}});
 
   TensorMap out;
-  DeviceTensor raw[2], pts[2], conf[2];
-  for (int v = 0; v < 2; ++v) {
-    raw[v] = new_tensor(ctx_, {g.batch, 4, H, W}, "head_raw");
-    pts[v] = new_tensor(ctx_, {g.batch, H, W, 3}, "pts3d");
-    conf[v] = new_tensor(ctx_, {g.batch, H, W}, "conf");
-    record_head(cs, ctx_, ws_, weights_, v == 0 ? "downstream_head1." : "downstream_head2.", cfg_, g,
-                v == 0 ? dec1 : dec2, raw[v]);
-    ops::record_postprocess(cs, ctx_, raw[v], pts[v], conf[v]);
-  }
-  stage_end(cs, "heads");
-  cs.submit_and_wait();
   for (int v = 0; v < 2; ++v) {
     const std::string s = std::to_string(v + 1);
     out["pts3d_" + s] = download_host(pts[v], {g.batch, H, W, 3});
     out["conf_" + s] = download_host(conf[v], {g.batch, H, W});
     if (intermediates) {
       const auto& dec = v == 0 ? dec1 : dec2;
-      out["enc_" + s] = download_host(dec[0], {g.batch, g.tokens(), cfg_.enc_dim});
+      out["enc_" + s] = download_host(dec[0], {g.batch, g.tokens(), cfg_.enc_embed_dim});
       for (int64_t i = 0; i <= D; ++i)
         out["dec" + s + "_" + std::to_string(i)] = download_host(dec[size_t(i)], {g.batch, g.tokens(), dec[size_t(i)].shape.back()});
       out["head_raw_" + s] = download_host(raw[v], {g.batch, 4, H, W});
@@ -237,9 +198,9 @@ ReferenceSide ReferenceSide::sample(int64_t i) const {
   return s;
 }
 
-Regist3RNetwork::Regist3RNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage)
+Regist3RNetwork::Regist3RNetwork(Context& ctx, const ModelDescription& cfg, WeightLookup lookup, WeightStorage storage)
     : NetworkBase(ctx, cfg, std::move(lookup), storage) {
-  if (cfg.kind != NetworkKind::Regist3R) throw Error("not a Regist3R configuration");
+  if (cfg.kind != ModelDescription::Kind::Regist3R) throw Error("not a Regist3R configuration");
 }
 
 ReferenceSide Regist3RNetwork::reference_side(const HostTensor& img_ref, const HostTensor& pts_ref,
@@ -268,27 +229,21 @@ ReferenceSide Regist3RNetwork::reference_side(const HostTensor& img_ref, const H
   }
   if (cfg_.ref_in_channels != 7) throw Error("reference encoder expects " + std::to_string(cfg_.ref_in_channels) + " channels");
   side.input = DeviceTensor::from_floats(ctx_, {B, 7, H, W}, in7, "ref_input_normalized");
-  const int64_t M = g.rows(), Cd = cfg_.dec_dim;
-  side.enc = new_tensor(ctx_, {M, cfg_.enc_dim}, "enc_ref");
-  require_stage({kReferenceEncoder});
-  stage_begin();
-  CommandStream cs(ctx_, profiling_, &profile_);
-  record_encoder(cs, ctx_, ws_, weights_, EncoderNames::reference(), cfg_, g, side.input, side.enc);
-  stage_end(cs, kReferenceEncoder);
-  cs.submit_and_wait();
-  require_stage({kReferenceDecoder});
-  stage_begin();
-  side.layers.push_back(new_tensor(ctx_, {M, Cd}, "ref_layer_0"));
-  ops::record_linear(cs, ctx_, side.enc, weights_.linear("decoder_embed_ref.weight"), side.layers[0],
-                     with_bias(weights_, "decoder_embed_ref."));
-  const BlockShape shape{cfg_.dec_dim, cfg_.dec_heads, cfg_.rope_base};
-  for (int j = 0; j + 1 < cfg_.dec_depth; ++j) {
-    side.layers.push_back(new_tensor(ctx_, {M, Cd}, "ref_layer_" + std::to_string(j + 1)));
-    record_block(cs, ctx_, ws_, weights_, "dec_blocks_ref." + std::to_string(j) + ".", shape, g, side.layers[size_t(j)],
-                 side.layers[size_t(j + 1)]);
-  }
-  stage_end(cs, "reference decoder");
-  cs.submit_and_wait();
+  const int64_t M = g.rows(), Cd = cfg_.dec_embed_dim;
+  side.enc = new_tensor(ctx_, {M, cfg_.enc_embed_dim}, "enc_ref");
+  run_stage({kStageReferenceEncoder}, {{"reference encoder", [&](CommandStream& cs) {
+               record_encoder(cs, ctx_, ws_, weights_, EncoderNames::reference(), cfg_, g, side.input, side.enc);
+             }}});
+  run_stage({kStageReferenceDecoder}, {{"reference decoder", [&](CommandStream& cs) {
+               side.layers.push_back(new_tensor(ctx_, {M, Cd}, "ref_layer_0"));
+               record_linear_layer(cs, ctx_, weights_, keys::kRefDecoderEmbed, side.enc, side.layers[0]);
+               const BlockShape shape{cfg_.dec_embed_dim, cfg_.dec_num_heads, cfg_.rope_base};
+               for (int j = 0; j + 1 < cfg_.dec_depth; ++j) {
+                 side.layers.push_back(new_tensor(ctx_, {M, Cd}, "ref_layer_" + std::to_string(j + 1)));
+                 record_block(cs, ctx_, ws_, weights_, keys::indexed(keys::kRefDecoderBlocks, j), shape, g,
+                              side.layers[size_t(j)], side.layers[size_t(j + 1)]);
+               }
+             }}});
   return side;
 }
 
@@ -304,13 +259,13 @@ TensorMap Regist3RNetwork::forward(const HostTensor& img_ref, const HostTensor& 
   std::vector<DeviceTensor> targets;
   for (int64_t b = 0; b < B; ++b) {
     refs.push_back(&samples[size_t(b)]);
-    targets.push_back(enc.view(b * N * cfg_.enc_dim, {N, cfg_.enc_dim}));
+    targets.push_back(enc.view(b * N * cfg_.enc_embed_dim, {N, cfg_.enc_embed_dim}));
   }
   auto out = register_targets(refs, targets, intermediates);
   if (intermediates) {
     const int64_t H = img.shape[2], W = img.shape[3];
     out["ref_input_normalized"] = download_host(side.input, {B, 7, H, W});
-    out["enc_ref"] = download_host(side.enc, {B, N, cfg_.enc_dim});
+    out["enc_ref"] = download_host(side.enc, {B, N, cfg_.enc_embed_dim});
   }
   return out;
 }
@@ -320,7 +275,7 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
   if (refs.empty() || refs.size() != targets.size()) throw Error("register_targets: one reference side per target");
   const int64_t B = int64_t(refs.size());
   const TokenGrid g{B, refs[0]->grid.h, refs[0]->grid.w};
-  const int64_t N = g.tokens(), M = g.rows(), Ce = cfg_.enc_dim, Cd = cfg_.dec_dim, D = cfg_.dec_depth;
+  const int64_t N = g.tokens(), M = g.rows(), Ce = cfg_.enc_embed_dim, Cd = cfg_.dec_embed_dim, D = cfg_.dec_depth;
   const int64_t H = g.h * cfg_.patch_size, W = g.w * cfg_.patch_size;
   for (int64_t b = 0; b < B; ++b) {
     if (refs[size_t(b)]->grid.batch != 1 || refs[size_t(b)]->grid.h != g.h || refs[size_t(b)]->grid.w != g.w ||
@@ -328,52 +283,54 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
       throw Error("register_targets: reference sides must be single samples of the same size");
     if (targets[size_t(b)].numel() != N * Ce) throw Error("register_targets: target features of the wrong size");
   }
-  require_stage({kTargetDecoder, kHead});
-  stage_begin();
-  CommandStream cs(ctx_, profiling_, &profile_);
-  // Gather the batch: target features and each reference layer, sample by sample.
-  // Per-sample tensors already laid out back to back in one buffer (a batch's
-  // own reference side, features encoded as a batch) are used in place;
-  // anything else is copied into a batch tensor.
-  auto gather = [&](const std::vector<DeviceTensor>& parts, int64_t C, const char* label) -> DeviceTensor {
-    bool contiguous = true;
-    for (int64_t b = 0; b < B && contiguous; ++b)
-      contiguous = parts[size_t(b)].buffer == parts[0].buffer &&
-                   parts[size_t(b)].offset == parts[0].offset + VkDeviceSize(b * N * C) * 4;
-    if (contiguous) return parts[0].view(0, {M, C});
-    auto t = new_tensor(ctx_, {M, C}, label);
-    for (int64_t b = 0; b < B; ++b) cs.copy(parts[size_t(b)], t.view(b * N * C, {N, C}));
-    return t;
+  std::vector<DeviceTensor> dec;
+  DeviceTensor enc, raw, pts, conf;
+  auto decoder = [&](CommandStream& cs) {
+    // Gather the batch: target features and each reference layer, sample by sample.
+    // Per-sample tensors already laid out back to back in one buffer (a batch's
+    // own reference side, features encoded as a batch) are used in place;
+    // anything else is copied into a batch tensor.
+    auto gather = [&](const std::vector<DeviceTensor>& parts, int64_t C, const char* label) -> DeviceTensor {
+      bool contiguous = true;
+      for (int64_t b = 0; b < B && contiguous; ++b)
+        contiguous = parts[size_t(b)].buffer == parts[0].buffer &&
+                     parts[size_t(b)].offset == parts[0].offset + VkDeviceSize(b * N * C) * 4;
+      if (contiguous) return parts[0].view(0, {M, C});
+      auto t = new_tensor(ctx_, {M, C}, label);
+      for (int64_t b = 0; b < B; ++b) cs.copy(parts[size_t(b)], t.view(b * N * C, {N, C}));
+      return t;
+    };
+    enc = gather(targets, Ce, "enc");
+    std::vector<DeviceTensor> R;
+    for (int64_t i = 0; i < D; ++i) {
+      std::vector<DeviceTensor> layer;
+      for (auto* r : refs) layer.push_back(r->layers[size_t(i)]);
+      R.push_back(gather(layer, Cd, "ref_layer_batch"));
+    }
+    dec = {enc};
+    auto t = new_tensor(ctx_, {M, Cd}, "dec_embed");
+    record_linear_layer(cs, ctx_, weights_, keys::kDecoderEmbed, enc, t);
+    const BlockShape shape{cfg_.dec_embed_dim, cfg_.dec_num_heads, cfg_.rope_base};
+    for (int i = 0; i < D; ++i) {
+      auto o = new_tensor(ctx_, {M, Cd}, "dec_" + std::to_string(i + 1));
+      // Target block i cross-attends to reference output i (block 0 to the plain projection).
+      record_decoder_block(cs, ctx_, ws_, weights_, keys::indexed(keys::kDecoderBlocks, i), shape, g, t, g,
+                           R[size_t(i)], o);
+      dec.push_back(o);
+      t = o;
+    }
+    auto normed = new_tensor(ctx_, {M, Cd}, "dec_norm");
+    record_norm(cs, ctx_, weights_, keys::kDecoderNorm, dec.back(), normed);
+    dec.back() = normed;
   };
-  auto enc = gather(targets, Ce, "enc");
-  std::vector<DeviceTensor> R;
-  for (int64_t i = 0; i < D; ++i) {
-    std::vector<DeviceTensor> layer;
-    for (auto* r : refs) layer.push_back(r->layers[size_t(i)]);
-    R.push_back(gather(layer, Cd, "ref_layer_batch"));
-  }
-  std::vector<DeviceTensor> dec{enc};
-  auto t = new_tensor(ctx_, {M, Cd}, "dec_embed");
-  ops::record_linear(cs, ctx_, enc, weights_.linear("decoder_embed.weight"), t, with_bias(weights_, "decoder_embed."));
-  const BlockShape shape{cfg_.dec_dim, cfg_.dec_heads, cfg_.rope_base};
-  for (int64_t i = 0; i < D; ++i) {
-    auto o = new_tensor(ctx_, {M, Cd}, "dec_" + std::to_string(i + 1));
-    // Target block i cross-attends to reference output i (block 0 to the plain projection).
-    record_decoder_block(cs, ctx_, ws_, weights_, "dec_blocks." + std::to_string(i) + ".", shape, g, t, g, R[size_t(i)], o);
-    dec.push_back(o);
-    t = o;
-  }
-  auto normed = new_tensor(ctx_, {M, Cd}, "dec_norm");
-  record_norm(cs, ctx_, weights_, "dec_norm.", dec.back(), normed);
-  dec.back() = normed;
-  stage_end(cs, "target decoder");
-  auto raw = new_tensor(ctx_, {B, 4, H, W}, "head_raw");
-  auto pts = new_tensor(ctx_, {B, H, W, 3}, "pts3d");
-  auto conf = new_tensor(ctx_, {B, H, W}, "conf");
-  record_head(cs, ctx_, ws_, weights_, "downstream_head.", cfg_, g, dec, raw);
-  ops::record_postprocess(cs, ctx_, raw, pts, conf);
-  stage_end(cs, "head");
-  cs.submit_and_wait();
+  auto head = [&](CommandStream& cs) {
+    raw = new_tensor(ctx_, {B, 4, H, W}, "head_raw");
+    pts = new_tensor(ctx_, {B, H, W, 3}, "pts3d");
+    conf = new_tensor(ctx_, {B, H, W}, "conf");
+    record_head(cs, ctx_, ws_, weights_, keys::kHead, cfg_, g, dec, raw);
+    ops::record_postprocess(cs, ctx_, raw, pts, conf);
+  };
+  run_stage({kStageTargetDecoder, kStageHead}, {{"target decoder", decoder}, {"head", head}});
 
   // De-normalise into the world frame: pts * s + m (no +1e-8 here), per sample.
   auto p = pts.download();

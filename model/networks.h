@@ -9,7 +9,7 @@
 // Weights are uploaded once, activations come from a reused workspace. Besides
 // the plain forward there is the reuse API the pipeline needs: encode an image
 // once, compute a reference side once, register many targets in one batch.
-#include <chrono>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -17,7 +17,7 @@
 
 #include "model/device_weights.h"
 #include "model/heads.h"
-#include "model/network_config.h"
+#include "model/model_description.h"
 #include "model/pointmap_normalization.h"
 #include "model/vit_encoder.h"
 #include "model/workspace.h"
@@ -28,15 +28,20 @@ using TensorMap = std::map<std::string, HostTensor>;
 
 HostTensor download_host(const DeviceTensor& t, std::vector<int64_t> shape);
 
+// Throws r3::Error unless the networks can run `d`: head counts dividing the
+// widths, dec_depth > 9 for a DPT head, and the public output modes (depth
+// ('exp', -inf, inf), confidence ('exp', 1, inf)).
+void require_runnable(const ModelDescription& d);
+
 class NetworkBase {
  public:
-  NetworkBase(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
-  const NetworkConfig& config() const { return cfg_; }
+  NetworkBase(Context& ctx, const ModelDescription& cfg, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
+  const ModelDescription& config() const { return cfg_; }
   Context& context() { return ctx_; }
   size_t weight_bytes() const { return weights_.total_bytes(); }
   DeviceWeights& weights() { return weights_; }
-  // Frees the device memory this network holds (weights and workspace); the
-  // next call uploads what it needs again.
+  // Frees the device memory this network holds (weights, packed layouts
+  // included, and workspace); the next call uploads what it needs again.
   void release_device_memory() {
     weights_.release_all();
     ws_.clear();
@@ -58,24 +63,30 @@ class NetworkBase {
   std::vector<DispatchTiming>& profile() { return profile_; }
 
  protected:
-  void require_stage(const std::vector<std::string>& groups);  // weights of a stage resident
-  void stage_begin();
-  void stage_end(CommandStream& cs, const std::string& stage);  // submits when timing
+  // One timed part of a stage, recorded on the stage's command stream.
+  struct StagePart {
+    std::string timing_name;  // its entry in stage_ms()
+    std::function<void(CommandStream&)> record;
+  };
+  // Runs a stage: makes the weight groups resident (activations that outgrow
+  // the estimate may evict other groups, never these), records the parts in
+  // order on one command stream and waits for the device. With stage timing
+  // on, each part is submitted on its own and its wall time accumulated.
+  void run_stage(const std::vector<std::string>& groups, const std::vector<StagePart>& parts);
 
   bool stage_timing_ = false;
   bool profiling_ = false;
   std::vector<DispatchTiming> profile_;
   std::map<std::string, double> stage_ms_;
-  std::chrono::steady_clock::time_point stage_start_;
   Context& ctx_;
-  NetworkConfig cfg_;
+  ModelDescription cfg_;
   DeviceWeights weights_;
   Workspace ws_;
 };
 
 class Dust3rNetwork : public NetworkBase {
  public:
-  Dust3rNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
+  Dust3rNetwork(Context& ctx, const ModelDescription& cfg, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
   // img1, img2: [B,3,H,W]. Outputs pts3d_1, conf_1, pts3d_2, conf_2; with
   // `intermediates` also enc_1, enc_2, dec1_i, dec2_i, head_raw_1, head_raw_2.
   TensorMap forward(const HostTensor& img1, const HostTensor& img2, bool intermediates = false);
@@ -98,7 +109,7 @@ struct ReferenceSide {
 
 class Regist3RNetwork : public NetworkBase {
  public:
-  Regist3RNetwork(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
+  Regist3RNetwork(Context& ctx, const ModelDescription& cfg, WeightLookup lookup, WeightStorage storage = WeightStorage::F32);
 
   // img_ref [B,3,H,W], pts_ref [B,H,W,3] (world frame), conf_ref [B,H,W], img [B,3,H,W].
   // Outputs pts3d [B,H,W,3] (world frame), conf [B,H,W]; with `intermediates`
@@ -113,9 +124,5 @@ class Regist3RNetwork : public NetworkBase {
   TensorMap register_targets(const std::vector<const ReferenceSide*>& refs, const std::vector<DeviceTensor>& targets,
                              bool intermediates = false);
 };
-
-// Checkpoint keys and shapes the architecture needs, by residency group (stage).
-std::vector<std::pair<std::string, WeightKeys>> network_weight_groups(const NetworkConfig& cfg);
-WeightKeys network_weight_keys(const NetworkConfig& cfg);
 
 }  // namespace r3

@@ -2,12 +2,12 @@
 
 #include <cmath>
 
-#include "model/networks.h"
+#include "model/weight_schema.h"
 
 namespace r3 {
 
-RandomWeights::RandomWeights(const NetworkConfig& cfg, uint32_t seed) : seed_(seed) {
-  for (auto& [k, s] : network_weight_keys(cfg)) shapes_[k] = s;
+RandomWeights::RandomWeights(const ModelDescription& cfg, uint32_t seed) : seed_(seed) {
+  for (const WeightSpec& s : weight_schema(cfg)) shapes_[s.name] = s.shape;
 }
 
 const HostTensor& RandomWeights::get(const std::string& key) {

@@ -9,13 +9,13 @@
 #include <vector>
 
 #include "model/device_weights.h"
-#include "model/network_config.h"
+#include "model/model_description.h"
 
 namespace r3 {
 
 class RandomWeights {
  public:
-  RandomWeights(const NetworkConfig& cfg, uint32_t seed = 1);
+  RandomWeights(const ModelDescription& cfg, uint32_t seed = 1);
   // Generates (and caches until release()) the tensor for `key`.
   const HostTensor& get(const std::string& key);
   WeightLookup lookup() {

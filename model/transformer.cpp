@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "model/weight_names.h"
 #include "runtime/ops/attention.h"
 #include "runtime/ops/layer_norm.h"
 #include "runtime/ops/linear.h"
@@ -10,41 +11,21 @@
 
 namespace r3 {
 
-std::vector<std::pair<std::string, std::vector<int64_t>>> block_weight_keys(const std::string& p, int dim,
-                                                                            int mlp_dim, bool decoder) {
-  const int64_t C = dim, H = mlp_dim;
-  std::vector<std::pair<std::string, std::vector<int64_t>>> k = {
-      {p + "norm1.weight", {C}},          {p + "norm1.bias", {C}},
-      {p + "attn.qkv.weight", {3 * C, C}}, {p + "attn.qkv.bias", {3 * C}},
-      {p + "attn.proj.weight", {C, C}},    {p + "attn.proj.bias", {C}},
-      {p + "norm2.weight", {C}},          {p + "norm2.bias", {C}},
-      {p + "mlp.fc1.weight", {H, C}},      {p + "mlp.fc1.bias", {H}},
-      {p + "mlp.fc2.weight", {C, H}},      {p + "mlp.fc2.bias", {C}},
-  };
-  if (decoder) {
-    for (const char* n : {"projq", "projk", "projv", "proj"}) {
-      k.push_back({p + "cross_attn." + n + ".weight", {C, C}});
-      k.push_back({p + "cross_attn." + n + ".bias", {C}});
-    }
-    for (const char* n : {"norm3", "norm_y"}) {
-      k.push_back({p + n + ".weight", {C}});
-      k.push_back({p + n + ".bias", {C}});
-    }
-  }
-  return k;
-}
-
 void record_norm(CommandStream& cs, Context& ctx, const DeviceWeights& w, const std::string& prefix,
                  const DeviceTensor& x, const DeviceTensor& y) {
-  ops::record_layer_norm(cs, ctx, x, w.get(prefix + "weight"), w.get(prefix + "bias"), y, kLayerNormEps);
+  ops::record_layer_norm(cs, ctx, x, w.get(keys::weight(prefix)), w.get(keys::bias(prefix)), y, kLayerNormEps);
 }
 
 namespace {
 
 ops::LinearOptions bias_of(const DeviceWeights& w, const std::string& prefix) {
   ops::LinearOptions o;
-  o.bias = &w.get(prefix + "bias");
+  o.bias = &w.get(keys::bias(prefix));
   return o;
+}
+
+const ops::PackedLinearWeight& linear_of(const DeviceWeights& w, const std::string& prefix) {
+  return w.linear(keys::weight(prefix));
 }
 
 ops::RopeParams rope_params(Workspace& ws, const TokenGrid& g, int64_t row_stride, int64_t col_offset,
@@ -68,9 +49,9 @@ void record_self_attention(CommandStream& cs, Context& ctx, Workspace& ws, const
                            const TokenGrid& g, const DeviceTensor& x_in, const DeviceTensor& x_out) {
   const int64_t M = g.rows(), C = s.dim;
   auto xn = ws.get("norm", {M, C});
-  record_norm(cs, ctx, w, prefix + norm + ".", x_in, xn);
+  record_norm(cs, ctx, w, prefix + norm, x_in, xn);
   auto qkv = ws.get("qkv", {M, 3 * C});
-  ops::record_linear(cs, ctx, xn, w.linear(prefix + "attn.qkv.weight"), qkv, bias_of(w, prefix + "attn.qkv."));
+  ops::record_linear(cs, ctx, xn, linear_of(w, prefix + keys::kQkv), qkv, bias_of(w, prefix + keys::kQkv));
   // q and k are adjacent column ranges [0, C) and [C, 2C): one RoPE pass over 2 x heads.
   ops::record_rope2d(cs, ctx, qkv, rope_params(ws, g, 3 * C, 0, 2 * s.heads, s));
   auto att = ws.get("attn", {M, C});
@@ -85,9 +66,9 @@ void record_self_attention(CommandStream& cs, Context& ctx, Workspace& ws, const
   a.v_offset = 2 * C;
   a.scale = 1.0f / std::sqrt(float(s.head_dim()));
   ops::record_attention(cs, ctx, qkv, qkv, qkv, att, a);
-  auto o = bias_of(w, prefix + "attn.proj.");
+  auto o = bias_of(w, prefix + keys::kAttnProj);
   o.residual = &x_in;
-  ops::record_linear(cs, ctx, att, w.linear(prefix + "attn.proj.weight"), x_out, o);
+  ops::record_linear(cs, ctx, att, linear_of(w, prefix + keys::kAttnProj), x_out, o);
 }
 
 // x_out = x_in + fc2(GELU(fc1(norm(x_in)))).
@@ -96,15 +77,15 @@ void record_mlp(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeig
                 const DeviceTensor& x_out) {
   const int64_t C = s.dim;
   auto xn = ws.get("norm", {M, C});
-  record_norm(cs, ctx, w, prefix + norm + ".", x_in, xn);
-  const auto& fc1 = w.linear(prefix + "mlp.fc1.weight");
+  record_norm(cs, ctx, w, prefix + norm, x_in, xn);
+  const auto& fc1 = linear_of(w, prefix + keys::kFc1);
   auto hidden = ws.get("hidden", {M, fc1.n});
-  auto o1 = bias_of(w, prefix + "mlp.fc1.");
+  auto o1 = bias_of(w, prefix + keys::kFc1);
   o1.activation = ops::Activation::Gelu;
   ops::record_linear(cs, ctx, xn, fc1, hidden, o1);
-  auto o2 = bias_of(w, prefix + "mlp.fc2.");
+  auto o2 = bias_of(w, prefix + keys::kFc2);
   o2.residual = &x_in;
-  ops::record_linear(cs, ctx, hidden, w.linear(prefix + "mlp.fc2.weight"), x_out, o2);
+  ops::record_linear(cs, ctx, hidden, linear_of(w, prefix + keys::kFc2), x_out, o2);
 }
 
 }  // namespace
@@ -112,8 +93,8 @@ void record_mlp(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeig
 void record_block(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
                   const BlockShape& s, const TokenGrid& g, const DeviceTensor& x_in, const DeviceTensor& x_out) {
   auto mid = ws.get("residual_a", {g.rows(), s.dim});
-  record_self_attention(cs, ctx, ws, w, prefix, "norm1", s, g, x_in, mid);
-  record_mlp(cs, ctx, ws, w, prefix, "norm2", s, g.rows(), mid, x_out);
+  record_self_attention(cs, ctx, ws, w, prefix, keys::kNorm1, s, g, x_in, mid);
+  record_mlp(cs, ctx, ws, w, prefix, keys::kNorm2, s, g.rows(), mid, x_out);
 }
 
 void record_decoder_block(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w,
@@ -122,17 +103,17 @@ void record_decoder_block(CommandStream& cs, Context& ctx, Workspace& ws, const 
                           const DeviceTensor& x_out) {
   const int64_t M = xg.rows(), Mk = yg.rows(), C = s.dim;
   auto x1 = ws.get("residual_a", {M, C});
-  record_self_attention(cs, ctx, ws, w, prefix, "norm1", s, xg, x_in, x1);
+  record_self_attention(cs, ctx, ws, w, prefix, keys::kNorm1, s, xg, x_in, x1);
 
   // Cross-attention: queries from norm2(x1), keys and values from norm_y(y).
   auto yn = ws.get("norm_y", {Mk, C});
-  record_norm(cs, ctx, w, prefix + "norm_y.", y, yn);
+  record_norm(cs, ctx, w, prefix + keys::kNormY, y, yn);
   auto xn = ws.get("norm", {M, C});
-  record_norm(cs, ctx, w, prefix + "norm2.", x1, xn);
+  record_norm(cs, ctx, w, prefix + keys::kNorm2, x1, xn);
   auto q = ws.get("q", {M, C}), k = ws.get("k", {Mk, C}), v = ws.get("v", {Mk, C});
-  ops::record_linear(cs, ctx, xn, w.linear(prefix + "cross_attn.projq.weight"), q, bias_of(w, prefix + "cross_attn.projq."));
-  ops::record_linear(cs, ctx, yn, w.linear(prefix + "cross_attn.projk.weight"), k, bias_of(w, prefix + "cross_attn.projk."));
-  ops::record_linear(cs, ctx, yn, w.linear(prefix + "cross_attn.projv.weight"), v, bias_of(w, prefix + "cross_attn.projv."));
+  ops::record_linear(cs, ctx, xn, linear_of(w, prefix + keys::kCrossQ), q, bias_of(w, prefix + keys::kCrossQ));
+  ops::record_linear(cs, ctx, yn, linear_of(w, prefix + keys::kCrossK), k, bias_of(w, prefix + keys::kCrossK));
+  ops::record_linear(cs, ctx, yn, linear_of(w, prefix + keys::kCrossV), v, bias_of(w, prefix + keys::kCrossV));
   ops::record_rope2d(cs, ctx, q, rope_params(ws, xg, C, 0, s.heads, s));
   ops::record_rope2d(cs, ctx, k, rope_params(ws, yg, C, 0, s.heads, s));
   auto att = ws.get("attn", {M, C});
@@ -147,11 +128,11 @@ void record_decoder_block(CommandStream& cs, Context& ctx, Workspace& ws, const 
   a.scale = 1.0f / std::sqrt(float(s.head_dim()));
   ops::record_attention(cs, ctx, q, k, v, att, a);
   auto x2 = ws.get("residual_b", {M, C});
-  auto o = bias_of(w, prefix + "cross_attn.proj.");
+  auto o = bias_of(w, prefix + keys::kCrossProj);
   o.residual = &x1;
-  ops::record_linear(cs, ctx, att, w.linear(prefix + "cross_attn.proj.weight"), x2, o);
+  ops::record_linear(cs, ctx, att, linear_of(w, prefix + keys::kCrossProj), x2, o);
 
-  record_mlp(cs, ctx, ws, w, prefix, "norm3", s, M, x2, x_out);
+  record_mlp(cs, ctx, ws, w, prefix, keys::kNorm3, s, M, x2, x_out);
 }
 
 }  // namespace r3

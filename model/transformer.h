@@ -1,5 +1,5 @@
 #pragma once
-// ViT blocks of CroCo/DUSt3R/Regist3R (reference_spec.md §3): the encoder
+// ViT blocks of CroCo/DUSt3R/Regist3R: the encoder
 // Block (self-attention + MLP) and the DecoderBlock (self-attention,
 // cross-attention to a memory with its own norm_y, MLP). Pre-norm, LayerNorm
 // eps 1e-6, exact GELU, 2D RoPE on q and k.
@@ -23,10 +23,6 @@ struct BlockShape {
   float rope_base = 100.f;
   int head_dim() const { return dim / heads; }
 };
-
-// Checkpoint keys (and shapes) of one block under `prefix` ("enc_blocks.3.").
-std::vector<std::pair<std::string, std::vector<int64_t>>> block_weight_keys(const std::string& prefix, int dim,
-                                                                            int mlp_dim, bool decoder);
 
 constexpr float kLayerNormEps = 1e-6f;
 

@@ -31,21 +31,9 @@ const DeviceTensor& Workspace::rope_table(int64_t positions, int64_t head_dim, f
   return it->second;
 }
 
-const ops::PackedConv2dWeight& Workspace::packed_conv(CommandStream& cs, const std::string& key,
-                                                       const DeviceTensor& w) {
-  auto it = packed_convs_.find(key);
-  if (it == packed_convs_.end())
-    it = packed_convs_
-             .emplace(key, with_reclaim([&] { return ops::record_pack_conv2d_weight(cs, ctx_, w, key + " (packed)"); },
-                                        "packed conv weights '" + key + "'"))
-             .first;
-  return it->second;
-}
-
 size_t Workspace::bytes() const {
   size_t b = 0;
   for (auto& [k, v] : slots_) b += v ? v->size() : 0;
-  for (auto& [k, v] : packed_convs_) b += v.packed.bytes();
   return b;
 }
 

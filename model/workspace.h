@@ -1,7 +1,9 @@
 #pragma once
 // Activation memory reused across layers and calls: each named slot is one
 // buffer that grows to the largest request and is handed out as a view. The
-// command stream's hazard tracking orders reuse within a batch.
+// command stream's hazard tracking orders reuse within a batch. Besides the
+// activations it holds the RoPE tables; weights, in every layout, belong to
+// DeviceWeights.
 #include <functional>
 #include <map>
 #include <string>
@@ -10,7 +12,6 @@
 #include "runtime/buffer.h"
 #include "runtime/command_stream.h"
 #include "runtime/error.h"
-#include "runtime/ops/conv2d.h"
 
 namespace r3 {
 
@@ -30,12 +31,7 @@ class Workspace {
   void clear() {
     slots_.clear();
     rope_tables_.clear();
-    packed_convs_.clear();
   }
-  // Conv weights in the conv kernel's packed layout, packed once (recorded on
-  // `cs` the first time) per checkpoint key; a derived copy that stays valid
-  // when the source weights are evicted.
-  const ops::PackedConv2dWeight& packed_conv(CommandStream& cs, const std::string& key, const DeviceTensor& w);
   // The 2D RoPE cos/sin table for `positions` rows and columns (built once per key).
   const DeviceTensor& rope_table(int64_t positions, int64_t head_dim, float base);
 
@@ -58,7 +54,6 @@ class Workspace {
   Context& ctx_;
   std::map<std::string, std::shared_ptr<Buffer>> slots_;
   std::map<std::string, DeviceTensor> rope_tables_;
-  std::map<std::string, ops::PackedConv2dWeight> packed_convs_;
   std::string stage_ = "?";
   std::function<bool()> reclaim_;
 };

@@ -6,6 +6,7 @@
 
 #include "model/flops.h"
 #include "model/pointmap_normalization.h"
+#include "model/weight_schema.h"
 #include "pipeline/affinity.h"
 #include "pipeline/focal.h"
 #include "pipeline/image_io.h"
@@ -50,10 +51,10 @@ std::string batch_shape_class(int width, int height) {
   return "pipeline batch " + std::to_string(width) + "x" + std::to_string(height);
 }
 
-bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const NetworkConfig& cfg) {
-  for (auto& [key, shape] : encoder_weight_keys(EncoderNames::target(), cfg, 3)) {
-    const HostTensor& x = a(key);
-    const HostTensor& y = b(key);
+bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const ModelDescription& cfg) {
+  for (const WeightSpec& spec : weight_schema_stage(cfg, kStageTargetEncoder)) {
+    const HostTensor& x = a(spec.name);
+    const HostTensor& y = b(spec.name);
     if (x.dtype != y.dtype || x.shape != y.shape || x.nbytes != y.nbytes || std::memcmp(x.data, y.data, x.nbytes) != 0)
       return false;
   }
@@ -99,12 +100,12 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
   Reconstruction rec;
   if (opt.batch < 0) throw Error("--batch must be >= 1 (or 0: by measurement), got " + std::to_string(opt.batch));
   if (opt.size != 512 && opt.size != 224) throw Error("--size must be 512 or 224, got " + std::to_string(opt.size));
-  const NetworkConfig& dcfg = dust3r.config();
+  const ModelDescription& dcfg = dust3r.config();
   if (regist3r) {
-    const NetworkConfig& rcfg = regist3r->config();
-    if (rcfg.enc_dim != dcfg.enc_dim || rcfg.patch_size != dcfg.patch_size)
+    const ModelDescription& rcfg = regist3r->config();
+    if (rcfg.enc_embed_dim != dcfg.enc_embed_dim || rcfg.patch_size != dcfg.patch_size)
       throw Error("the DUSt3R and Regist3R checkpoints differ in encoder width or patch size (" +
-                  std::to_string(dcfg.enc_dim) + " vs " + std::to_string(rcfg.enc_dim) + ")");
+                  std::to_string(dcfg.enc_embed_dim) + " vs " + std::to_string(rcfg.enc_embed_dim) + ")");
   }
 
   // 1. Images.
@@ -131,7 +132,7 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
     batch = e ? std::max(1, e->config.get("batch", 8)) : 8;
   }
   rec.batch = batch;
-  const int64_t Ce = dcfg.enc_dim;
+  const int64_t Ce = dcfg.enc_embed_dim;
   const StageFlops fl = stage_flops(dcfg, H, W);
 
   // 2. Encode every image once (DUSt3R encoder), affinity from the features.

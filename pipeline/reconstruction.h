@@ -71,6 +71,6 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
 void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& options, Progress& progress);
 
 // True when the two checkpoints' target encoders (patch_embed, enc_blocks, enc_norm) are bit-identical.
-bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const NetworkConfig& cfg);
+bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const ModelDescription& cfg);
 
 }  // namespace r3

@@ -15,6 +15,7 @@
 #include "model/model_config.h"
 #include "model/model_description.h"
 #include "model/pth_writer.h"
+#include "model/weight_schema.h"
 
 namespace r3::test {
 
@@ -53,8 +54,8 @@ inline std::vector<std::pair<std::string, HostTensor>> tiny_weights(const std::s
   d.dpt_head_mid_dim = 4;
   d.dpt_last_dim = 4;
   d.dpt_layer_dims = {4, 8, 12, 16};
-  std::vector<TensorSpec> specs = required_tensors(d);
-  specs.push_back({"mask_token", {1, 1, d.dec_embed_dim}, "extra"});
+  std::vector<WeightSpec> specs = weight_schema(d);
+  specs.push_back({"mask_token", {1, 1, d.dec_embed_dim}, "", WeightLayout::Plain, "extra"});
   std::vector<std::pair<std::string, HostTensor>> w;
   uint32_t counter = 1;
   for (auto& s : specs) {

@@ -32,7 +32,7 @@ bool same_bytes(const HostTensor& a, const HostTensor& b) {
 }
 
 void expect_same_weights(const Checkpoint& a, const Checkpoint& b) {
-  for (const TensorSpec& s : required_tensors(a.desc)) {
+  for (const WeightSpec& s : weight_schema(a.desc)) {
     SCOPED_TRACE(s.name);
     ASSERT_TRUE(same_bytes(a.weight(s.name), b.weight(s.name)));
   }
@@ -74,13 +74,13 @@ TEST(Checkpoint, GoldenPthMatchesCaseJson) {
       EXPECT_EQ(c.desc.dpt_feature_dim, feature);
       EXPECT_EQ(c.desc.dpt_last_dim, last);
       EXPECT_EQ(c.desc.dpt_layer_dims, layers);
-      EXPECT_EQ(c.desc.dpt_hooks, (std::array<int, 4>{0, 5, 7, 10}));
+      EXPECT_EQ(c.desc.dpt_hooks(), (std::array<int, 4>{0, 5, 7, 10}));
     }
     if (c.desc.kind == ModelDescription::Kind::Regist3R) {
       EXPECT_EQ(c.desc.ref_in_channels, 7);
     }
     const DType want = cj["weights_fp16"].get<bool>() ? DType::F16 : DType::F32;
-    for (const TensorSpec& s : required_tensors(c.desc)) ASSERT_EQ(c.weight(s.name).dtype, want) << s.name;
+    for (const WeightSpec& s : weight_schema(c.desc)) ASSERT_EQ(c.weight(s.name).dtype, want) << s.name;
     int64_t total = 0;
     for (auto& [part, n] : c.desc.part_params) total += n;
     EXPECT_EQ(total, c.desc.param_count);
@@ -131,7 +131,7 @@ TEST(Checkpoint, ConvertRoundTripAndFp16) {
   save_checkpoint_safetensors(pth, tmp + "/h.safetensors", true);
   const Checkpoint half = load_checkpoint(tmp + "/h.safetensors");
   EXPECT_EQ(half.desc, pth.desc);
-  for (const TensorSpec& s : required_tensors(pth.desc)) {
+  for (const WeightSpec& s : weight_schema(pth.desc)) {
     const auto& h = half.weight(s.name);
     ASSERT_EQ(h.dtype, DType::F16) << s.name;
     const auto ref = pth.weight(s.name).to_float();

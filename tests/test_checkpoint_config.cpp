@@ -31,7 +31,7 @@ TEST(ModelConfig, ParsesTheOfficialDust3rString) {
   EXPECT_EQ(m.enc_mlp_dim, 4096);
   EXPECT_EQ(m.dec_mlp_dim, 3072);
   EXPECT_EQ(m.enc_head_dim(), 64);
-  EXPECT_EQ(m.dpt_hooks, (std::array<int, 4>{0, 6, 9, 12}));
+  EXPECT_EQ(m.dpt_hooks(), (std::array<int, 4>{0, 6, 9, 12}));
   EXPECT_EQ(m.head_type, ModelDescription::HeadType::Dpt);
   EXPECT_EQ(m.img_size, (std::array<int, 2>{512, 512}));
 }

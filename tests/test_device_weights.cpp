@@ -61,10 +61,15 @@ class DeviceWeightsTest : public r3::test::VulkanTest {
       return it->second;
     };
   }
-  WeightKeys keys(const std::vector<std::string>& names) {
-    WeightKeys k;
-    for (auto& n : names) k.push_back({n, tensors.at(n).shape});
-    return k;
+  struct Row {
+    std::string name;
+    WeightLayout layout = WeightLayout::Plain;
+  };
+  // Weight-table rows of one stage with the shapes of the tensors above.
+  std::vector<WeightSpec> specs(const std::string& stage, const std::vector<Row>& rows) {
+    std::vector<WeightSpec> v;
+    for (auto& r : rows) v.push_back({r.name, tensors.at(r.name).shape, stage, r.layout, "test"});
+    return v;
   }
   std::map<std::string, HostTensor> tensors;
   std::map<std::string, std::vector<float>> values;
@@ -73,8 +78,8 @@ class DeviceWeightsTest : public r3::test::VulkanTest {
 
 TEST_F(DeviceWeightsTest, Float32StorageIsExact) {
   DeviceWeights w(ctx(), lookup(), WeightStorage::F32);
-  w.add_group("encoder", keys({"enc.fc.weight", "enc.fc.bias", "enc.norm.weight"}));
-  w.add_group("head", keys({"head.conv.weight", "head.pos_embed", "head.proj.weight"}));
+  w.add(specs("encoder", {{"enc.fc.weight", WeightLayout::Linear}, {"enc.fc.bias"}, {"enc.norm.weight"}}));
+  w.add(specs("head", {{"head.conv.weight"}, {"head.pos_embed"}, {"head.proj.weight", WeightLayout::Linear}}));
   w.require_all();
   const auto& fc = w.linear("enc.fc.weight");
   EXPECT_EQ(fc.packed.dtype, DType::F32);
@@ -90,8 +95,8 @@ TEST_F(DeviceWeightsTest, Float32StorageIsExact) {
 TEST_F(DeviceWeightsTest, Float16StorageForMatricesAndFilters) {
   DeviceWeights w32(ctx(), lookup(), WeightStorage::F32), w16(ctx(), lookup(), WeightStorage::F16);
   for (auto* w : {&w32, &w16}) {
-    w->add_group("encoder", keys({"enc.fc.weight", "enc.fc.bias", "enc.norm.weight"}));
-    w->add_group("head", keys({"head.conv.weight", "head.pos_embed", "head.proj.weight"}));
+    w->add(specs("encoder", {{"enc.fc.weight", WeightLayout::Linear}, {"enc.fc.bias"}, {"enc.norm.weight"}}));
+    w->add(specs("head", {{"head.conv.weight"}, {"head.pos_embed"}, {"head.proj.weight", WeightLayout::Linear}}));
   }
   EXPECT_LT(w16.total_bytes(), w32.total_bytes());
   w16.require_all();
@@ -136,9 +141,9 @@ TEST_F(DeviceWeightsTest, StagesTakeTurnsUnderAMemoryLimitAndOverflowIsNamed) {
   add("b.fc.weight", {512, 512}, 8);
   add("big.fc.weight", {2048, 1024}, 9);  // 8 MiB fp32
   DeviceWeights w(ctx(), lookup(), WeightStorage::F32);
-  w.add_group("stage a", keys({"a.fc.weight"}));
-  w.add_group("stage b", keys({"b.fc.weight"}));
-  w.add_group("stage big", keys({"big.fc.weight"}));
+  w.add(specs("stage a", {{"a.fc.weight", WeightLayout::Linear}}));
+  w.add(specs("stage b", {{"b.fc.weight", WeightLayout::Linear}}));
+  w.add(specs("stage big", {{"big.fc.weight", WeightLayout::Linear}}));
   ctx().set_memory_limit(ctx().allocated_bytes() + (size_t(3) << 20) / 2 + (size_t(1) << 20));
   w.require({"stage a"}, size_t(1) << 20);
   w.require({"stage b"}, size_t(1) << 20);
@@ -165,10 +170,10 @@ namespace {
 // A whole network under a memory limit that holds its weights but not its
 // activations: the error names the stage and the tensor and suggests options.
 TEST_F(DeviceWeightsTest, NetworkOutOfMemoryNamesTheStage) {
-  NetworkConfig cfg = NetworkConfig::official(NetworkKind::Regist3R);
-  cfg.enc_dim = 32, cfg.enc_depth = 2, cfg.enc_heads = 2, cfg.enc_mlp_dim = 64;
-  cfg.dec_dim = 32, cfg.dec_depth = 2, cfg.dec_heads = 2, cfg.dec_mlp_dim = 64;
-  cfg.head = HeadKind::Linear;
+  ModelDescription cfg = ModelDescription::official(ModelDescription::Kind::Regist3R);
+  cfg.enc_embed_dim = 32, cfg.enc_depth = 2, cfg.enc_num_heads = 2, cfg.enc_mlp_dim = 64;
+  cfg.dec_embed_dim = 32, cfg.dec_depth = 2, cfg.dec_num_heads = 2, cfg.dec_mlp_dim = 64;
+  cfg.head_type = ModelDescription::HeadType::Linear;
   RandomWeights random(cfg);
   Regist3RNetwork net(ctx(), cfg, random.lookup());
   auto inputs = [](int64_t H, int64_t W) {
@@ -208,8 +213,8 @@ TEST_F(DeviceWeightsTest, ActivationsEvictWeightsOutsideTheStage) {
   add("a.fc.weight", {512, 512}, 7);  // 1 MiB fp32 each
   add("b.fc.weight", {512, 512}, 8);
   DeviceWeights w(ctx(), lookup(), WeightStorage::F32);
-  w.add_group("stage a", keys({"a.fc.weight"}));
-  w.add_group("stage b", keys({"b.fc.weight"}));
+  w.add(specs("stage a", {{"a.fc.weight", WeightLayout::Linear}}));
+  w.add(specs("stage b", {{"b.fc.weight", WeightLayout::Linear}}));
   w.require_all();
   Workspace ws(ctx());
   ws.set_stage("stage b");

@@ -10,6 +10,7 @@
 #include "model/golden_io.h"
 #include "model/network_from_checkpoint.h"
 #include "model/networks.h"
+#include "model/weight_schema.h"
 #include "tests/support/golden.h"
 #include "tests/support/vulkan_env.h"
 
@@ -21,7 +22,7 @@ class NetworkGolden : public r3::test::VulkanTest, public ::testing::WithParamIn
 
 // Compares in forward order; the first failure names the layer that diverges.
 // `worst` (optional) receives the largest error by either measure.
-void expect_matches(const TensorMap& out, const SafetensorsFile& expected, const NetworkConfig& cfg,
+void expect_matches(const TensorMap& out, const SafetensorsFile& expected, const ModelDescription& cfg,
                     double tol = 1e-4, double* worst = nullptr) {
   size_t compared = 0;
   std::string first_bad;
@@ -77,8 +78,9 @@ TEST_P(NetworkGoldenF16, WithinOnePercent) {
   // Not silently fp32: rounding fp32 weights must show in the outputs, and a
   // checkpoint stored in fp16 must give exactly the fp32-storage outputs.
   bool f16_checkpoint = true;
-  for (auto& [key, shape] : network_weight_keys(model.config))
-    if (shape.size() >= 2 && key.ends_with(".weight")) f16_checkpoint = f16_checkpoint && model.lookup()(key).dtype == DType::F16;
+  for (const WeightSpec& s : weight_schema(model.config))
+    if (s.shape.size() >= 2 && s.name.ends_with(".weight"))
+      f16_checkpoint = f16_checkpoint && model.lookup()(s.name).dtype == DType::F16;
   auto out32 = run_forward(*net32, inputs, false);
   bool differs = false;
   for (auto& [name, t] : out32) differs = differs || t.to_float() != out.at(name).to_float();

@@ -8,6 +8,7 @@
 
 #include "model/checkpoint.h"
 #include "model/model_description.h"
+#include "model/weight_schema.h"
 #include "tools/args.h"
 #include "tools/command.h"
 
@@ -64,8 +65,8 @@ int inspect(const std::vector<std::string>& argv) {
     std::printf("head:         dpt x%zu, feature_dim %d, head.0 %d, last_dim %d, layer_dims [%d, %d, %d, %d], "
                 "hooks [%d, %d, %d, %d], %d output channels\n",
                 d.head_prefixes().size(), d.dpt_feature_dim, d.dpt_head_mid_dim, d.dpt_last_dim, d.dpt_layer_dims[0],
-                d.dpt_layer_dims[1], d.dpt_layer_dims[2], d.dpt_layer_dims[3], d.dpt_hooks[0], d.dpt_hooks[1],
-                d.dpt_hooks[2], d.dpt_hooks[3], d.head_out_channels);
+                d.dpt_layer_dims[1], d.dpt_layer_dims[2], d.dpt_layer_dims[3], d.dpt_hooks()[0], d.dpt_hooks()[1],
+                d.dpt_hooks()[2], d.dpt_hooks()[3], d.head_out_channels);
   else
     std::printf("head:         linear x%zu, %d output channels\n", d.head_prefixes().size(), d.head_out_channels);
   std::printf("depth_mode:   %s\n", mode_str(d.depth_mode, d.depth_min, d.depth_max).c_str());
@@ -76,7 +77,7 @@ int inspect(const std::vector<std::string>& argv) {
 
   // Dtypes and tensors outside the architecture (aliases counted once by data pointer).
   std::set<std::string> used;
-  for (auto& s : required_tensors(d)) {
+  for (auto& s : weight_schema(d)) {
     used.insert(s.name);
     if (auto twin = dpt_alias_of(s.name); !twin.empty()) used.insert(twin);
   }

@@ -9,6 +9,7 @@
 #include "model/model_description.h"
 #include "model/pth_writer.h"
 #include "model/safetensors.h"
+#include "model/weight_schema.h"
 #include "tools/args.h"
 #include "tools/command.h"
 
@@ -46,12 +47,9 @@ int make_random(const std::vector<std::string>& argv) {
   if (arch != "dust3r" && arch != "regist3r") throw Error("--arch must be dust3r or regist3r");
   if (head != "dpt" && head != "linear") throw Error("--head must be dpt or linear");
   const int enc_depth = a.get_int("enc-depth", 24), dec_depth = a.get_int("dec-depth", 12);
-  const std::string ctor = std::string(arch == "dust3r" ? "AsymmetricCroCo3DStereo" : "Regist3R") +
-                           "(pos_embed='RoPE100', patch_embed_cls='ManyAR_PatchEmbed', img_size=(512, 512), "
-                           "head_type='" + head + "', output_mode='pts3d', depth_mode=('exp', -inf, inf), "
-                           "conf_mode=('exp', 1, inf), enc_embed_dim=1024, enc_depth=" + std::to_string(enc_depth) +
-                           ", enc_num_heads=16, dec_embed_dim=768, dec_depth=" + std::to_string(dec_depth) +
-                           ", dec_num_heads=12)";
+  const std::string ctor = official_constructor(
+      arch == "dust3r" ? ModelDescription::Kind::DUSt3R : ModelDescription::Kind::Regist3R,
+      head == "dpt" ? ModelDescription::HeadType::Dpt : ModelDescription::HeadType::Linear, enc_depth, dec_depth);
   const ModelConfig cfg = parse_constructor(ctor);
   const ModelDescription d = describe_config(cfg);
   const bool fp16 = a.flag("fp16");
@@ -59,9 +57,9 @@ int make_random(const std::vector<std::string>& argv) {
 
   auto t0 = std::chrono::steady_clock::now();
   std::vector<std::pair<std::string, HostTensor>> tensors;
-  std::vector<TensorSpec> specs = required_tensors(d);
-  specs.push_back({"mask_token", {1, 1, d.dec_embed_dim}, "extra"});
-  for (const TensorSpec& s : specs) {
+  std::vector<WeightSpec> specs = weight_schema(d);
+  specs.push_back({"mask_token", {1, 1, d.dec_embed_dim}, "", WeightLayout::Plain, "extra"});
+  for (const WeightSpec& s : specs) {
     int64_t n = 1, fan_in = 1;
     for (int64_t v : s.shape) n *= v;
     for (size_t k = 1; k < s.shape.size(); ++k) fan_in *= s.shape[k];

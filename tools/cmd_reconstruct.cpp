@@ -73,18 +73,18 @@ int run_reconstruct(const std::vector<std::string>& argv) {
   Progress progress(a.flag("quiet"));
   progress.begin("checkpoints");
   auto dust3r_model = load_model(a.required("dust3r"));
-  if (dust3r_model.config.kind != NetworkKind::DUSt3R)
+  if (dust3r_model.config.kind != ModelDescription::Kind::DUSt3R)
     throw Error(a.required("dust3r") + " is a Regist3R checkpoint; --dust3r needs a DUSt3R one");
   std::unique_ptr<LoadedModel> regist3r_model;
   if (a.get("regist3r")) {
     regist3r_model = std::make_unique<LoadedModel>(load_model(*a.get("regist3r")));
-    if (regist3r_model->config.kind != NetworkKind::Regist3R)
+    if (regist3r_model->config.kind != ModelDescription::Kind::Regist3R)
       throw Error(*a.get("regist3r") + " is a DUSt3R checkpoint; --regist3r needs a Regist3R one");
     const auto &d = dust3r_model.config, &r = regist3r_model->config;
-    if (d.enc_dim != r.enc_dim || d.enc_depth != r.enc_depth || d.patch_size != r.patch_size)
+    if (d.enc_embed_dim != r.enc_embed_dim || d.enc_depth != r.enc_depth || d.patch_size != r.patch_size)
       throw Error("model sizes do not match: DUSt3R encoder " + std::to_string(d.enc_depth) + "x" +
-                  std::to_string(d.enc_dim) + ", Regist3R encoder " + std::to_string(r.enc_depth) + "x" +
-                  std::to_string(r.enc_dim));
+                  std::to_string(d.enc_embed_dim) + ", Regist3R encoder " + std::to_string(r.enc_depth) + "x" +
+                  std::to_string(r.enc_embed_dim));
     opt.shared_target_encoder = same_target_encoder(dust3r_model.lookup(), regist3r_model->lookup(), d);
   }
   progress.end();

@@ -6,7 +6,7 @@
 #include <memory>
 #include <sstream>
 
-#include "model/network_config.h"
+#include "model/model_description.h"
 #include "model/random_weights.h"
 #include "pipeline/reconstruction.h"
 #include "runtime/context.h"
@@ -116,18 +116,18 @@ int run_tune(const std::vector<std::string>& argv) {
     std::printf("\n");
     std::fflush(stdout);
   });
-  std::vector<r3::NetworkKind> kinds;
-  if (arch != "dust3r") kinds.push_back(r3::NetworkKind::Regist3R);
-  if (arch != "regist3r") kinds.push_back(r3::NetworkKind::DUSt3R);
+  std::vector<r3::ModelDescription::Kind> kinds;
+  if (arch != "dust3r") kinds.push_back(r3::ModelDescription::Kind::Regist3R);
+  if (arch != "regist3r") kinds.push_back(r3::ModelDescription::Kind::DUSt3R);
   for (auto kind : kinds) {
-    const auto cfg = r3::NetworkConfig::official(kind);
+    const auto cfg = r3::ModelDescription::official(kind);
     r3::RandomWeights random(cfg);
     for (auto [W, H] : sizes) {
-      std::printf("%s at %dx%d, batch %d:\n", kind == r3::NetworkKind::Regist3R ? "Regist3R" : "DUSt3R", W, H, B);
+      std::printf("%s at %dx%d, batch %d:\n", kind == r3::ModelDescription::Kind::Regist3R ? "Regist3R" : "DUSt3R", W, H, B);
       std::fflush(stdout);
       r3::bench::BenchModel model(ctx, cfg, random.lookup(), storage, B, H, W);
       model.forward();
-      if (kind == r3::NetworkKind::DUSt3R && !args.flag("no-batch")) tune_batch(ctx, *model.net, table, W, H);
+      if (kind == r3::ModelDescription::Kind::DUSt3R && !args.flag("no-batch")) tune_batch(ctx, *model.net, table, W, H);
       ctx.tuning().save();  // keep what was measured, even if a later size fails
     }
   }

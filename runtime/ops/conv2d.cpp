@@ -102,7 +102,7 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   const std::string op = "conv2d";
   require(w.packed.valid() && w.packed.shape.size() == 3 && w.packed.shape[0] == (w.cin + 3) / 4 * w.kh * w.kw &&
               w.packed.shape[1] % kCoutAlign == 0 && w.packed.shape[1] >= w.cout && w.packed.shape[2] == 4 &&
-              w.packed.dtype == DType::F32 && w.packed.offset % 16 == 0,
+              is_param_dtype(w.packed) && w.packed.offset % 16 == 0,
           op, "packed weight " + w.packed.shape_str() + " does not come from record_pack_conv2d_weight");
   require(w.packed.numel() < (int64_t(1) << 31), op, "packed weight too large for 32-bit indexing");
   const auto [Ho, Wo] = check_conv2d(x, w.cout, w.cin, w.kh, w.kw, bias, y, prm);
@@ -182,7 +182,7 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
   push.has_residual = prm.residual ? 1 : 0;
   push.has_residual2 = prm.residual2 ? 1 : 0;
   cs.dispatch(k,
-              {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(w.packed),
+              {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(w.packed, param_texel_format(w.packed, true)),
                bind_optional(ctx, bias, param_texel_format(bias)), bind_optional(ctx, prm.residual, rfmt), bind(y),
                bind_optional(ctx, prm.residual2, rfmt), bind_optional(ctx, vec_y ? &y : nullptr, VK_FORMAT_R32G32B32A32_SFLOAT)},
               push, linear_groups(ctx, tiles, 64),

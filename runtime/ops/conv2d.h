@@ -22,7 +22,8 @@ struct Conv2dParams {
 
 // A Conv2d weight repacked for conv2d.comp: [ceil(Cin/4)*kh*kw, CoutP, 4], texel
 // (c4*kh*kw + tap)*CoutP + o holding w[o, 4c4..4c4+3, tap]; CoutP = Cout rounded
-// up to 16, channels past Cin or Cout zero filled.
+// up to 16, channels past Cin or Cout zero filled. Float32, or float16 when
+// packed on the host (runtime/ops/conv2d_weight_layout.h).
 struct PackedConv2dWeight {
   DeviceTensor packed;
   int64_t cout = 0, cin = 0, kh = 0, kw = 0;

@@ -17,21 +17,21 @@ HostTensor random_tensor(std::vector<int64_t> shape, uint32_t seed, float lo, fl
 
 }  // namespace
 
-BenchModel::BenchModel(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage, int B,
+BenchModel::BenchModel(Context& ctx, const ModelDescription& cfg, WeightLookup lookup, WeightStorage storage, int B,
                        int H, int W)
     : kind(cfg.kind),
       img1(random_tensor({B, 3, H, W}, 1, -1, 1)),
       img2(random_tensor({B, 3, H, W}, 2, -1, 1)),
       pts(random_tensor({B, H, W, 3}, 3, -2, 2)),
       conf(random_tensor({B, H, W}, 4, 0.5f, 1)) {
-  if (kind == NetworkKind::Regist3R)
+  if (kind == ModelDescription::Kind::Regist3R)
     net = std::make_unique<Regist3RNetwork>(ctx, cfg, std::move(lookup), storage);
   else
     net = std::make_unique<Dust3rNetwork>(ctx, cfg, std::move(lookup), storage);
 }
 
 void BenchModel::forward() {
-  if (kind == NetworkKind::Regist3R)
+  if (kind == ModelDescription::Kind::Regist3R)
     static_cast<Regist3RNetwork&>(*net).forward(img1, pts, conf, img2);
   else
     static_cast<Dust3rNetwork&>(*net).forward(img1, img2);

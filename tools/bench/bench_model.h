@@ -8,11 +8,11 @@ namespace r3::bench {
 
 // The weights' values do not matter for timing: `lookup` may be random weights.
 struct BenchModel {
-  BenchModel(Context& ctx, const NetworkConfig& cfg, WeightLookup lookup, WeightStorage storage, int batch, int H,
+  BenchModel(Context& ctx, const ModelDescription& cfg, WeightLookup lookup, WeightStorage storage, int batch, int H,
              int W);
   void forward();  // one pair: Regist3R reference side + target, or DUSt3R on two views
   std::unique_ptr<NetworkBase> net;
-  NetworkKind kind;
+  ModelDescription::Kind kind;
   HostTensor img1, img2, pts, conf;
 };
 

@@ -76,13 +76,13 @@ int run_model_bench(const std::vector<std::string>& argv) {
   const auto& info = ctx.info();
   const WeightStorage storage = parse_weight_storage(args.get_or("weights", "auto"), ctx);
 
-  NetworkConfig cfg;
+  ModelDescription cfg;
   std::unique_ptr<RandomWeights> random;
   std::unique_ptr<LoadedModel> loaded;
   WeightLookup lookup;
-  const NetworkKind kind = arch == "dust3r" ? NetworkKind::DUSt3R : NetworkKind::Regist3R;
+  const ModelDescription::Kind kind = arch == "dust3r" ? ModelDescription::Kind::DUSt3R : ModelDescription::Kind::Regist3R;
   if (args.flag("random")) {
-    cfg = NetworkConfig::official(kind);
+    cfg = ModelDescription::official(kind);
     random = std::make_unique<RandomWeights>(cfg);
     lookup = random->lookup();
   } else {
@@ -96,8 +96,8 @@ int run_model_bench(const std::vector<std::string>& argv) {
               weight_storage_name(storage));
   std::printf("model: %s %s, enc %dx%d/%d heads, dec %dx%d/%d heads, %s head; size %dx%d (WxH), batch %d\n",
               arch.c_str(), args.flag("random") ? "(random weights)" : args.get("model")->c_str(), cfg.enc_depth,
-              cfg.enc_dim, cfg.enc_heads, cfg.dec_depth, cfg.dec_dim, cfg.dec_heads,
-              cfg.head == HeadKind::Dpt ? "DPT" : "linear", W, H, B);
+              cfg.enc_embed_dim, cfg.enc_num_heads, cfg.dec_depth, cfg.dec_embed_dim, cfg.dec_num_heads,
+              cfg.head_type == ModelDescription::HeadType::Dpt ? "DPT" : "linear", W, H, B);
   std::fflush(stdout);
 
   const StageFlops fl = stage_flops(cfg, H, W);
@@ -105,7 +105,7 @@ int run_model_bench(const std::vector<std::string>& argv) {
   auto t0 = std::chrono::steady_clock::now();
   BenchModel model(ctx, cfg, lookup, storage, B, H, W);
   NetworkBase* net = model.net.get();
-  if (kind == NetworkKind::Regist3R) {
+  if (kind == ModelDescription::Kind::Regist3R) {
     stage_flop = {{"target encoder", fl.target_encoder * B}, {"reference encoder", fl.reference_encoder * B},
                   {"reference decoder", fl.reference_decoder * B}, {"target decoder", fl.target_decoder * B},
                   {"head", fl.head * B}};

@@ -8,14 +8,14 @@
 #include <string>
 #include <vector>
 
-#include "model/architecture/network_config.h"
+#include "model/architecture/model_description.h"
 #include "model/device_weights.h"
 
 namespace r3 {
 
 class RandomWeights {
  public:
-  RandomWeights(const NetworkConfig& cfg, uint32_t seed = 1);
+  RandomWeights(const ModelDescription& cfg, uint32_t seed = 1);
   // Generates (and caches until release()) the tensor for `key`.
   const HostTensor& get(const std::string& key);
   WeightLookup lookup() {

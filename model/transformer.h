@@ -24,10 +24,6 @@ struct BlockShape {
   int head_dim() const { return dim / heads; }
 };
 
-// Checkpoint keys (and shapes) of one block under `prefix` ("enc_blocks.3.").
-std::vector<std::pair<std::string, std::vector<int64_t>>> block_weight_keys(const std::string& prefix, int dim,
-                                                                            int mlp_dim, bool decoder);
-
 constexpr float kLayerNormEps = 1e-6f;
 
 // x_out = Block(x_in); x_in and x_out are [rows, dim] and must not alias.

@@ -5,8 +5,15 @@
 #include <sstream>
 
 #include "model/architecture/flops.h"
+#include "model/architecture/weight_schema.h"
+#include "model/pointmap_normalization.h"
+#include "pipeline/geometry/affinity.h"
 #include "pipeline/geometry/focal.h"
+#include "pipeline/geometry/point_cloud.h"
+#include "pipeline/geometry/similarity_alignment.h"
+#include "pipeline/image/image_io.h"
 #include "pipeline/reconstruction_steps.h"
+#include "runtime/context.h"
 
 namespace r3 {
 namespace {
@@ -38,11 +45,11 @@ void ReconstructionOptions::check() const {
     throw InvalidSetting("focal_px", "focal length " + number_text(*focal_px) + " px must be positive");
 }
 
-void check_compatible_networks(const NetworkConfig& d, const NetworkConfig& r) {
-  if (d.enc_dim != r.enc_dim || d.enc_depth != r.enc_depth || d.patch_size != r.patch_size)
+void check_compatible_networks(const ModelDescription& d, const ModelDescription& r) {
+  if (d.enc_embed_dim != r.enc_embed_dim || d.enc_depth != r.enc_depth || d.patch_size != r.patch_size)
     throw Error("model sizes do not match: DUSt3R encoder " + std::to_string(d.enc_depth) + "x" +
-                std::to_string(d.enc_dim) + " (patch " + std::to_string(d.patch_size) + "), Regist3R encoder " +
-                std::to_string(r.enc_depth) + "x" + std::to_string(r.enc_dim) + " (patch " +
+                std::to_string(d.enc_embed_dim) + " (patch " + std::to_string(d.patch_size) + "), Regist3R encoder " +
+                std::to_string(r.enc_depth) + "x" + std::to_string(r.enc_embed_dim) + " (patch " +
                 std::to_string(r.patch_size) + ")");
 }
 
@@ -66,10 +73,10 @@ std::string batch_shape_class(int width, int height) {
   return "pipeline batch " + std::to_string(width) + "x" + std::to_string(height);
 }
 
-bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const NetworkConfig& cfg) {
-  for (auto& [key, shape] : encoder_weight_keys(EncoderNames::target(), cfg, 3)) {
-    const HostTensor& x = a(key);
-    const HostTensor& y = b(key);
+bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const ModelDescription& cfg) {
+  for (const WeightSpec& spec : weight_schema_stage(cfg, kStageTargetEncoder)) {
+    const HostTensor& x = a(spec.name);
+    const HostTensor& y = b(spec.name);
     if (x.dtype != y.dtype || x.shape != y.shape || x.nbytes != y.nbytes || std::memcmp(x.data, y.data, x.nbytes) != 0)
       return false;
   }
@@ -115,7 +122,7 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
   try {
     const StageFlops flops = stage_flops(dust3r.config(), H, W);
     const EncodedImages encoded = encode_images(dust3r, rec.images, rec.batch, progress);
-    rec.affinity = image_affinity(encoded, int(dust3r.config().enc_dim), progress);
+    rec.affinity = image_affinity(encoded, int(dust3r.config().enc_embed_dim), progress);
     rec.tree = choose_tree(rec.affinity, opt, progress);
     RegisteredPointmaps maps(static_cast<size_t>(n));
     bootstrap_root(dust3r, encoded, rec.tree, flops, maps, rec.flops_saved, progress);

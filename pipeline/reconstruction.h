@@ -94,13 +94,13 @@ void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& options,
 
 // Throws unless the two networks' encoders have the same depth, width and patch
 // size (Regist3R registers targets against DUSt3R's pointmaps and features).
-void check_compatible_networks(const NetworkConfig& dust3r, const NetworkConfig& regist3r);
+void check_compatible_networks(const ModelDescription& dust3r, const ModelDescription& regist3r);
 
 // Image i's predicted pointmap and confidence as a view, with the processed
 // image's colours when `with_colours` (views into `rec`).
 PointmapView pointmap_view(const Reconstruction& rec, size_t i, bool with_colours);
 
 // True when the two checkpoints' target encoders (patch_embed, enc_blocks, enc_norm) are bit-identical.
-bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const NetworkConfig& cfg);
+bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const ModelDescription& cfg);
 
 }  // namespace r3

@@ -70,7 +70,7 @@ int choose_batch(const ReconstructionOptions& opt, Context& ctx, int width, int 
 EncodedImages encode_images(Dust3rNetwork& dust3r, const std::vector<PreprocessedImage>& images, int batch,
                             Progress& progress) {
   const int n = int(images.size());
-  const int64_t Ce = dust3r.config().enc_dim;
+  const int64_t Ce = dust3r.config().enc_embed_dim;
   EncodedImages enc;
   enc.width = images[0].width;
   enc.height = images[0].height;
@@ -193,7 +193,7 @@ void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& enc
   // scale on a reflection; this is the correct s R x + t (similarity_alignment.h).
   // The encoded features (kept on the host for the affinity) are gathered into
   // one [B*N, C] tensor per view.
-  const int64_t N = encoded.grid.tokens(), Ce = dust3r.config().enc_dim;
+  const int64_t N = encoded.grid.tokens(), Ce = dust3r.config().enc_embed_dim;
   const size_t to_register = encoded.features.size() - 1;
   progress.begin("DUSt3R-align", to_register);
   auto gather = [&](const std::vector<int>& ids) {

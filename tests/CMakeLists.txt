@@ -46,6 +46,7 @@ r3_test(test_dpt_head_golden LIBS regist3r_test_vulkan regist3r_checkpoint)
 r3_test(test_device_weights LIBS regist3r_model regist3r_test_vulkan)
 r3_test(test_network_golden LIBS regist3r_model regist3r_test_vulkan)
 r3_test(test_network_reuse LIBS regist3r_model regist3r_test_vulkan)
+r3_test(test_weight_schema LIBS regist3r_model regist3r_test_vulkan)
 r3_test(test_forward_cli CLI LIBS regist3r_checkpoint)
 
 # pipeline/image, pipeline/geometry, pipeline/export, pipeline/evaluation: CPU only.

@@ -88,13 +88,13 @@ TEST(OutputOptionsCheck, EachBadValueIsNamed) {
 }
 
 TEST(CompatibleNetworks, EncoderSizesMustMatch) {
-  const NetworkConfig d = NetworkConfig::official(NetworkKind::DUSt3R);
-  NetworkConfig r = NetworkConfig::official(NetworkKind::Regist3R);
+  const ModelDescription d = ModelDescription::official(ModelDescription::Kind::DUSt3R);
+  ModelDescription r = ModelDescription::official(ModelDescription::Kind::Regist3R);
   EXPECT_NO_THROW(check_compatible_networks(d, r));
-  for (auto change : std::vector<std::function<void(NetworkConfig&)>>{
-           [](NetworkConfig& c) { c.enc_depth = 12; }, [](NetworkConfig& c) { c.enc_dim = 768; },
-           [](NetworkConfig& c) { c.patch_size = 8; }}) {
-    NetworkConfig other = r;
+  for (auto change : std::vector<std::function<void(ModelDescription&)>>{
+           [](ModelDescription& c) { c.enc_depth = 12; }, [](ModelDescription& c) { c.enc_embed_dim = 768; },
+           [](ModelDescription& c) { c.patch_size = 8; }}) {
+    ModelDescription other = r;
     change(other);
     try {
       check_compatible_networks(d, other);
@@ -111,10 +111,10 @@ class ReconstructionMemory : public r3::test::VulkanTest {};
 
 TEST_F(ReconstructionMemory, OutOfMemoryCarriesTheBatchAndSize) {
   R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
-  NetworkConfig cfg = NetworkConfig::official(NetworkKind::DUSt3R);
-  cfg.enc_dim = 32, cfg.enc_depth = 2, cfg.enc_heads = 2, cfg.enc_mlp_dim = 64;
-  cfg.dec_dim = 32, cfg.dec_depth = 2, cfg.dec_heads = 2, cfg.dec_mlp_dim = 64;
-  cfg.head = HeadKind::Linear;
+  ModelDescription cfg = ModelDescription::official(ModelDescription::Kind::DUSt3R);
+  cfg.enc_embed_dim = 32, cfg.enc_depth = 2, cfg.enc_num_heads = 2, cfg.enc_mlp_dim = 64;
+  cfg.dec_embed_dim = 32, cfg.dec_depth = 2, cfg.dec_num_heads = 2, cfg.dec_mlp_dim = 64;
+  cfg.head_type = ModelDescription::HeadType::Linear;
   RandomWeights random(cfg);
   Dust3rNetwork net(ctx(), cfg, random.lookup());
   ReconstructionOptions opt;

@@ -7,9 +7,11 @@
 
 #include "model/architecture/model_config.h"
 #include "model/architecture/model_description.h"
+#include "model/architecture/weight_schema.h"
 #include "model/checkpoint/checkpoint.h"
 #include "model/checkpoint/pth_writer.h"
 #include "model/checkpoint/safetensors.h"
+#include "tools/args.h"
 #include "tools/command.h"
 #include "tools/flag_set.h"
 
@@ -80,12 +82,9 @@ int make_random_command(const std::vector<std::string>& argv) {
   const std::string& arch = s.arch;
   const std::string& head = s.head;
   const int enc_depth = s.enc_depth, dec_depth = s.dec_depth;
-  const std::string ctor = std::string(arch == "dust3r" ? "AsymmetricCroCo3DStereo" : "Regist3R") +
-                           "(pos_embed='RoPE100', patch_embed_cls='ManyAR_PatchEmbed', img_size=(512, 512), "
-                           "head_type='" + head + "', output_mode='pts3d', depth_mode=('exp', -inf, inf), "
-                           "conf_mode=('exp', 1, inf), enc_embed_dim=1024, enc_depth=" + std::to_string(enc_depth) +
-                           ", enc_num_heads=16, dec_embed_dim=768, dec_depth=" + std::to_string(dec_depth) +
-                           ", dec_num_heads=12)";
+  const std::string ctor = official_constructor(
+      arch == "dust3r" ? ModelDescription::Kind::DUSt3R : ModelDescription::Kind::Regist3R,
+      head == "dpt" ? ModelDescription::HeadType::Dpt : ModelDescription::HeadType::Linear, enc_depth, dec_depth);
   const ModelConfig cfg = parse_constructor(ctor);
   const ModelDescription d = describe_config(cfg);
   const bool fp16 = s.fp16;
@@ -93,9 +92,9 @@ int make_random_command(const std::vector<std::string>& argv) {
 
   auto t0 = std::chrono::steady_clock::now();
   std::vector<std::pair<std::string, HostTensor>> tensors;
-  std::vector<TensorSpec> specs = required_tensors(d);
-  specs.push_back({"mask_token", {1, 1, d.dec_embed_dim}, "extra"});
-  for (const TensorSpec& s : specs) {
+  std::vector<WeightSpec> specs = weight_schema(d);
+  specs.push_back({"mask_token", {1, 1, d.dec_embed_dim}, "", WeightLayout::Plain, "extra"});
+  for (const WeightSpec& s : specs) {
     int64_t n = 1, fan_in = 1;
     for (int64_t v : s.shape) n *= v;
     for (size_t k = 1; k < s.shape.size(); ++k) fan_in *= s.shape[k];

@@ -134,12 +134,12 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   Progress progress(s.quiet);
   progress.begin("checkpoints");
   auto dust3r_model = load_model(s.dust3r);
-  if (dust3r_model.config.kind != NetworkKind::DUSt3R)
+  if (dust3r_model.config.kind != ModelDescription::Kind::DUSt3R)
     throw Error(s.dust3r + " is a Regist3R checkpoint; --dust3r needs a DUSt3R one");
   std::unique_ptr<LoadedModel> regist3r_model;
   if (s.regist3r) {
     regist3r_model = std::make_unique<LoadedModel>(load_model(*s.regist3r));
-    if (regist3r_model->config.kind != NetworkKind::Regist3R)
+    if (regist3r_model->config.kind != ModelDescription::Kind::Regist3R)
       throw Error(*s.regist3r + " is a DUSt3R checkpoint; --regist3r needs a Regist3R one");
     check_compatible_networks(dust3r_model.config, regist3r_model->config);
     opt.shared_target_encoder = same_target_encoder(dust3r_model.lookup(), regist3r_model->lookup(), dust3r_model.config);

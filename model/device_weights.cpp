@@ -13,7 +13,9 @@
 #endif
 
 #include "runtime/context.h"
+#include "runtime/ops/linear_weight_layout.h"
 #include "runtime/parallel.h"
+
 
 namespace r3 {
 namespace {

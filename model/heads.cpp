@@ -133,7 +133,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
     const auto& pw = w.linear(prefix + "proj.weight");
     auto feat = ws.get("head_linear", {g.rows(), pw.n});
     ops::LinearOptions o;
-    o.bias = &w.get(prefix + "proj.bias");
+    o.bias = w.get(prefix + "proj.bias");
     ops::record_linear(cs, ctx, decout.back(), pw, feat, o);
     ops::record_pixel_shuffle(cs, ctx, feat.view(0, {B, g.tokens(), pw.n}), head_raw, int(P));
     return;

@@ -28,7 +28,7 @@ void linear_keys(KeyList& k, const std::string& p, int64_t out, int64_t in) {
 
 ops::LinearOptions with_bias(const DeviceWeights& w, const std::string& p) {
   ops::LinearOptions o;
-  o.bias = &w.get(p + "bias");
+  o.bias = w.get(p + "bias");
   return o;
 }
 

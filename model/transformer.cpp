@@ -43,7 +43,7 @@ namespace {
 
 ops::LinearOptions bias_of(const DeviceWeights& w, const std::string& prefix) {
   ops::LinearOptions o;
-  o.bias = &w.get(prefix + "bias");
+  o.bias = w.get(prefix + "bias");
   return o;
 }
 
@@ -74,19 +74,9 @@ void record_self_attention(CommandStream& cs, Context& ctx, Workspace& ws, const
   // q and k are adjacent column ranges [0, C) and [C, 2C): one RoPE pass over 2 x heads.
   ops::record_rope2d(cs, ctx, qkv, rope_params(ws, g, 3 * C, 0, 2 * s.heads, s));
   auto att = ws.get("attn", {M, C});
-  ops::AttentionParams a;
-  a.batch = g.batch;
-  a.num_heads = s.heads;
-  a.head_dim = s.head_dim();
-  a.nq = a.nk = g.tokens();
-  a.q_stride = a.k_stride = a.v_stride = 3 * C;
-  a.q_offset = 0;
-  a.k_offset = C;
-  a.v_offset = 2 * C;
-  a.scale = 1.0f / std::sqrt(float(s.head_dim()));
-  ops::record_attention(cs, ctx, qkv, qkv, qkv, att, a);
+  ops::record_attention(cs, ctx, qkv, qkv, qkv, att, ops::self_attention_params(g.batch, g.tokens(), s.heads, s.head_dim()));
   auto o = bias_of(w, prefix + "attn.proj.");
-  o.residual = &x_in;
+  o.residual = x_in;
   ops::record_linear(cs, ctx, att, w.linear(prefix + "attn.proj.weight"), x_out, o);
 }
 
@@ -103,7 +93,7 @@ void record_mlp(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeig
   o1.activation = ops::Activation::Gelu;
   ops::record_linear(cs, ctx, xn, fc1, hidden, o1);
   auto o2 = bias_of(w, prefix + "mlp.fc2.");
-  o2.residual = &x_in;
+  o2.residual = x_in;
   ops::record_linear(cs, ctx, hidden, w.linear(prefix + "mlp.fc2.weight"), x_out, o2);
 }
 
@@ -136,19 +126,12 @@ void record_decoder_block(CommandStream& cs, Context& ctx, Workspace& ws, const 
   ops::record_rope2d(cs, ctx, q, rope_params(ws, xg, C, 0, s.heads, s));
   ops::record_rope2d(cs, ctx, k, rope_params(ws, yg, C, 0, s.heads, s));
   auto att = ws.get("attn", {M, C});
-  ops::AttentionParams a;
-  a.batch = xg.batch;
-  a.num_heads = s.heads;
-  a.head_dim = s.head_dim();
-  a.nq = xg.tokens();
-  a.nk = yg.tokens();
-  a.q_stride = a.k_stride = a.v_stride = C;
-  a.q_offset = a.k_offset = a.v_offset = 0;
-  a.scale = 1.0f / std::sqrt(float(s.head_dim()));
-  ops::record_attention(cs, ctx, q, k, v, att, a);
+  ops::record_attention(cs, ctx, q, k, v, att,
+                        ops::cross_attention_params(xg.batch, xg.tokens(), yg.tokens(), s.heads, s.head_dim()));
+
   auto x2 = ws.get("residual_b", {M, C});
   auto o = bias_of(w, prefix + "cross_attn.proj.");
-  o.residual = &x1;
+  o.residual = x1;
   ops::record_linear(cs, ctx, att, w.linear(prefix + "cross_attn.proj.weight"), x2, o);
 
   record_mlp(cs, ctx, ws, w, prefix, "norm3", s, M, x2, x_out);

@@ -271,12 +271,8 @@ void CommandStream::submit_and_wait() {
                          VK_PIPELINE_STAGE_HOST_BIT, 0, 1, &mb, 0, nullptr, 0, nullptr);
     R3_VK(vkEndCommandBuffer(cb_));
 
-    R3_VK(vkResetFences(dev, 1, &fence_));
-    VkSubmitInfo si{VK_STRUCTURE_TYPE_SUBMIT_INFO};
-    si.commandBufferCount = 1;
-    si.pCommandBuffers = &cb_;
-    R3_VK(vkQueueSubmit(ctx_.queue(), 1, &si, fence_));
-    R3_VK(vkWaitForFences(dev, 1, &fence_, VK_TRUE, UINT64_MAX));
+    ctx_.submit_and_wait(cb_, fence_);
+
 
     if (qpool) {
       std::vector<uint64_t> ts(ops_.size() + 1);

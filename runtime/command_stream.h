@@ -46,8 +46,9 @@ class CommandStream {
   // limits (throws r3::Error naming kernel and binding), then queues the dispatch.
   void dispatch(const Kernel& kernel, std::vector<Binding> bindings, const void* push, uint32_t push_bytes,
                 std::array<uint32_t, 3> groups, std::string label = {});
-  template <class Push>
-  void dispatch(const Kernel& kernel, std::vector<Binding> bindings, const Push& push,
+  template <PushConstantBlock Push>
+  void dispatch(
+const Kernel& kernel, std::vector<Binding> bindings, const Push& push,
                 std::array<uint32_t, 3> groups, std::string label = {}) {
     dispatch(kernel, std::move(bindings), &push, uint32_t(sizeof(Push)), groups, std::move(label));
   }
@@ -57,6 +58,10 @@ class CommandStream {
   // Executes everything queued and waits; the stream is empty and reusable after.
   void submit_and_wait();
   size_t pending() const { return ops_.size(); }
+  // The context the stream records for: ops take the stream alone and reach
+  // kernels, limits and scratch memory through it.
+  Context& context() const { return ctx_; }
+
 
   bool profiling() const { return profile_; }
   // Of the last submit: per-dispatch GPU times (profiling only), barrier count, wall time.

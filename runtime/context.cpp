@@ -593,11 +593,7 @@ void Context::run_one_shot(const std::function<void(VkCommandBuffer)>& record) {
     R3_VK(vkEndCommandBuffer(cb));
     VkFenceCreateInfo fi{VK_STRUCTURE_TYPE_FENCE_CREATE_INFO};
     R3_VK(vkCreateFence(device_, &fi, nullptr, &fence));
-    VkSubmitInfo si{VK_STRUCTURE_TYPE_SUBMIT_INFO};
-    si.commandBufferCount = 1;
-    si.pCommandBuffers = &cb;
-    R3_VK(vkQueueSubmit(queue_, 1, &si, fence));
-    R3_VK(vkWaitForFences(device_, 1, &fence, VK_TRUE, UINT64_MAX));
+    submit_and_wait(cb, fence);
   } catch (...) {
     if (fence) vkDestroyFence(device_, fence, nullptr);
     vkFreeCommandBuffers(device_, one_shot_pool_, 1, &cb);
@@ -607,7 +603,20 @@ void Context::run_one_shot(const std::function<void(VkCommandBuffer)>& record) {
   vkFreeCommandBuffers(device_, one_shot_pool_, 1, &cb);
 }
 
+void Context::submit_and_wait(VkCommandBuffer cb, VkFence fence) {
+  R3_VK(vkResetFences(device_, 1, &fence));
+  VkSubmitInfo si{VK_STRUCTURE_TYPE_SUBMIT_INFO};
+  si.commandBufferCount = 1;
+  si.pCommandBuffers = &cb;
+  {
+    std::lock_guard<std::mutex> lock(queue_mutex_);
+    R3_VK(vkQueueSubmit(queue_, 1, &si, fence));
+  }
+  R3_VK(vkWaitForFences(device_, 1, &fence, VK_TRUE, UINT64_MAX));
+}
+
 void Context::load_pipeline_cache() {
+
   std::vector<char> data;
   if (!pipeline_cache_file_.empty()) {
     std::ifstream in(pipeline_cache_file_, std::ios::binary);

@@ -144,6 +144,11 @@ class Context {
   // Runs `record` in a one-off command buffer and waits for it (uploads/copies).
   void run_one_shot(const std::function<void(VkCommandBuffer)>& record);
 
+  // Submits one recorded command buffer and waits on `fence` (reset first):
+  // the one way work reaches the queue, for CommandStream and run_one_shot.
+  // Queue access is serialised here, as Vulkan requires of a shared queue.
+  void submit_and_wait(VkCommandBuffer cb, VkFence fence);
+
  private:
   VkDeviceSize memory_limit_ = 0;
   static VKAPI_ATTR VkBool32 VKAPI_CALL debug_callback(VkDebugUtilsMessageSeverityFlagBitsEXT severity,
@@ -166,7 +171,9 @@ class Context {
   uint32_t device_memory_type_ = 0, staging_memory_type_ = 0;
   bool device_memory_host_visible_ = false;
   std::atomic<VkDeviceSize> allocated_{0}, peak_{0};
+  std::mutex queue_mutex_;
   mutable std::mutex messages_mutex_;
+
   std::vector<std::string> messages_;
   std::unique_ptr<KernelCache> kernels_;
   std::shared_ptr<Buffer> dummy_;

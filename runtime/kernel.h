@@ -10,6 +10,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -19,12 +20,31 @@ namespace r3 {
 
 class Context;
 
+// A C++ mirror of a shader's `layout(push_constant)` block. The blocks hold
+// 32-bit scalars only, so a standard-layout struct of int32_t / float members
+// in the same order has the block's layout: no padding, 4-byte aligned. The
+// byte size is also checked against the shader's reflected block at every
+// dispatch (CommandStream::dispatch) and, for every shader, by test_runtime.
+template <class T>
+concept PushConstantBlock = std::is_standard_layout_v<T> && std::is_trivially_copyable_v<T> && alignof(T) == 4 &&
+                            sizeof(T) % 4 == 0;
+
+// A shader's specialization constant ids, as `enum class <Shader>Spec : uint32_t`.
+template <class T>
+concept SpecId = std::is_enum_v<T> && std::is_same_v<std::underlying_type_t<T>, uint32_t>;
+
 // Specialization constants by constant_id (32-bit values: int, uint, bool or float bits).
+// Op code names ids through its shader's SpecId enum; the raw-id setters
+// remain for runtime tests.
 class SpecConstants {
  public:
   SpecConstants& set(uint32_t id, int32_t v) { return set_bits(id, uint32_t(v)); }
   SpecConstants& set_u(uint32_t id, uint32_t v) { return set_bits(id, v); }
   SpecConstants& set_f(uint32_t id, float v);
+  template <SpecId Id>
+  SpecConstants& set(Id id, int32_t v) { return set(uint32_t(id), v); }
+
+
   const std::map<uint32_t, uint32_t>& values() const { return values_; }
   std::string key() const;
 

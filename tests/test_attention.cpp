@@ -57,25 +57,16 @@ class AttentionTest : public r3::test::VulkanTest, public ::testing::WithParamIn
 
 void run_case(Context& ctx, const AttentionCase& c) {
   const int64_t C = c.heads * c.head_dim;
-  ops::AttentionParams a;
-  a.batch = c.batch;
-  a.num_heads = c.heads;
-  a.head_dim = c.head_dim;
-  a.nq = c.nq;
-  a.nk = c.nk;
-  a.scale = float(1.0 / std::sqrt(double(c.head_dim)));
+  // The qkv GEMM output (row = [q | k | v], heads inside each), or separate projections.
+  ops::AttentionParams a = c.fused_qkv ? ops::self_attention_params(c.batch, c.nq, c.heads, c.head_dim)
+                                       : ops::cross_attention_params(c.batch, c.nq, c.nk, c.heads, c.head_dim);
   a.queries_per_invocation = c.tq;
   a.key_block = c.kb;
   auto out = r3::test::poisoned({c.batch * c.nq, C});
   std::vector<float> ref;
   CommandStream cs(ctx);
   if (c.fused_qkv) {
-    // The qkv GEMM output: row = [q | k | v], heads inside each.
     auto qkv = r3::test::random_floats(size_t(c.batch * c.nq * 3 * C), 51, -c.range, c.range);
-    a.q_stride = a.k_stride = a.v_stride = 3 * C;
-    a.q_offset = 0;
-    a.k_offset = C;
-    a.v_offset = 2 * C;
     auto d = r3::test::upload({c.batch * c.nq, 3 * C}, qkv);
     ops::record_attention(cs, ctx, d, d, d, out, a);
     cs.submit_and_wait();
@@ -86,9 +77,7 @@ void run_case(Context& ctx, const AttentionCase& c) {
     auto q = r3::test::random_floats(size_t(c.batch * c.nq * C), 52, -c.range, c.range);
     auto k = r3::test::random_floats(size_t(c.batch * c.nk * (C + 8)), 53, -c.range, c.range);
     auto v = r3::test::random_floats(size_t(c.batch * c.nk * (C + 8)), 54, -1.f, 1.f);
-    a.q_stride = C;
     a.k_stride = a.v_stride = C + 8;
-    a.q_offset = 0;
     a.k_offset = 4;
     a.v_offset = 8;
     auto dq = r3::test::upload({c.batch * c.nq, C}, q);
@@ -123,15 +112,7 @@ INSTANTIATE_TEST_SUITE_P(
 TEST_F(AttentionTest, RejectsBadParams) {
   auto d = r3::test::upload({8, 3 * 64}, std::vector<float>(8 * 3 * 64, 0.5f));
   auto out = r3::test::poisoned({8, 64});
-  ops::AttentionParams a;
-  a.num_heads = 1;
-  a.head_dim = 64;
-  a.nq = a.nk = 8;
-  a.q_stride = a.k_stride = a.v_stride = 192;
-  a.q_offset = 0;
-  a.k_offset = 64;
-  a.v_offset = 128;
-  a.scale = 0.125f;
+  const ops::AttentionParams a = ops::self_attention_params(1, 8, 1, 64);
   CommandStream cs(ctx());
   EXPECT_NO_THROW(ops::record_attention(cs, ctx(), d, d, d, out, a));
   auto bad = a;
@@ -227,7 +208,7 @@ TEST_F(AttentionTest, ComposedSelfAttentionMatchesCroco) {
   auto qkv = r3::test::poisoned({B * N, 3 * C}), att = r3::test::poisoned({B * N, C}), y = r3::test::poisoned({B * N, C});
   CommandStream cs(ctx());
   ops::LinearOptions lo;
-  lo.bias = &dbqkv;
+  lo.bias = dbqkv;
   ops::record_linear(cs, ctx(), dx, dwqkv, qkv, lo);
   ops::RopeParams rp;
   rp.batch = B;
@@ -238,18 +219,8 @@ TEST_F(AttentionTest, ComposedSelfAttentionMatchesCroco) {
   rp.num_heads = 2 * H;  // q and k heads are adjacent: one dispatch rotates both
   rp.head_dim = D;
   ops::record_rope2d(cs, ctx(), qkv, rp);
-  ops::AttentionParams ap;
-  ap.batch = B;
-  ap.num_heads = H;
-  ap.head_dim = D;
-  ap.nq = ap.nk = N;
-  ap.q_stride = ap.k_stride = ap.v_stride = 3 * C;
-  ap.q_offset = 0;
-  ap.k_offset = C;
-  ap.v_offset = 2 * C;
-  ap.scale = 0.125f;
-  ops::record_attention(cs, ctx(), qkv, qkv, qkv, att, ap);
-  lo.bias = &dbp;
+  ops::record_attention(cs, ctx(), qkv, qkv, qkv, att, ops::self_attention_params(B, N, H, D));
+  lo.bias = dbp;
   ops::record_linear(cs, ctx(), att, dwp, y, lo);
   cs.submit_and_wait();
 
@@ -281,11 +252,11 @@ TEST_F(AttentionTest, ComposedCrossAttentionMatchesCroco) {
   auto att = r3::test::poisoned({nq, C}), y = r3::test::poisoned({nq, C});
   CommandStream cs(ctx());
   ops::LinearOptions lo;
-  lo.bias = &db[0];
+  lo.bias = db[0];
   ops::record_linear(cs, ctx(), dxq, dw[0], q, lo);
-  lo.bias = &db[1];
+  lo.bias = db[1];
   ops::record_linear(cs, ctx(), dxk, dw[1], k, lo);
-  lo.bias = &db[2];
+  lo.bias = db[2];
   ops::record_linear(cs, ctx(), dxk, dw[2], v, lo);
   ops::RopeParams rp;
   rp.batch = B;
@@ -298,16 +269,8 @@ TEST_F(AttentionTest, ComposedCrossAttentionMatchesCroco) {
   rp.tokens_per_image = nk;
   rp.grid_w = kw;
   ops::record_rope2d(cs, ctx(), k, rp);
-  ops::AttentionParams ap;
-  ap.batch = B;
-  ap.num_heads = H;
-  ap.head_dim = D;
-  ap.nq = nq;
-  ap.nk = nk;
-  ap.q_stride = ap.k_stride = ap.v_stride = C;
-  ap.scale = 0.125f;
-  ops::record_attention(cs, ctx(), q, k, v, att, ap);
-  lo.bias = &db[3];
+  ops::record_attention(cs, ctx(), q, k, v, att, ops::cross_attention_params(B, nq, nk, H, D));
+  lo.bias = db[3];
   ops::record_linear(cs, ctx(), att, dw[3], y, lo);
   cs.submit_and_wait();
 
@@ -329,16 +292,9 @@ TEST_F(AttentionTest, ComposedCrossAttentionMatchesCroco) {
 TEST_F(AttentionTest, DISABLED_TimingModelShape) {
   const int64_t H = 16, D = 64, C = H * D;
   const int64_t N = std::getenv("R3_ATTN_N") ? std::atoi(std::getenv("R3_ATTN_N")) : 768;
-  ops::AttentionParams a;
-  a.num_heads = H;
-  a.head_dim = D;
-  a.nq = a.nk = N;
-  a.q_stride = a.k_stride = a.v_stride = 3 * C;
-  a.q_offset = 0;
-  a.k_offset = C;
-  a.v_offset = 2 * C;
-  a.scale = 0.125f;
-  std::vector<std::pair<int, int>> cfgs;
+  ops::AttentionParams a = ops::self_attention_params(1, N, H, D);
+  std::vector
+<std::pair<int, int>> cfgs;
   if (const char* e = std::getenv("R3_ATTN_CFGS")) {
     std::string str = e;
     for (size_t pos = 0; pos < str.size();) {

@@ -148,7 +148,7 @@ TEST_F(DptHeadGoldenTest, Dust3rTinyLinearHeadsMatchPytorch) {
     auto pts = r3::test::poisoned({1, H, W, 3}), conf = r3::test::poisoned({1, H, W});
     CommandStream cs(ctx());
     ops::LinearOptions lo;
-    lo.bias = &pb;
+    lo.bias = pb;
     ops::record_linear(cs, ctx(), tokens, pw, feat, lo);
     ops::record_pixel_shuffle(cs, ctx(), feat, out, 16);
     ops::record_postprocess(cs, ctx(), out, pts, conf);

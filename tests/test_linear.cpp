@@ -9,8 +9,10 @@
 #include <tuple>
 
 #include "runtime/ops/linear.h"
+#include "runtime/ops/linear_shader.h"
 #include "runtime/ops/op_util.h"
 #include "tests/support/golden.h"
+
 #include "tests/support/vulkan_env.h"
 
 using namespace r3;
@@ -35,6 +37,76 @@ std::vector<float> linear_ref(const std::vector<float>& x, const std::vector<flo
   return y;
 }
 
+// One Linear call: the variant, the shape, the epilogue, the weight's layout
+// and storage; with its reference check below.
+struct VariantCase {
+  ops::GemmVariant variant;
+  int64_t M, N, K;
+  bool bias, gelu, residual;
+  bool packed = true, f16 = false;  // packed weight (float16 texels), or the PyTorch layout
+  ops::SmemTile tile{};
+};
+
+std::string variant_case_name(const ::testing::TestParamInfo<VariantCase>& info) {
+  const auto& c = info.param;
+  std::string n = std::string(c.variant == ops::GemmVariant::CpuTiled ? "CpuTiled" : "Smem") + "_" +
+                  std::to_string(c.M) + "x" + std::to_string(c.N) + "x" + std::to_string(c.K) + (c.bias ? "_bias" : "") +
+                  (c.gelu ? "_gelu" : "") + (c.residual ? "_res" : "") + (!c.packed ? "_torch" : c.f16 ? "_f16" : "");
+  if (c.tile.bm || c.tile.bn || c.tile.bk || c.tile.tm || c.tile.tn)
+    n += "_t" + std::to_string(c.tile.bm) + "_" + std::to_string(c.tile.bn) + "_" + std::to_string(c.tile.bk) + "_" +
+         std::to_string(c.tile.tm) + "_" + std::to_string(c.tile.tn);
+  return n;
+}
+
+// Runs one case with `variant` (overriding c.variant) and compares with the reference.
+// `tiles`: tile options to force as well (tile_m, tile_n, interleave, smem).
+// `seed`: the random inputs (x, w, b, r from seed, seed+1, seed+2, seed+3).
+void check_linear_case(Context& ctx, const VariantCase& c, ops::GemmVariant variant,
+                       const ops::LinearOptions* tiles = nullptr, uint32_t seed = 41) {
+  auto x = r3::test::random_floats(size_t(c.M * c.K), seed);
+  auto w = r3::test::random_floats(size_t(c.N * c.K), seed + 1, -0.1f, 0.1f);
+  auto b = r3::test::random_floats(size_t(c.N), seed + 2);
+  auto r = r3::test::random_floats(size_t(c.M * c.N), seed + 3);
+  auto dx = r3::test::upload({c.M, c.K}, x);
+  auto db = r3::test::upload({c.N}, b), dr = r3::test::upload({c.M, c.N}, r);
+  auto dy = r3::test::poisoned({c.M, c.N});
+  ops::LinearOptions opt;
+  if (c.bias) opt.bias = db;
+  opt.activation = c.gelu ? ops::Activation::Gelu : ops::Activation::None;
+  if (c.residual) opt.residual = dr;
+  opt.variant = variant;
+  opt.smem = c.tile;
+  if (tiles) {
+    opt.tile_m = tiles->tile_m, opt.tile_n = tiles->tile_n, opt.interleave = tiles->interleave;
+    opt.smem = tiles->smem;
+  }
+  CommandStream cs(ctx);
+  DeviceTensor dw;
+  ops::PackedLinearWeight pw;
+  if (!c.packed) {
+    dw = r3::test::upload({c.N, c.K}, w);
+    ops::record_linear(cs, ctx, dx, dw, dy, opt);
+  } else if (c.f16) {
+    // The model's float16 weights: packed on the host, stored as float16; the
+    // reference uses the rounded values.
+    auto packed = ops::pack_linear_weight(w, c.N, c.K);
+    pw.packed = r3::test::upload_f16({(c.K + 3) / 4, ops::linear_packed_columns(c.N), 4}, packed);
+    pw.n = c.N, pw.k = c.K;
+    w = ops::unpack_linear_weight(packed, c.N, c.K);
+    ops::record_linear(cs, ctx, dx, pw, dy, opt);
+  } else {
+    pw = ops::upload_packed_linear_weight(ctx, w, c.N, c.K);
+    ops::record_linear(cs, ctx, dx, pw, dy, opt);
+  }
+  cs.submit_and_wait();
+  auto ref = linear_ref(x, w, c.bias ? &b : nullptr, c.gelu, c.residual ? &r : nullptr, c.M, c.N, c.K);
+  auto cmp = compare(dy.download(), ref);
+  EXPECT_TRUE(cmp.within(1e-5)) << ops::gemm_variant_name(variant) << " " << c.M << "x" << c.N << "x" << c.K
+                                << (tiles ? " tiles " + std::to_string(opt.tile_m) + "x" + std::to_string(opt.tile_n) +
+                                                " il " + std::to_string(opt.interleave)
+                                          : std::string()) << ": " << cmp.str();
+}
+
 struct LinearCase {
   int64_t M, N, K;
   bool bias, gelu, residual;
@@ -43,24 +115,10 @@ struct LinearCase {
 class LinearTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<LinearCase> {};
 
 TEST_P(LinearTest, MatchesReference) {
-  auto c = GetParam();
-  auto x = r3::test::random_floats(size_t(c.M * c.K), 1);
-  auto w = r3::test::random_floats(size_t(c.N * c.K), 2, -0.1f, 0.1f);
-  auto b = r3::test::random_floats(size_t(c.N), 3);
-  auto r = r3::test::random_floats(size_t(c.M * c.N), 4);
-  auto dx = r3::test::upload({c.M, c.K}, x), dw = r3::test::upload({c.N, c.K}, w);
-  auto db = r3::test::upload({c.N}, b), dr = r3::test::upload({c.M, c.N}, r);
-  auto dy = r3::test::poisoned({c.M, c.N});
-  CommandStream cs(ctx());
-  ops::LinearOptions opt;
-  opt.bias = c.bias ? &db : nullptr;
-  opt.activation = c.gelu ? ops::Activation::Gelu : ops::Activation::None;
-  opt.residual = c.residual ? &dr : nullptr;
-  ops::record_linear(cs, ctx(), dx, dw, dy, opt);
-  cs.submit_and_wait();
-  auto ref = linear_ref(x, w, c.bias ? &b : nullptr, c.gelu, c.residual ? &r : nullptr, c.M, c.N, c.K);
-  auto cmp = compare(dy.download(), ref);
-  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+  const auto& c = GetParam();
+  // The PyTorch weight layout [N, K].
+  check_linear_case(ctx(), {ops::GemmVariant::Auto, c.M, c.N, c.K, c.bias, c.gelu, c.residual, false}, ops::GemmVariant::Auto,
+                    nullptr, 1);
 }
 
 INSTANTIATE_TEST_SUITE_P(
@@ -82,26 +140,11 @@ struct PackedCase {
 class PackedLinearTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<PackedCase> {};
 
 TEST_P(PackedLinearTest, MatchesReference) {
-  auto c = GetParam();
-  auto x = r3::test::random_floats(size_t(c.M * c.K), 11);
-  auto w = r3::test::random_floats(size_t(c.N * c.K), 12, -0.1f, 0.1f);
-  auto b = r3::test::random_floats(size_t(c.N), 13);
-  auto r = r3::test::random_floats(size_t(c.M * c.N), 14);
-  auto dx = r3::test::upload({c.M, c.K}, x);
-  auto pw = ops::upload_packed_linear_weight(ctx(), w, c.N, c.K);
-  auto db = r3::test::upload({c.N}, b), dr = r3::test::upload({c.M, c.N}, r);
-  auto dy = r3::test::poisoned({c.M, c.N});
-  CommandStream cs(ctx());
-  ops::LinearOptions opt;
-  opt.bias = c.bias ? &db : nullptr;
-  opt.activation = c.gelu ? ops::Activation::Gelu : ops::Activation::None;
-  opt.residual = c.residual ? &dr : nullptr;
-  opt.tile_m = c.tile_m, opt.tile_n = c.tile_n;
-  ops::record_linear(cs, ctx(), dx, pw, dy, opt);
-  cs.submit_and_wait();
-  auto ref = linear_ref(x, w, c.bias ? &b : nullptr, c.gelu, c.residual ? &r : nullptr, c.M, c.N, c.K);
-  auto cmp = compare(dy.download(), ref);
-  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+  const auto& c = GetParam();
+  ops::LinearOptions tiles;
+  tiles.tile_m = c.tile_m, tiles.tile_n = c.tile_n;
+  check_linear_case(ctx(), {ops::GemmVariant::Auto, c.M, c.N, c.K, c.bias, c.gelu, c.residual, true}, ops::GemmVariant::Auto,
+                    &tiles, 11);
 }
 
 INSTANTIATE_TEST_SUITE_P(
@@ -221,80 +264,13 @@ TEST_F(LinearTest, RejectsMismatchedShapes) {
 // variant the device can run is checked; one it cannot run is skipped with the
 // reason (a skip, reported as such, never a pass). On lavapipe the
 // shared-memory (GPU) variant runs correctly but slowly.
-struct VariantCase {
-  ops::GemmVariant variant;
-  int64_t M, N, K;
-  bool bias, gelu, residual;
-  bool packed = true, f16 = false;  // packed weight (float16 texels), or the PyTorch layout
-  ops::SmemTile tile{};
-};
-
-std::string variant_case_name(const ::testing::TestParamInfo<VariantCase>& info) {
-  const auto& c = info.param;
-  std::string n = std::string(c.variant == ops::GemmVariant::CpuTiled ? "CpuTiled" : "Smem") + "_" +
-                  std::to_string(c.M) + "x" + std::to_string(c.N) + "x" + std::to_string(c.K) + (c.bias ? "_bias" : "") +
-                  (c.gelu ? "_gelu" : "") + (c.residual ? "_res" : "") + (!c.packed ? "_torch" : c.f16 ? "_f16" : "");
-  if (c.tile.bm || c.tile.bn || c.tile.bk || c.tile.tm || c.tile.tn)
-    n += "_t" + std::to_string(c.tile.bm) + "_" + std::to_string(c.tile.bn) + "_" + std::to_string(c.tile.bk) + "_" +
-         std::to_string(c.tile.tm) + "_" + std::to_string(c.tile.tn);
-  return n;
-}
-
-// Runs one case with `variant` (overriding c.variant) and compares with the reference.
-// `tiles`: tile options to force as well (tile_m, tile_n, interleave, smem).
-void check_variant_case(Context& ctx, const VariantCase& c, ops::GemmVariant variant,
-                        const ops::LinearOptions* tiles = nullptr) {
-  auto x = r3::test::random_floats(size_t(c.M * c.K), 41);
-  auto w = r3::test::random_floats(size_t(c.N * c.K), 42, -0.1f, 0.1f);
-  auto b = r3::test::random_floats(size_t(c.N), 43);
-  auto r = r3::test::random_floats(size_t(c.M * c.N), 44);
-  auto dx = r3::test::upload({c.M, c.K}, x);
-  auto db = r3::test::upload({c.N}, b), dr = r3::test::upload({c.M, c.N}, r);
-  auto dy = r3::test::poisoned({c.M, c.N});
-  ops::LinearOptions opt;
-  opt.bias = c.bias ? &db : nullptr;
-  opt.activation = c.gelu ? ops::Activation::Gelu : ops::Activation::None;
-  opt.residual = c.residual ? &dr : nullptr;
-  opt.variant = variant;
-  opt.smem = c.tile;
-  if (tiles) {
-    opt.tile_m = tiles->tile_m, opt.tile_n = tiles->tile_n, opt.interleave = tiles->interleave;
-    opt.smem = tiles->smem;
-  }
-  CommandStream cs(ctx);
-  DeviceTensor dw;
-  ops::PackedLinearWeight pw;
-  if (!c.packed) {
-    dw = r3::test::upload({c.N, c.K}, w);
-    ops::record_linear(cs, ctx, dx, dw, dy, opt);
-  } else if (c.f16) {
-    // The model's float16 weights: packed on the host, stored as float16; the
-    // reference uses the rounded values.
-    auto packed = ops::pack_linear_weight(w, c.N, c.K);
-    pw.packed = r3::test::upload_f16({(c.K + 3) / 4, ops::linear_packed_columns(c.N), 4}, packed);
-    pw.n = c.N, pw.k = c.K;
-    w = ops::unpack_linear_weight(packed, c.N, c.K);
-    ops::record_linear(cs, ctx, dx, pw, dy, opt);
-  } else {
-    pw = ops::upload_packed_linear_weight(ctx, w, c.N, c.K);
-    ops::record_linear(cs, ctx, dx, pw, dy, opt);
-  }
-  cs.submit_and_wait();
-  auto ref = linear_ref(x, w, c.bias ? &b : nullptr, c.gelu, c.residual ? &r : nullptr, c.M, c.N, c.K);
-  auto cmp = compare(dy.download(), ref);
-  EXPECT_TRUE(cmp.within(1e-5)) << ops::gemm_variant_name(variant) << " " << c.M << "x" << c.N << "x" << c.K
-                                << (tiles ? " tiles " + std::to_string(opt.tile_m) + "x" + std::to_string(opt.tile_n) +
-                                                " il " + std::to_string(opt.interleave)
-                                          : std::string()) << ": " << cmp.str();
-}
-
 class GemmVariantTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<VariantCase> {};
 
 TEST_P(GemmVariantTest, MatchesReference) {
   const auto& c = GetParam();
   if (auto why = ops::gemm_variant_unavailable(ctx().info(), c.variant); !why.empty())
     GTEST_SKIP() << ops::gemm_variant_name(c.variant) << " GEMM not run: " << why;
-  check_variant_case(ctx(), c, c.variant);
+  check_linear_case(ctx(), c, c.variant);
 }
 
 // The shapes of the test list above (rows 1, 3, 17, 61, 127, 196, 768; odd N
@@ -353,7 +329,7 @@ TEST_F(GemmVariantTest, CoopMatrixMatchesReference) {
     GTEST_SKIP() << "cooperative-matrix GEMM not run: " << why;
   }
   for (const auto& c : variant_cases())
-    if (c.variant == ops::GemmVariant::SharedMemory && !c.tile.bm) check_variant_case(ctx(), c, ops::GemmVariant::CoopMatrix);
+    if (c.variant == ops::GemmVariant::SharedMemory && !c.tile.bm) check_linear_case(ctx(), c, ops::GemmVariant::CoopMatrix);
 }
 
 TEST(GemmVariant, AutoPicksByDevice) {
@@ -427,10 +403,12 @@ TEST_F(PackedLinearTest, DISABLED_TimeVariants) {
     auto pw = ops::upload_packed_linear_weight(ctx(), w, N, K);
     auto dy = r3::test::poisoned({M, N});
     {  // The kernel before the tiled one: gemm.comp, 4x4 tiles, RGBA loads of W [N, K].
+      using S = ops::GemmSpec;
       SpecConstants sc;
-      sc.set(0, 64).set(1, 4).set(2, 4).set(3, 1).set(4, 0).set(5, 0).set(6, 0);
+      sc.set(S::LocalSize, 64).set(S::TileM, 4).set(S::TileN, 4).set(S::Vec4, 1).set(S::HasBias, 0)
+          .set(S::Activation, 0).set(S::HasResidual, 0);
       const Kernel& k = ctx().kernels().get("gemm", sc);
-      struct { int32_t M, N, K, tiles_n; } push{int32_t(M), int32_t(N), int32_t(K), int32_t(N / 4)};
+      const ops::GemmPush push{int32_t(M), int32_t(N), int32_t(K), int32_t(N / 4)};
       std::vector<double> ms;
       for (int rep = 0; rep < 4; ++rep) {
         CommandStream cs(ctx());
@@ -492,7 +470,7 @@ TEST_F(GemmVariantTest, EveryTuningCandidateMatchesReference) {
       if (auto why = ops::gemm_variant_unavailable(ctx().info(), forced.variant); !why.empty()) continue;
       VariantCase v = c;
       v.variant = forced.variant;
-      check_variant_case(ctx(), v, forced.variant, &forced);
+      check_linear_case(ctx(), v, forced.variant, &forced);
     }
 }
 

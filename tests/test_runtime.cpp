@@ -8,6 +8,8 @@
 #include <fstream>
 
 #include "runtime/ops/linear.h"
+#include "runtime/ops/op_util.h"
+#include "runtime/ops/shader_contracts.h"
 #include "runtime/runtime.h"
 #include "tests/support/vulkan_env.h"
 
@@ -40,7 +42,59 @@ TEST_F(RuntimeTest, ReflectsGemmInterface) {
   EXPECT_THROW(reflect_spirv(std::vector<uint32_t>{1, 2, 3}, "junk"), Error);
 }
 
+// Every shader's C++ push-constant struct and specialization-id enum
+// (runtime/ops/*_shader.h) agree with its reflected interface, and every
+// embedded shader has them.
+TEST(ShaderContracts, EveryShaderMatchesItsHostMirror) {
+  std::set<std::string> covered;
+  for (const auto& c : ops::shader_contracts()) {
+    EXPECT_EQ(ops::check_shader_contract(c), "") << c.shader;
+    EXPECT_TRUE(covered.insert(c.shader).second) << c.shader << " listed twice";
+  }
+  for (const auto& name : embedded_shader_names()) EXPECT_TRUE(covered.count(name)) << name << " has no host contract";
+  // A mismatch names the shader, the struct and both sizes, and the id sets.
+  auto bad = ops::shader_contracts().front();
+  const uint32_t reflected = bad.push_bytes;
+  bad.push_bytes += 4;
+  bad.spec_ids.insert(99);
+  const std::string why = ops::check_shader_contract(bad);
+  for (const std::string& part : {bad.shader, bad.push_struct, std::to_string(reflected), std::to_string(bad.push_bytes),
+                                  std::string("99")})
+    EXPECT_NE(why.find(part), std::string::npos) << part << " missing in: " << why;
+  EXPECT_NE(ops::check_shader_contract({"no_such_shader", "X", 4, {}}), "");
+}
+
+// The argument checks the ops share (runtime/ops/op_util.h).
+TEST_F(RuntimeTest, OpArgumentChecks) {
+  auto whole = DeviceTensor::create(ctx(), {64}, DType::F32, "whole");
+  const auto a = whole.view(0, {16}), a_again = whole.view(0, {16}), shifted = whole.view(8, {16}),
+             head = whole.view(0, {8}), apart = whole.view(16, {16});
+  auto other = DeviceTensor::create(ctx(), {16}, DType::F32, "other");
+  EXPECT_TRUE(ops::overlaps(a, a_again));
+  EXPECT_FALSE(ops::partially_overlaps(a, a_again));  // in place
+  EXPECT_TRUE(ops::partially_overlaps(a, shifted));
+  EXPECT_TRUE(ops::partially_overlaps(a, head));      // same start, shorter
+  EXPECT_FALSE(ops::overlaps(a, apart));              // adjacent ranges share no byte
+  EXPECT_FALSE(ops::overlaps(a, other));
+  EXPECT_NO_THROW(ops::require_no_partial_overlap("op", a, {&a_again, &apart, nullptr}));
+  EXPECT_NE(error_of([&] { ops::require_no_partial_overlap("op", a, {&apart, &shifted}); }).find("op: output partially"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { ops::require_no_overlap("op", a, {&a_again}); }).find("op: output overlaps"), std::string::npos);
+
+  EXPECT_NO_THROW(ops::require_int32_indexing("op", {0, ops::kMaxInt32Index}));
+  EXPECT_NE(error_of([] { ops::require_int32_indexing("op", {1, int64_t(1) << 31}, "tile count"); })
+                .find("op: tile count too large for 32-bit indexing"),
+            std::string::npos);
+
+  auto half = DeviceTensor::create(ctx(), {4}, DType::F16, "half");
+  EXPECT_NO_THROW(ops::require_float32("op", {&a, nullptr}));
+  const std::string msg = error_of([&] { ops::require_float32("op", {&a, &half}); });
+  EXPECT_NE(msg.find("op: float32 tensors only"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("F16 [4]"), std::string::npos) << msg;
+}
+
 TEST_F(RuntimeTest, RejectsBadDispatches) {
+
   const Kernel& k = ctx().kernels().get("gemm", SpecConstants().set(0, 64));
   auto t = r3::test::upload({16}, std::vector<float>(16, 1.f));
   CommandStream cs(ctx());

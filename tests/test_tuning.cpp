@@ -174,11 +174,8 @@ TEST_F(TuningTest, ConvAndAttentionUseTheTableEntry) {
   cs.submit_and_wait();
   EXPECT_EQ(label_config(cs), "tco=8 tpx=4");
   // attention
-  ops::AttentionParams a;
-  a.num_heads = 1, a.head_dim = 16, a.nq = a.nk = 5;
-  a.q_stride = a.k_stride = a.v_stride = 48;
-  a.k_offset = 16, a.v_offset = 32;
-  a.scale = 0.25f;
+  const ops::AttentionParams a = ops::self_attention_params(1, 5, 1, 16);
+
   auto qkv = r3::test::upload({5, 48}, r3::test::random_floats(240, 5));
   auto out = r3::test::poisoned({5, 16});
   ctx().tuning().set(ops::attention_shape_class(a), TunedEntry{KernelConfig().set("tq", 4).set("kb", 8), 0});

@@ -3,12 +3,46 @@
 #include <cmath>
 #include <memory>
 
+#include "runtime/ops/attention_shader.h"
 #include "runtime/ops/kernel_tuner.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {
 
+namespace {
+
+AttentionParams heads_params(int64_t batch, int64_t nq, int64_t nk, int64_t heads, int64_t head_dim) {
+  AttentionParams a;
+  a.batch = batch;
+  a.num_heads = heads;
+  a.head_dim = head_dim;
+  a.nq = nq;
+  a.nk = nk;
+  a.scale = 1.0f / std::sqrt(float(head_dim));
+  return a;
+}
+
+}  // namespace
+
+AttentionParams self_attention_params(int64_t batch, int64_t tokens, int64_t heads, int64_t head_dim) {
+  AttentionParams a = heads_params(batch, tokens, tokens, heads, head_dim);
+  const int64_t C = heads * head_dim;
+  a.q_stride = a.k_stride = a.v_stride = 3 * C;
+  a.q_offset = 0;
+  a.k_offset = C;
+  a.v_offset = 2 * C;
+  return a;
+}
+
+AttentionParams cross_attention_params(int64_t batch, int64_t nq, int64_t nk, int64_t heads, int64_t head_dim) {
+  AttentionParams a = heads_params(batch, nq, nk, heads, head_dim);
+  a.q_stride = a.k_stride = a.v_stride = heads * head_dim;
+  a.q_offset = a.k_offset = a.v_offset = 0;
+  return a;
+}
+
 std::string attention_shape_class(const AttentionParams& a) {
+
   auto s = [](int64_t x) { return std::to_string(x); };
   return "attention B=" + s(a.batch) + " heads=" + s(a.num_heads) + " nq=" + s(a.nq) + " nk=" + s(a.nk) + " d=" +
          s(a.head_dim);
@@ -64,7 +98,7 @@ void record_attention(CommandStream& cs, Context& ctx, const DeviceTensor& q, co
                            Operand{"k", k, a.batch * a.nk, a.k_stride, a.k_offset},
                            Operand{"v", v, a.batch * a.nk, a.v_stride, a.v_offset}}) {
     const std::string n = o.name;
-    require(o.t.dtype == DType::F32, op, n + ": float32 tensors only");
+    require_float32(op, {&o.t}, n + ": float32 tensors");
     require(o.offset >= 0 && o.offset + HD <= o.stride, op,
             n + ": columns [" + s(o.offset) + ", +" + s(HD) + ") exceed the row stride " + s(o.stride));
     require(o.stride % 4 == 0 && o.offset % 4 == 0 && o.t.offset % 16 == 0, op,
@@ -72,30 +106,26 @@ void record_attention(CommandStream& cs, Context& ctx, const DeviceTensor& q, co
                 " must be multiples of 4 and the tensor 16-byte aligned");
     require(o.t.numel() >= (o.rows - 1) * o.stride + o.offset + HD, op,
             n + ": tensor " + o.t.shape_str() + " is smaller than " + s(o.rows) + " rows of stride " + s(o.stride));
-    require(o.rows * o.stride < (int64_t(1) << 31), op, n + ": tensor too large for 32-bit indexing");
+    require_int32_indexing(op, {o.rows * o.stride}, n + ": tensor");
   }
   require(out.dtype == DType::F32 && out.numel() == a.batch * a.nq * HD, op,
           "output " + out.shape_str() + " must hold [" + s(a.batch * a.nq) + ", " + s(HD) + "] floats");
-  for (const DeviceTensor* in : {&q, &k, &v})
-    require(in->buffer != out.buffer || in->offset >= out.offset + out.bytes() || out.offset >= in->offset + in->bytes(),
-            op, "output overlaps an input");
-  require(a.batch * a.nq * HD < (int64_t(1) << 31), op, "output too large for 32-bit indexing");
+  require_no_overlap(op, out, {&q, &k, &v});
+  require_int32_indexing(op, {a.batch * a.nq * HD}, "output");
+
   require(out.offset % 16 == 0, op, "output must start at a 16-byte aligned offset");
 
   const int tq = a.queries_per_invocation;
   SpecConstants sc;
-  sc.set(0, 64).set(1, tq).set(2, a.key_block).set(3, int32_t(a.head_dim));
+  sc.set(AttentionSpec::LocalSize, 64).set(AttentionSpec::QueriesPerInvocation, tq)
+      .set(AttentionSpec::KeyBlock, a.key_block).set(AttentionSpec::HeadDim, int32_t(a.head_dim));
   const Kernel& kernel = ctx.kernels().get("attention", sc);
   const int64_t groups = ceil_div(a.nq, tq);
-  struct {
-    int32_t B, H, nq, nk;
-    int32_t q_stride, q_offset, k_stride, k_offset, v_stride, v_offset;
-    int32_t groups;
-    float scale_log2;
-  } push{int32_t(a.batch), int32_t(a.num_heads), int32_t(a.nq), int32_t(a.nk),
-         int32_t(a.q_stride / 4), int32_t(a.q_offset / 4), int32_t(a.k_stride / 4), int32_t(a.k_offset / 4),
-         int32_t(a.v_stride / 4), int32_t(a.v_offset / 4), int32_t(groups),
-         float(double(a.scale) * 1.4426950408889634)};
+  const AttentionPush push{int32_t(a.batch), int32_t(a.num_heads), int32_t(a.nq), int32_t(a.nk),
+                           int32_t(a.q_stride / 4), int32_t(a.q_offset / 4), int32_t(a.k_stride / 4),
+                           int32_t(a.k_offset / 4), int32_t(a.v_stride / 4), int32_t(a.v_offset / 4),
+                           int32_t(groups), float(double(a.scale) * 1.4426950408889634)};
+
   const VkFormat f = VK_FORMAT_R32G32B32A32_SFLOAT;
   cs.dispatch(kernel, {bind(q, f), bind(k, f), bind(v, f), bind(out)}, push,
               linear_groups(ctx, a.batch * a.num_heads * groups, 64),

@@ -30,7 +30,15 @@ struct AttentionParams {
   int key_block = 0;
 };
 
+// The two layouts the model uses, scale head_dim^-0.5 (croco), tiling from the tuning table:
+// - self-attention on the fused qkv GEMM output [B*tokens, 3C], C = heads * head_dim:
+//   q, k and v at columns 0, C and 2C of rows 3C wide (the same tensor three times);
+AttentionParams self_attention_params(int64_t batch, int64_t tokens, int64_t heads, int64_t head_dim);
+// - cross-attention on separate projections q [B*nq, C], k and v [B*nk, C].
+AttentionParams cross_attention_params(int64_t batch, int64_t nq, int64_t nk, int64_t heads, int64_t head_dim);
+
 // Kernel tuning (runtime/tuning.h).
+
 std::string attention_shape_class(const AttentionParams& params);
 // The tilings tried (the default 16 x 4 first).
 std::vector<KernelConfig> attention_candidates(const DeviceInfo& info);

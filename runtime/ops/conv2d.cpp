@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "runtime/ops/batch_split.h"
+#include "runtime/ops/conv2d_shader.h"
 #include "runtime/ops/kernel_tuner.h"
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/param_format.h"
@@ -45,12 +46,9 @@ std::array<int64_t, 2> check_conv2d(const DeviceTensor& x, int64_t wcout, int64_
   require(!prm.residual || prm.residual->shape == yshape, op, "residual must have the output's shape " + y.shape_str());
   require(!prm.residual2 || prm.residual2->shape == yshape, op, "residual2 must have the output's shape " + y.shape_str());
   require(!prm.residual2 || prm.residual, op, "residual2 without residual");
-  require(x.dtype == DType::F32 && y.dtype == DType::F32 && (!prm.residual || prm.residual->dtype == DType::F32) &&
-              (!prm.residual2 || prm.residual2->dtype == DType::F32),
-          op, "float32 activations only");
+  require_float32(op, {&x, &y, prm.residual, prm.residual2}, "float32 activations");
   require(is_param_dtype(bias), op, "bias must be float32 or float16");
-  require(x.numel() < (int64_t(1) << 31) && y.numel() < (int64_t(1) << 31), op,
-          "tensor too large for 32-bit indexing");
+  require_int32_indexing(op, {x.numel(), y.numel()});
 
   return {Ho, Wo};
 }
@@ -79,19 +77,18 @@ PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, co
   const std::string op = "conv2d weight pack";
   require(w.shape.size() == 4 && w.numel() >= 1, op, "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
   require(is_param_dtype(w), op, "weights must be float32 or float16");
-  require(w.numel() < (int64_t(1) << 31), op, "weight " + w.shape_str() + " too large for 32-bit indexing");
+  require_int32_indexing(op, {w.numel()}, "weight " + w.shape_str());
   PackedConv2dWeight pw;
   pw.cout = w.shape[0], pw.cin = w.shape[1], pw.kh = w.shape[2], pw.kw = w.shape[3];
   const int64_t T = pw.kh * pw.kw, cin4 = (pw.cin + 3) / 4;
   const int64_t coutp = (pw.cout + kCoutAlign - 1) / kCoutAlign * kCoutAlign;
   const int64_t total = cin4 * T * coutp * 4;
-  require(total < (int64_t(1) << 31), op, "weight " + w.shape_str() + " too large for 32-bit indexing");
+  require_int32_indexing(op, {total}, "packed weight of " + w.shape_str());
   pw.packed = DeviceTensor::create(ctx, {cin4 * T, coutp, 4}, DType::F32, label);
   SpecConstants sc;
-  sc.set(0, 64);
+  sc.set(ConvWeightPackSpec::LocalSize, 64);
   const Kernel& k = ctx.kernels().get("conv_weight_pack", sc);
-  struct { int32_t Cout, Cin, T, CoutP, total; } push{int32_t(pw.cout), int32_t(pw.cin), int32_t(T), int32_t(coutp),
-                                                      int32_t(total)};
+  const ConvWeightPackPush push{int32_t(pw.cout), int32_t(pw.cin), int32_t(T), int32_t(coutp), int32_t(total)};
   cs.dispatch(k, {bind(w, param_texel_format(w)), bind(pw.packed)}, push, linear_groups(ctx, total, 64),
               "conv2d weight pack " + w.shape_str());
   return pw;
@@ -104,7 +101,7 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
               w.packed.shape[1] % kCoutAlign == 0 && w.packed.shape[1] >= w.cout && w.packed.shape[2] == 4 &&
               w.packed.dtype == DType::F32 && w.packed.offset % 16 == 0,
           op, "packed weight " + w.packed.shape_str() + " does not come from record_pack_conv2d_weight");
-  require(w.packed.numel() < (int64_t(1) << 31), op, "packed weight too large for 32-bit indexing");
+  require_int32_indexing(op, {w.packed.numel()}, "packed weight");
   const auto [Ho, Wo] = check_conv2d(x, w.cout, w.cin, w.kh, w.kw, bias, y, prm);
   if (needs_batch_split(ctx, x.shape[0], {&x, &y, prm.residual, prm.residual2})) {
     for (int64_t b = 0; b < x.shape[0]; ++b) {
@@ -162,20 +159,21 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
                      (!prm.residual2 || prm.residual2->offset % 16 == 0);
   const VkFormat rfmt = vec_y ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
   SpecConstants sc;
-  sc.set(0, 64).set(1, tco).set(2, tp).set(3, int32_t(KH)).set(4, int32_t(KW)).set(5, prm.stride).set(6, prm.pad)
-      .set(7, vec_x ? 1 : 0).set(8, il ? 1 : 0).set(9, vec_y ? 1 : 0);
+  using S = Conv2dSpec;
+  sc.set(S::LocalSize, 64).set(S::TileCout, tco).set(S::TilePixels, tp).set(S::KernelH, int32_t(KH))
+      .set(S::KernelW, int32_t(KW)).set(S::Stride, prm.stride).set(S::Pad, prm.pad).set(S::Vec4Input, vec_x ? 1 : 0)
+      .set(S::Interleave, il ? 1 : 0).set(S::Vec4Output, vec_y ? 1 : 0);
   const Kernel& k = ctx.kernels().get("conv2d", sc);
-  struct {
-    int32_t B, Cin, H, W, Cout, Ho, Wo, coutp, tiles_x, co_blocks, tiles;
-    int32_t relu, has_bias, has_residual, has_residual2;
-  } push{};
+  Conv2dPush push{};
+
   push.B = int32_t(B), push.Cin = int32_t(Cin), push.H = int32_t(H), push.W = int32_t(W);
   push.Cout = int32_t(Cout), push.Ho = int32_t(Ho), push.Wo = int32_t(Wo);
   push.coutp = int32_t(w.packed.shape[1]);
   push.tiles_x = int32_t(il ? 8 * ceil_div(Wo, 8 * tp) : ceil_div(Wo, tp));
   push.co_blocks = int32_t(ceil_div(Cout, tco));
   const int64_t tiles = B * push.co_blocks * Ho * push.tiles_x;
-  require(tiles < (int64_t(1) << 31), op, "too many tiles");
+  require_int32_indexing(op, {tiles}, "tile count");
+
   push.tiles = int32_t(tiles);
   push.relu = prm.relu_input ? 1 : 0;
   push.has_bias = bias ? 1 : 0;

@@ -1,6 +1,7 @@
 #include "runtime/ops/conv_transpose.h"
 
 #include "runtime/ops/batch_split.h"
+#include "runtime/ops/conv_transpose_shader.h"
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/param_format.h"
 
@@ -21,27 +22,29 @@ void record_conv_transpose(CommandStream& cs, Context& ctx, const DeviceTensor& 
   require(y.shape == yshape, op, "output " + y.shape_str() + " is not [" + std::to_string(B) + ", " + std::to_string(Cout) +
                                      ", " + std::to_string(H * stride) + ", " + std::to_string(W * stride) + "]");
   require(!bias || bias->numel() == Cout, op, "bias must have " + std::to_string(Cout) + " values");
-  require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 activations only");
+  require_float32(op, {&x, &y}, "float32 activations");
   require(is_param_dtype(w) && is_param_dtype(bias), op, "weight and bias must be float32 or float16");
   if (needs_batch_split(ctx, B, {&x, &y})) {
     for (int64_t b = 0; b < B; ++b) record_conv_transpose(cs, ctx, batch_item(x, b), w, bias, batch_item(y, b), stride);
     return;
   }
-  require(x.numel() < (int64_t(1) << 31) && y.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  require_int32_indexing(op, {x.numel(), y.numel()});
 
   const int max_tile = ctx.info().is_cpu() ? 16 : 8;
   const int tco = std::min(Cout > 8 ? 16 : Cout > 4 ? 8 : 4, max_tile);
   const int tp = std::min(H * W > 8 ? 16 : H * W > 4 ? 8 : 4, max_tile);
   SpecConstants sc;
-  sc.set(0, 64).set(1, tco).set(2, tp);
+  sc.set(ConvTransposeSpec::LocalSize, 64).set(ConvTransposeSpec::TileCout, tco).set(ConvTransposeSpec::TilePixels, tp);
   const Kernel& k = ctx.kernels().get("conv_transpose", sc);
-  struct { int32_t B, Cin, H, W, Cout, S, ptiles, co_blocks, tiles, has_bias; } push{};
+  ConvTransposePush push{};
+
   push.B = int32_t(B), push.Cin = int32_t(Cin), push.H = int32_t(H), push.W = int32_t(W);
   push.Cout = int32_t(Cout), push.S = stride;
   push.ptiles = int32_t(ceil_div(H * W, tp));
   push.co_blocks = int32_t(ceil_div(Cout, tco));
   const int64_t tiles = B * push.co_blocks * int64_t(stride) * stride * push.ptiles;
-  require(tiles < (int64_t(1) << 31), op, "too many tiles");
+  require_int32_indexing(op, {tiles}, "tile count");
+
   push.tiles = int32_t(tiles);
   push.has_bias = bias ? 1 : 0;
   cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(w, param_texel_format(w)),

@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "runtime/error.h"
+#include "runtime/ops/layer_norm_shader.h"
 #include "runtime/ops/op_util.h"
 
 namespace r3::ops {
@@ -43,13 +44,11 @@ void record_layer_norm(CommandStream& cs, Context& ctx, const DeviceTensor& x, c
               " values");
   require(y.numel() == M * C && !y.shape.empty() && y.shape.back() == C, op,
           "output " + y.shape_str() + " does not match input " + x.shape_str());
-  require(x.dtype == DType::F32 && gamma.dtype == DType::F32 && beta.dtype == DType::F32 && y.dtype == DType::F32,
-          op, "float32 tensors only");
+  require_float32(op, {&x, &gamma, &beta, &y});
   require(eps >= 0.f, op, "eps must be >= 0");
-  const bool same = y.buffer == x.buffer && y.offset == x.offset;
-  require(same || y.buffer != x.buffer || y.offset >= x.offset + x.bytes() || x.offset >= y.offset + y.bytes(), op,
-          "output partially overlaps the input");
-  require(M * C < (int64_t(1) << 31), op, "input " + x.shape_str() + " too large for 32-bit indexing");
+  require_no_partial_overlap(op, y, {&x});
+  require_int32_indexing(op, {M * C}, "input " + x.shape_str());
+
   const bool vec4 = C % 4 == 0 && x.offset % 16 == 0 && gamma.offset % 16 == 0 && beta.offset % 16 == 0 && y.offset % 16 == 0;
   const LayerNormVariant v = resolve_layer_norm_variant(ctx.info(), variant);
   if (auto why = layer_norm_variant_unavailable(ctx.info(), v); !why.empty())
@@ -59,12 +58,10 @@ void record_layer_norm(CommandStream& cs, Context& ctx, const DeviceTensor& x, c
   const uint32_t lanes = subgroup ? ctx.info().subgroup_size : 1;
   const uint32_t local = subgroup ? std::max<uint32_t>(64, lanes) : 64;
   SpecConstants sc;
-  sc.set(0, int32_t(local)).set(1, vec4 ? 1 : 0);
+  sc.set(LayerNormSpec::LocalSize, int32_t(local)).set(LayerNormSpec::Vec4, vec4 ? 1 : 0);
   const Kernel& k = ctx.kernels().get(subgroup ? "layer_norm_subgroup" : "layer_norm", sc);
-  struct {
-    int32_t M, C;
-    float eps;
-  } push{int32_t(M), int32_t(C), eps};
+  const LayerNormPush push{int32_t(M), int32_t(C), eps};
+
   const VkFormat fmt = vec4 ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
   cs.dispatch(k, {bind(x, fmt), bind(gamma, fmt), bind(beta, fmt), bind(y), bind(y)}, push,
               linear_groups(ctx, M * int64_t(lanes), local),

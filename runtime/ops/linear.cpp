@@ -6,81 +6,11 @@
 
 #include "runtime/error.h"
 #include "runtime/ops/kernel_tuner.h"
+#include "runtime/ops/linear_shader.h"
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/param_format.h"
 
 namespace r3::ops {
-
-int64_t linear_packed_columns(int64_t N) { return (N + kLinearPackAlign - 1) / kLinearPackAlign * kLinearPackAlign; }
-int64_t linear_packed_size(int64_t N, int64_t K) { return (K + 3) / 4 * linear_packed_columns(N) * 4; }
-
-template <class T>
-void pack_linear_weight_into(const T* w, int64_t N, int64_t K, T* out) {
-  const int64_t NP = linear_packed_columns(N), K4 = (K + 3) / 4;
-  // Blocks of 16 rows: reads stay sequential per row and each k4 writes one
-  // contiguous run of 16 texels (a full model packs in ~1 s instead of ~10).
-  // Every value is written once (the padding as zeros): no second pass over
-  // freshly mapped memory.
-  constexpr int64_t kRows = 16;
-  for (int64_t n0 = 0; n0 < N; n0 += kRows) {
-    const int64_t n1 = std::min(N, n0 + kRows);
-    for (int64_t k4 = 0; k4 < K4; ++k4) {
-      const int64_t k0 = 4 * k4, kc = std::min<int64_t>(4, K - k0);
-      T* dst = out + (k4 * NP + n0) * 4;
-      for (int64_t n = n0; n < n1; ++n, dst += 4) {
-        const T* src = w + n * K + k0;
-        for (int64_t c = 0; c < kc; ++c) dst[c] = src[c];
-        for (int64_t c = kc; c < 4; ++c) dst[c] = T(0);
-      }
-    }
-  }
-  if (NP > N)
-    for (int64_t k4 = 0; k4 < K4; ++k4) std::fill(out + (k4 * NP + N) * 4, out + (k4 + 1) * NP * 4, T(0));
-}
-template void pack_linear_weight_into<float>(const float*, int64_t, int64_t, float*);
-template void pack_linear_weight_into<uint16_t>(const uint16_t*, int64_t, int64_t, uint16_t*);
-
-void pack_linear_weight_to_f16(const float* w, int64_t N, int64_t K, uint16_t* out) {
-  const int64_t NP = linear_packed_columns(N), K4 = (K + 3) / 4;
-  // As pack_linear_weight_into, converting each run of 16 texels on the way
-  // (no float32 copy of the whole weight).
-  constexpr int64_t kRows = 16;
-  float run[kRows * 4];
-  for (int64_t n0 = 0; n0 < N; n0 += kRows) {
-    const int64_t n1 = std::min(N, n0 + kRows);
-    for (int64_t k4 = 0; k4 < K4; ++k4) {
-      const int64_t k0 = 4 * k4, kc = std::min<int64_t>(4, K - k0);
-      float* t = run;
-      for (int64_t n = n0; n < n1; ++n, t += 4) {
-        const float* src = w + n * K + k0;
-        for (int64_t c = 0; c < kc; ++c) t[c] = src[c];
-        for (int64_t c = kc; c < 4; ++c) t[c] = 0.f;
-      }
-      floats_to_halves(run, out + (k4 * NP + n0) * 4, size_t((n1 - n0) * 4));
-    }
-  }
-  if (NP > N)
-    for (int64_t k4 = 0; k4 < K4; ++k4) std::fill(out + (k4 * NP + N) * 4, out + (k4 + 1) * NP * 4, uint16_t(0));
-}
-
-std::vector<float> pack_linear_weight(std::span<const float> w, int64_t N, int64_t K) {
-  require(N >= 1 && K >= 1 && int64_t(w.size()) == N * K, "linear weight pack",
-          "weight has " + std::to_string(w.size()) + " values, not N*K = " + std::to_string(N) + "*" + std::to_string(K));
-  std::vector<float> packed(size_t(linear_packed_size(N, K)));
-  pack_linear_weight_into(w.data(), N, K, packed.data());
-  return packed;
-}
-
-std::vector<float> unpack_linear_weight(std::span<const float> packed, int64_t N, int64_t K) {
-  require(N >= 1 && K >= 1 && int64_t(packed.size()) == linear_packed_size(N, K), "linear weight unpack",
-          "packed weight has " + std::to_string(packed.size()) + " values, not " +
-              std::to_string(linear_packed_size(N, K)) + " for N=" + std::to_string(N) + ", K=" + std::to_string(K));
-  const int64_t NP = linear_packed_columns(N);
-  std::vector<float> w(size_t(N * K));
-  for (int64_t n = 0; n < N; ++n)
-    for (int64_t k = 0; k < K; ++k) w[size_t(n * K + k)] = packed[size_t(((k / 4) * NP + n) * 4 + k % 4)];
-  return w;
-}
 
 PackedLinearWeight upload_packed_linear_weight(Context& ctx, std::span<const float> w, int64_t N, int64_t K,
                                                const std::string& label, DType storage) {
@@ -107,13 +37,12 @@ PackedLinearWeight record_pack_linear_weight(CommandStream& cs, Context& ctx, co
   PackedLinearWeight pw;
   pw.n = w.shape[0], pw.k = w.shape[1];
   const int64_t total = linear_packed_size(pw.n, pw.k);
-  require(total < (int64_t(1) << 31), op, "weight " + w.shape_str() + " too large for 32-bit indexing");
+  require_int32_indexing(op, {total}, "packed weight of " + w.shape_str());
   pw.packed = DeviceTensor::create(ctx, {(pw.k + 3) / 4, linear_packed_columns(pw.n), 4}, DType::F32, label);
   SpecConstants sc;
-  sc.set(0, 64);
+  sc.set(LinearWeightPackSpec::LocalSize, 64);
   const Kernel& k = ctx.kernels().get("linear_weight_pack", sc);
-  struct { int32_t N, K, NP, total; } push{int32_t(pw.n), int32_t(pw.k), int32_t(linear_packed_columns(pw.n)),
-                                           int32_t(total)};
+  const LinearWeightPackPush push{int32_t(pw.n), int32_t(pw.k), int32_t(linear_packed_columns(pw.n)), int32_t(total)};
   cs.dispatch(k, {bind(w, param_texel_format(w)), bind(pw.packed)}, push, linear_groups(ctx, total, 64),
               "linear weight pack " + w.shape_str());
   return pw;
@@ -221,10 +150,9 @@ int64_t check_linear(const DeviceTensor& x, int64_t N, int64_t K, const DeviceTe
           "output " + y.shape_str() + " is not [" + std::to_string(M) + ", " + std::to_string(N) + "]");
   require(!opt.bias || opt.bias->numel() == N, op, "bias must have " + std::to_string(N) + " values");
   require(!opt.residual || opt.residual->numel() == M * N, op, "residual must be [M, N]");
-  require(x.dtype == DType::F32 && y.dtype == DType::F32 && (!opt.residual || opt.residual->dtype == DType::F32), op,
-          "float32 activations only");
-  require(is_param_dtype(opt.bias), op, "bias must be float32 or float16");
-  require(M * K < (int64_t(1) << 31) && M * N < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  require_float32(op, {&x, &y, ptr(opt.residual)}, "float32 activations");
+  require(is_param_dtype(ptr(opt.bias)), op, "bias must be float32 or float16");
+  require_int32_indexing(op, {M * K, M * N});
   require(opt.tile_m >= 0 && opt.tile_m <= 32 && (opt.tile_n == 0 || opt.tile_n == 4 || opt.tile_n == 8 || opt.tile_n == 16),
           op, "register tile " + std::to_string(opt.tile_m) + " x " + std::to_string(opt.tile_n) +
                   " must be up to 32 rows by 4, 8 or 16 columns");
@@ -258,20 +186,21 @@ void record_tiled(CommandStream& cs, Context& ctx, const DeviceTensor& x, const 
   const bool interleave = opt.interleave >= 0 ? opt.interleave == 1 : w_packed && N >= 8 * tn;
   const int64_t tiles_n = interleave ? ceil_div(N, 8 * tn) : ceil_div(N, tn);
   const int64_t tiles = int64_t(ceil_div(M, tm)) * tiles_n * (interleave ? 8 : 1);
-  require(tiles < (int64_t(1) << 31), "linear", "too many tiles");
+  require_int32_indexing("linear", {tiles}, "tile count");
   // Groups of 64 (a multiple of the subgroup size 8 that the interleaved order
   // assumes); groups of 16 for small dispatches measured no better on lavapipe.
   const int local = 64;
   SpecConstants sc;
-  sc.set(0, local).set(1, tm).set(2, tn).set(3, vec_x ? 1 : 0).set(4, w_packed ? 1 : 0).set(5, interleave ? 1 : 0)
-      .set(6, opt.activation == Activation::Gelu ? 1 : 0);
+  using S = GemmTiledSpec;
+  sc.set(S::LocalSize, local).set(S::TileM, tm).set(S::TileN, tn).set(S::Vec4Input, vec_x ? 1 : 0)
+      .set(S::PackedWeight, w_packed ? 1 : 0).set(S::Interleave, interleave ? 1 : 0)
+      .set(S::Activation, opt.activation == Activation::Gelu ? 1 : 0);
   const Kernel& k = ctx.kernels().get("gemm_tiled", sc);
-  struct { int32_t M, N, K, tiles_n, tiles, wn, has_bias, has_residual; } push{
-      int32_t(M), int32_t(N), int32_t(K), int32_t(tiles_n), int32_t(tiles), int32_t(wn),
-      opt.bias ? 1 : 0, opt.residual ? 1 : 0};
+  const GemmTiledPush push{int32_t(M),     int32_t(N),  int32_t(K),       int32_t(tiles_n),
+                           int32_t(tiles), int32_t(wn), opt.bias ? 1 : 0, opt.residual ? 1 : 0};
   cs.dispatch(k,
               {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(wt, param_texel_format(wt, true)),
-               bind_optional(ctx, opt.bias, param_texel_format(opt.bias)), bind_optional(ctx, opt.residual), bind(y)},
+               bind_optional(ctx, opt.bias, param_texel_format(ptr(opt.bias))), bind_optional(ctx, opt.residual), bind(y)},
               push, linear_groups(ctx, tiles, uint32_t(local)),
               std::string(w_packed ? "linear(packed) " : "linear ") + std::to_string(M) + "x" + std::to_string(N) + "x" +
                   std::to_string(K) + " [tm=" + std::to_string(tm) + " tn=" + std::to_string(tn) +
@@ -286,15 +215,16 @@ void record_smem(CommandStream& cs, Context& ctx, const DeviceTensor& x, const D
   const SmemTile t = resolve_smem_tile(ctx.info(), M, opt.smem);
   const bool vec_x = K % 4 == 0 && x.offset % 16 == 0;
   SpecConstants sc;
-  sc.set(0, (t.bm / t.tm) * (t.bn / t.tn)).set(1, t.bm).set(2, t.bn).set(3, t.bk).set(4, t.tm).set(5, t.tn)
-      .set(6, vec_x ? 1 : 0).set(7, w_packed ? 1 : 0).set(8, opt.activation == Activation::Gelu ? 1 : 0);
+  using S = GemmSmemSpec;
+  sc.set(S::LocalSize, (t.bm / t.tm) * (t.bn / t.tn)).set(S::BlockM, t.bm).set(S::BlockN, t.bn).set(S::BlockK, t.bk)
+      .set(S::TileM, t.tm).set(S::TileN, t.tn).set(S::Vec4Input, vec_x ? 1 : 0).set(S::PackedWeight, w_packed ? 1 : 0)
+      .set(S::Activation, opt.activation == Activation::Gelu ? 1 : 0);
   const Kernel& k = ctx.kernels().get("gemm_smem", sc);
-  struct { int32_t M, N, K, wn, has_bias, has_residual; } push{
-      int32_t(M), int32_t(N), int32_t(K), int32_t(wn), opt.bias ? 1 : 0, opt.residual ? 1 : 0};
+  const GemmSmemPush push{int32_t(M), int32_t(N), int32_t(K), int32_t(wn), opt.bias ? 1 : 0, opt.residual ? 1 : 0};
   const VkFormat w_format = w_packed ? param_texel_format(wt, true) : VK_FORMAT_R32_SFLOAT;
   cs.dispatch(k,
               {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(wt, w_format),
-               bind_optional(ctx, opt.bias, param_texel_format(opt.bias)), bind_optional(ctx, opt.residual), bind(y)},
+               bind_optional(ctx, opt.bias, param_texel_format(ptr(opt.bias))), bind_optional(ctx, opt.residual), bind(y)},
               push, {ceil_div(N, t.bn), ceil_div(M, t.bm), 1},
               std::string(w_packed ? "linear(packed, smem) " : "linear(smem) ") + std::to_string(M) + "x" +
                   std::to_string(N) + "x" + std::to_string(K) + " [bm=" + std::to_string(t.bm) + " bn=" +
@@ -317,8 +247,8 @@ void record_linear_torch(CommandStream& cs, Context& ctx, const DeviceTensor& x,
   require(w.shape.size() == 2, op, "weight must be [N, K], got " + w.shape_str());
   const int64_t N = w.shape[0], K = w.shape[1];
   const int64_t M = check_linear(x, N, K, y, opt);
-  require(w.dtype == DType::F32, op, "float32 weight only (pack float16 weights)");
-  require(N * K < (int64_t(1) << 31), op, "weight too large for 32-bit indexing");
+  require_float32(op, {&w}, "float32 weight (pack float16 weights)");
+  require_int32_indexing(op, {N * K}, "weight");
   switch (resolve_gemm_variant(ctx.info(), opt)) {
     case GemmVariant::SharedMemory: record_smem(cs, ctx, x, w, false, N, M, N, K, y, opt); return;
     case GemmVariant::CoopMatrix: refuse_coopmat(ctx); return;
@@ -332,14 +262,16 @@ void record_linear_torch(CommandStream& cs, Context& ctx, const DeviceTensor& x,
   // Fallback: small tiles, R32F loads.
   const int tm = opt.tile_m ? opt.tile_m : 4, tn = opt.tile_n ? opt.tile_n : 4;
   SpecConstants sc;
-  sc.set(0, 64).set(1, tm).set(2, tn).set(3, 0).set(4, opt.bias ? 1 : 0)
-      .set(5, opt.activation == Activation::Gelu ? 1 : 0).set(6, opt.residual ? 1 : 0);
+  sc.set(GemmSpec::LocalSize, 64).set(GemmSpec::TileM, tm).set(GemmSpec::TileN, tn).set(GemmSpec::Vec4, 0)
+      .set(GemmSpec::HasBias, opt.bias ? 1 : 0).set(GemmSpec::Activation, opt.activation == Activation::Gelu ? 1 : 0)
+      .set(GemmSpec::HasResidual, opt.residual ? 1 : 0);
   const Kernel& k = ctx.kernels().get("gemm", sc);
-  struct { int32_t M, N, K, tiles_n; } push{int32_t(M), int32_t(N), int32_t(K), int32_t(ceil_div(N, tn))};
+  const GemmPush push{int32_t(M), int32_t(N), int32_t(K), int32_t(ceil_div(N, tn))};
+
   const int64_t tiles = int64_t(ceil_div(M, tm)) * push.tiles_n;
   cs.dispatch(k,
               {bind(x, VK_FORMAT_R32_SFLOAT), bind(w, VK_FORMAT_R32_SFLOAT),
-               bind_optional(ctx, opt.bias, param_texel_format(opt.bias)), bind_optional(ctx, opt.residual), bind(y)},
+               bind_optional(ctx, opt.bias, param_texel_format(ptr(opt.bias))), bind_optional(ctx, opt.residual), bind(y)},
               push, linear_groups(ctx, tiles, 64), "linear " + std::to_string(M) + "x" + std::to_string(N) + "x" + std::to_string(K));
 }
 
@@ -351,7 +283,8 @@ void record_linear_packed(CommandStream& cs, Context& ctx, const DeviceTensor& x
               std::to_string(w.k) + "]");
   require(is_param_dtype(w.packed), op, "packed weight must be float32 or float16");
   require(w.packed.offset % 16 == 0, op, "packed weight must start 16-byte aligned");
-  require(w.packed.numel() < (int64_t(1) << 31), op, "packed weight too large for 32-bit indexing");
+  require_int32_indexing(op, {w.packed.numel()}, "packed weight");
+
   const int64_t M = check_linear(x, w.n, w.k, y, opt);
   switch (resolve_gemm_variant(ctx.info(), opt)) {
     case GemmVariant::SharedMemory:
@@ -384,7 +317,7 @@ std::optional<KernelConfig> linear_tuned(Context& ctx, const DeviceTensor& x, in
                         if (opt.residual) sr = std::make_shared<DeviceTensor>(tuning_scratch(ctx, {M, N}, "tuning residual"));
                         return [=, &ctx](CommandStream& cs, const KernelConfig& c) {
                           LinearOptions o = with_linear_config(opt, c);
-                          if (sr) o.residual = sr.get();
+                          if (sr) o.residual = *sr;
                           record(cs, *sx, *sy, o);
                         };
                       });

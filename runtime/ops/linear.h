@@ -3,12 +3,15 @@
 // add, with W in PyTorch Linear layout [out, in] or pre-packed for the tiled
 // kernel (the fast path: pack once, at weight upload).
 #include <cstdint>
+#include <optional>
 #include <span>
+
 #include <string>
 #include <vector>
 
 #include "runtime/command_stream.h"
 #include "runtime/context.h"
+#include "runtime/ops/linear_weight_layout.h"
 
 namespace r3::ops {
 
@@ -37,10 +40,12 @@ struct SmemTile {
   int bm = 0, bn = 0, bk = 0, tm = 0, tn = 0;
 };
 
+// Tensors are held by value (a DeviceTensor is a view that keeps its buffer
+// alive), so options never point into a container that may move.
 struct LinearOptions {
-  const DeviceTensor* bias = nullptr;      // [N]
+  std::optional<DeviceTensor> bias;      // [N]
   Activation activation = Activation::None;
-  const DeviceTensor* residual = nullptr;  // [M, N], added after the activation
+  std::optional<DeviceTensor> residual;  // [M, N], added after the activation
   // Register tile per invocation (rows x columns); 0 picks by device (CPU
   // devices: 16 columns and 4..28 rows chosen to tile M with little padding,
   // e.g. 28 for 196 tokens, 24 for 768; other devices 8 x 8). Rows: 1..32,
@@ -59,26 +64,8 @@ GemmVariant resolve_gemm_variant(const DeviceInfo& info, const LinearOptions& op
 // throws r3::Error when a tile breaks the rules above or the device limits.
 SmemTile resolve_smem_tile(const DeviceInfo& info, int64_t M, const SmemTile& requested);
 
-// Packed Linear weight layout, [K4][NP][4] with K4 = ceil(K/4) and NP = N
-// rounded up to kLinearPackAlign, zero padded: float index (k4*NP + n)*4 + c
-// holds W[n, 4*k4 + c], i.e. RGBA texel k4*NP + n holds W[n, 4k4 .. 4k4+3], so
-// invocations computing adjacent columns read adjacent texels.
-constexpr int64_t kLinearPackAlign = 16;
-int64_t linear_packed_columns(int64_t N);                  // NP
-int64_t linear_packed_size(int64_t N, int64_t K);          // K4 * NP * 4 floats
+// A weight in the packed layout (linear_weight_layout.h) on the device: `packed` holds
 
-// Host-side packing of w [N, K] (row-major, PyTorch layout) into the layout above.
-std::vector<float> pack_linear_weight(std::span<const float> w, int64_t N, int64_t K);
-// The same into `out` (linear_packed_size(N, K) elements, padding zeroed), for
-// float32 or raw float16 bits (uint16_t): packing moves values, never converts.
-template <class T>
-void pack_linear_weight_into(const T* w, int64_t N, int64_t K, T* out);
-// Packs float32 w [N, K] into the layout above as float16 (round to nearest even).
-void pack_linear_weight_to_f16(const float* w, int64_t N, int64_t K, uint16_t* out);
-// Its inverse (drops the padding): for tests and debugging.
-std::vector<float> unpack_linear_weight(std::span<const float> packed, int64_t N, int64_t K);
-
-// A weight in the packed layout on the device: `packed` holds
 // linear_packed_size(n, k) values, float32 or float16, shape {K4, NP, 4}.
 struct PackedLinearWeight {
   DeviceTensor packed;

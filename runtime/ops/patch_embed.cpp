@@ -2,6 +2,7 @@
 
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/param_format.h"
+#include "runtime/ops/patch_embed_shader.h"
 
 namespace r3::ops {
 
@@ -21,19 +22,22 @@ void record_patch_embed(CommandStream& cs, Context& ctx, const DeviceTensor& img
   const std::vector<int64_t> tshape{B, N, C};
   require(tokens.shape == tshape, op, "tokens " + tokens.shape_str() + " are not [" + std::to_string(B) + ", " +
                                           std::to_string(N) + ", " + std::to_string(C) + "]");
-  require(img.dtype == DType::F32 && tokens.dtype == DType::F32, op, "float32 image and tokens only");
+  require_float32(op, {&img, &tokens}, "float32 image and tokens");
+
   require(is_param_dtype(w) && is_param_dtype(bias), op, "weight and bias must be float32 or float16");
-  require(img.numel() < (int64_t(1) << 31) && tokens.numel() < (int64_t(1) << 31) && w.numel() < (int64_t(1) << 31), op,
-          "tensor too large for 32-bit indexing");
+  require_int32_indexing(op, {img.numel(), tokens.numel(), w.numel()});
+
 
   const bool vec4 = patch % 4 == 0 && img.offset % 16 == 0 && w.offset % 16 == 0;
   const int max_tile = ctx.info().is_cpu() ? 16 : 8;
   const int tm = std::min(B * N > 8 ? 16 : 8, max_tile);
   const int tn = std::min(C > 8 ? 16 : C > 4 ? 8 : 4, max_tile);
   SpecConstants sc;
-  sc.set(0, 64).set(1, tm).set(2, tn).set(3, patch).set(4, vec4 ? 1 : 0);
+  sc.set(PatchEmbedSpec::LocalSize, 64).set(PatchEmbedSpec::TileM, tm).set(PatchEmbedSpec::TileN, tn)
+      .set(PatchEmbedSpec::Patch, patch).set(PatchEmbedSpec::Vec4, vec4 ? 1 : 0);
   const Kernel& k = ctx.kernels().get("patch_embed", sc);
-  struct { int32_t B, Cin, H, W, C, h, w, m_tiles, tiles; } push{};
+  PatchEmbedPush push{};
+
   push.B = int32_t(B), push.Cin = int32_t(Cin), push.H = int32_t(H), push.W = int32_t(W);
   push.C = int32_t(C), push.h = int32_t(h), push.w = int32_t(wt);
   push.m_tiles = int32_t(ceil_div(B * N, tm));

@@ -2,6 +2,7 @@
 
 #include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
+#include "runtime/ops/pixel_shuffle_shader.h"
 
 namespace r3::ops {
 
@@ -17,16 +18,18 @@ void record_pixel_shuffle(CommandStream& cs, Context& ctx, const DeviceTensor& x
   require(x.shape == std::vector<int64_t>{B, h * w, C * r * r}, op,
           "input " + x.shape_str() + " is not [" + std::to_string(B) + ", " + std::to_string(h * w) + ", " +
               std::to_string(C * r * r) + "] for output " + y.shape_str());
-  require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 tensors only");
+  require_float32(op, {&x, &y});
   if (needs_batch_split(ctx, B, {&x, &y})) {
     for (int64_t b = 0; b < B; ++b) record_pixel_shuffle(cs, ctx, batch_item(x, b), batch_item(y, b), r);
     return;
   }
-  require(x.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  require_int32_indexing(op, {x.numel()});
+
   SpecConstants sc;
-  sc.set(0, 64);
+  sc.set(PixelShuffleSpec::LocalSize, 64);
   const Kernel& k = ctx.kernels().get("pixel_shuffle", sc);
-  struct { int32_t B, C, h, w, r; } push{int32_t(B), int32_t(C), int32_t(h), int32_t(w), r};
+  const PixelShufflePush push{int32_t(B), int32_t(C), int32_t(h), int32_t(w), r};
+
   cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(y)}, push, linear_groups(ctx, y.numel(), 64),
               "pixel_shuffle " + y.shape_str());
 }

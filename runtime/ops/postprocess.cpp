@@ -2,6 +2,7 @@
 
 #include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
+#include "runtime/ops/postprocess_shader.h"
 
 namespace r3::ops {
 
@@ -13,17 +14,19 @@ void record_postprocess(CommandStream& cs, Context& ctx, const DeviceTensor& hea
   require(B >= 1 && H >= 1 && W >= 1, op, "empty head output " + head_out.shape_str());
   require(pts3d.shape == std::vector<int64_t>{B, H, W, 3}, op, "pts3d " + pts3d.shape_str() + " is not [B, H, W, 3]");
   require(conf.shape == std::vector<int64_t>{B, H, W}, op, "conf " + conf.shape_str() + " is not [B, H, W]");
-  require(head_out.dtype == DType::F32 && pts3d.dtype == DType::F32 && conf.dtype == DType::F32, op, "float32 tensors only");
+  require_float32(op, {&head_out, &pts3d, &conf});
   if (needs_batch_split(ctx, B, {&head_out, &pts3d, &conf})) {
     for (int64_t b = 0; b < B; ++b)
       record_postprocess(cs, ctx, batch_item(head_out, b), batch_item(pts3d, b), batch_item(conf, b));
     return;
   }
-  require(head_out.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  require_int32_indexing(op, {head_out.numel()});
+
   SpecConstants sc;
-  sc.set(0, 64);
+  sc.set(PostprocessSpec::LocalSize, 64);
   const Kernel& k = ctx.kernels().get("postprocess", sc);
-  struct { int32_t B, HW; } push{int32_t(B), int32_t(H * W)};
+  const PostprocessPush push{int32_t(B), int32_t(H * W)};
+
   cs.dispatch(k, {bind(head_out, VK_FORMAT_R32_SFLOAT), bind(pts3d), bind(conf)}, push, linear_groups(ctx, B * H * W, 64),
               "postprocess " + std::to_string(H) + "x" + std::to_string(W));
 }

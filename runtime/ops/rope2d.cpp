@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "runtime/ops/op_util.h"
+#include "runtime/ops/rope2d_shader.h"
 
 namespace r3::ops {
 
@@ -37,12 +38,12 @@ void record_rope2d(CommandStream& cs, Context& ctx, const DeviceTensor& t, const
   require(rp.head_dim > 0 && rp.head_dim % 4 == 0, op, "head_dim " + s(rp.head_dim) + " must be a positive multiple of 4");
   require(rp.col_offset >= 0 && rp.col_offset + rp.num_heads * rp.head_dim <= rp.row_stride, op,
           "columns [" + s(rp.col_offset) + ", +" + s(rp.num_heads * rp.head_dim) + ") exceed row_stride " + s(rp.row_stride));
-  require(t.dtype == DType::F32, op, "float32 tensors only");
+  require_float32(op, {&t});
   const int64_t rows = rp.batch * rp.tokens_per_image;
   require(t.numel() >= (rows - 1) * rp.row_stride + rp.col_offset + rp.num_heads * rp.head_dim, op,
           "tensor " + t.shape_str() + " is smaller than " + s(rows) + " rows of stride " + s(rp.row_stride));
-  require(rows * rp.row_stride < (int64_t(1) << 31) && rows * rp.num_heads * 2 < (int64_t(1) << 31), op,
-          "tensor " + t.shape_str() + " too large for 32-bit indexing");
+  require_int32_indexing(op, {rows * rp.row_stride, rows * rp.num_heads * 2}, "tensor " + t.shape_str());
+
   const int64_t Q = rp.head_dim / 4;
   const int64_t positions = std::max(rp.grid_w, rp.tokens_per_image / rp.grid_w);
 
@@ -59,12 +60,11 @@ void record_rope2d(CommandStream& cs, Context& ctx, const DeviceTensor& t, const
   const bool vec4 = Q % 4 == 0 && rp.row_stride % 4 == 0 && rp.col_offset % 4 == 0 && t.offset % 16 == 0 &&
                     table->offset % 16 == 0;
   SpecConstants sc;
-  sc.set(0, 64).set(1, vec4 ? 1 : 0);
+  sc.set(Rope2dSpec::LocalSize, 64).set(Rope2dSpec::Vec4, vec4 ? 1 : 0);
   const Kernel& k = ctx.kernels().get("rope2d", sc);
-  struct {
-    int32_t rows, tokens_per_image, grid_w, row_stride, col_offset, num_heads, quarter;
-  } push{int32_t(rows), int32_t(rp.tokens_per_image), int32_t(rp.grid_w), int32_t(rp.row_stride),
-         int32_t(rp.col_offset), int32_t(rp.num_heads), int32_t(Q)};
+  const Rope2dPush push{int32_t(rows),          int32_t(rp.tokens_per_image), int32_t(rp.grid_w), int32_t(rp.row_stride),
+                        int32_t(rp.col_offset), int32_t(rp.num_heads),        int32_t(Q)};
+
   const VkFormat fmt = vec4 ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
   cs.dispatch(k, {bind(t, fmt), bind(*table, fmt), bind(t), bind(t)}, push, linear_groups(ctx, rows * rp.num_heads * 2, 64),
               "rope2d " + s(rows) + "x" + s(rp.num_heads) + "x" + s(rp.head_dim));

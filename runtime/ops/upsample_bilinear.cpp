@@ -4,6 +4,7 @@
 
 #include "runtime/ops/batch_split.h"
 #include "runtime/ops/op_util.h"
+#include "runtime/ops/upsample_bilinear_shader.h"
 
 namespace r3::ops {
 
@@ -19,25 +20,24 @@ void record_upsample_bilinear2x(CommandStream& cs, Context& ctx, const DeviceTen
   require(B >= 1 && C >= 1 && H >= 1 && W >= 1, op, "empty input " + x.shape_str());
   require(y.shape == std::vector<int64_t>{B, C, 2 * H, 2 * W}, op,
           "output " + y.shape_str() + " is not twice the size of input " + x.shape_str());
-  require(x.dtype == DType::F32 && y.dtype == DType::F32, op, "float32 tensors only");
+  require_float32(op, {&x, &y});
   if (needs_batch_split(ctx, B, {&x, &y})) {
     for (int64_t b = 0; b < B; ++b) record_upsample_bilinear2x(cs, ctx, batch_item(x, b), batch_item(y, b));
     return;
   }
-  require(y.numel() < (int64_t(1) << 31), op, "tensor too large for 32-bit indexing");
+  require_int32_indexing(op, {y.numel()});
+
   const int tx = 8;  // outputs per invocation along a row; workgroups of 8 x 8 invocations
   const std::array<uint32_t, 3> groups{ceil_div(ceil_div(2 * W, tx), 8), ceil_div(2 * H, 8), uint32_t(B * C)};
   require(groups[1] <= ctx.info().max_workgroup_count[1] && groups[2] <= ctx.info().max_workgroup_count[2], op,
           "input " + x.shape_str() + " exceeds the device's workgroup counts");
   const bool vec_y = W % 2 == 0 && y.offset % 16 == 0;
   SpecConstants sc;
-  sc.set(0, tx).set(1, vec_y ? 1 : 0);
+  sc.set(UpsampleBilinearSpec::OutputsPerInvocation, tx).set(UpsampleBilinearSpec::Vec4Output, vec_y ? 1 : 0);
   const Kernel& k = ctx.kernels().get("upsample_bilinear", sc);
-  struct {
-    int32_t planes, H, W, Ho, Wo;
-    float scale_h, scale_w;
-  } push{int32_t(B * C), int32_t(H), int32_t(W), int32_t(2 * H), int32_t(2 * W), align_corners_scale(H, 2 * H),
-         align_corners_scale(W, 2 * W)};
+  const UpsampleBilinearPush push{int32_t(B * C),    int32_t(H), int32_t(W), int32_t(2 * H), int32_t(2 * W),
+                                  align_corners_scale(H, 2 * H), align_corners_scale(W, 2 * W)};
+
   cs.dispatch(k, {bind(x, VK_FORMAT_R32_SFLOAT), bind(y)}, push, groups,
               "upsample_bilinear2x " + std::to_string(C) + "x" + std::to_string(H) + "x" + std::to_string(W));
 }

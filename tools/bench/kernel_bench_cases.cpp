@@ -46,7 +46,7 @@ KernelBenchCase linear_case(int64_t M, int64_t K, int64_t N, bool gelu, ops::Gem
     return std::function<void(CommandStream&)>([&ctx, x, w, b, y, gelu, variant](CommandStream& cs) {
       ops::LinearOptions o;
       o.variant = variant;
-      o.bias = b.get();
+      o.bias = *b;
       o.activation = gelu ? ops::Activation::Gelu : ops::Activation::None;
       ops::record_linear(cs, ctx, *x, *w, *y, o);
     });
@@ -63,16 +63,10 @@ KernelBenchCase attention_case(int64_t heads, int64_t n, int64_t d) {
   KernelBenchCase c;
   c.name = "attention";
   c.shape = std::to_string(heads) + "x" + std::to_string(n) + "x" + std::to_string(n) + "x" + std::to_string(d);
-  ops::AttentionParams a;
-  a.num_heads = heads;
-  a.head_dim = d;
-  a.nq = a.nk = n;
+  const ops::AttentionParams a = ops::self_attention_params(1, n, heads, d);
   const int64_t C = heads * d;
-  a.q_stride = a.k_stride = a.v_stride = 3 * C;
-  a.k_offset = C;
-  a.v_offset = 2 * C;
-  a.scale = 1.0f / 8.0f;
-  c.flops = ops::attention_flops(a);
+  c.flops
+ = ops::attention_flops(a);
   c.setup = [=](Context& ctx) {
     auto qkv = keep(filled(ctx, {n, 3 * C}, 1.f, "qkv"));
     auto out = keep(DeviceTensor::create(ctx, {n, C}, DType::F32, "out"));

@@ -76,7 +76,7 @@ struct DptContext {
     cp.relu_input = relu_input;
     cp.residual = residual;
     const auto& packed = ws.packed_conv(cs, p + "weight", w.get(p + "weight"));
-    ops::record_conv2d(cs, ctx, x, packed, bias ? &w.get(p + "bias") : nullptr, y, cp);
+    ops::record_conv2d(cs, x, packed, bias ? &w.get(p + "bias") : nullptr, y, cp);
   }
   DeviceTensor tensor(const std::string& slot, int64_t c, int64_t h, int64_t wd) {
     return ws.get(slot, {B, c, h, wd});
@@ -96,12 +96,12 @@ struct DptContext {
       auto r1 = tensor(tag + "_rcu1", F, h, wd);
       rcu(p + "resConfUnit1.", *skip, r1, tag + "_tmp");
       sum = tensor(tag + "_sum", F, h, wd);
-      ops::record_add(cs, ctx, a, r1, sum);
+      ops::record_add(cs, a, r1, sum);
     }
     auto r2 = tensor(tag + "_rcu2", F, h, wd);
     rcu(p + "resConfUnit2.", sum, r2, tag + "_tmp");
     auto up = tensor(tag + "_up", F, 2 * h, 2 * wd);
-    ops::record_upsample_bilinear2x(cs, ctx, r2, up);
+    ops::record_upsample_bilinear2x(cs, r2, up);
     conv(p + "out_conv.", up, out, 1, 0);
   }
 };
@@ -134,8 +134,8 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
     auto feat = ws.get("head_linear", {g.rows(), pw.n});
     ops::LinearOptions o;
     o.bias = w.get(prefix + "proj.bias");
-    ops::record_linear(cs, ctx, decout.back(), pw, feat, o);
-    ops::record_pixel_shuffle(cs, ctx, feat.view(0, {B, g.tokens(), pw.n}), head_raw, int(P));
+    ops::record_linear(cs, decout.back(), pw, feat, o);
+    ops::record_pixel_shuffle(cs, feat.view(0, {B, g.tokens(), pw.n}), head_raw, int(P));
     return;
   }
   DptContext d{cs, ctx, ws, w, B};
@@ -150,7 +150,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
     const DeviceTensor& tok = decout[size_t(hooks[size_t(k)])];
     const int64_t C = tok.shape.back();
     auto nchw = d.tensor("dpt_nchw", C, h, wd);
-    ops::record_tokens_to_nchw(cs, ctx, tok.view(0, {B, g.tokens(), C}), nchw);
+    ops::record_tokens_to_nchw(cs, tok.view(0, {B, g.tokens(), C}), nchw);
     const std::string ap = dp + "act_postprocess." + std::to_string(k) + ".";
     auto proj = d.tensor("dpt_proj", L[size_t(k)], h, wd);
     d.conv(ap + "0.", nchw, proj, 1, 0);
@@ -158,7 +158,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
     if (k == 0 || k == 1) {
       const int s = k == 0 ? 4 : 2;
       feat = d.tensor("dpt_act", L[size_t(k)], s * h, s * wd);
-      ops::record_conv_transpose(cs, ctx, proj, w.get(ap + "1.weight"), &w.get(ap + "1.bias"), feat, s);
+      ops::record_conv_transpose(cs, proj, w.get(ap + "1.weight"), &w.get(ap + "1.bias"), feat, s);
     } else if (k == 3) {
       feat = d.tensor("dpt_act", L[3], (h - 1) / 2 + 1, (wd - 1) / 2 + 1);
       d.conv(ap + "1.", proj, feat, 2, 1);
@@ -174,7 +174,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
   DeviceTensor p4 = p4_full;
   if (p4_full.shape[2] != h || p4_full.shape[3] != wd) {
     p4 = d.tensor("dpt_path4", F, h, wd);
-    ops::record_crop(cs, ctx, p4_full, p4);
+    ops::record_crop(cs, p4_full, p4);
   }
   auto p3 = d.tensor("dpt_path3", F, 2 * h, 2 * wd);
   d.fusion(refinenet(prefix, 3), p4, &rn[2], p3, "rf3");
@@ -188,7 +188,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
   auto t0 = d.tensor("dpt_head0", h0.shape[0], 8 * h, 8 * wd);
   d.conv(dp + "head.0.", p1, t0, 1, 1);
   auto t1 = d.tensor("dpt_head_up", h0.shape[0], 16 * h, 16 * wd);
-  ops::record_upsample_bilinear2x(cs, ctx, t0, t1);
+  ops::record_upsample_bilinear2x(cs, t0, t1);
   auto t2 = d.tensor("dpt_head2", cfg.dpt_last_dim, 16 * h, 16 * wd);
   d.conv(dp + "head.2.", t1, t2, 1, 1);
   // The ReLU after head.2 is applied on load by the last 1x1 conv.

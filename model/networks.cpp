@@ -175,8 +175,8 @@ TensorMap Dust3rNetwork::forward_encoded(const DeviceTensor& enc1, const DeviceT
   CommandStream cs(ctx_, profiling_, &profile_);
   std::vector<DeviceTensor> dec1{enc1}, dec2{enc2};
   auto f1 = new_tensor(ctx_, {M, Cd}, "dec1_embed"), f2 = new_tensor(ctx_, {M, Cd}, "dec2_embed");
-  ops::record_linear(cs, ctx_, enc1, weights_.linear("decoder_embed.weight"), f1, with_bias(weights_, "decoder_embed."));
-  ops::record_linear(cs, ctx_, enc2, weights_.linear("decoder_embed.weight"), f2, with_bias(weights_, "decoder_embed."));
+  ops::record_linear(cs, enc1, weights_.linear("decoder_embed.weight"), f1, with_bias(weights_, "decoder_embed."));
+  ops::record_linear(cs, enc2, weights_.linear("decoder_embed.weight"), f2, with_bias(weights_, "decoder_embed."));
   const BlockShape shape{cfg_.dec_dim, cfg_.dec_heads, cfg_.rope_base};
   DeviceTensor x1 = f1, x2 = f2;
   for (int64_t i = 0; i < D; ++i) {
@@ -205,7 +205,7 @@ TensorMap Dust3rNetwork::forward_encoded(const DeviceTensor& enc1, const DeviceT
     conf[v] = new_tensor(ctx_, {g.batch, H, W}, "conf");
     record_head(cs, ctx_, ws_, weights_, v == 0 ? "downstream_head1." : "downstream_head2.", cfg_, g,
                 v == 0 ? dec1 : dec2, raw[v]);
-    ops::record_postprocess(cs, ctx_, raw[v], pts[v], conf[v]);
+    ops::record_postprocess(cs, raw[v], pts[v], conf[v]);
   }
   stage_end(cs, "heads");
   cs.submit_and_wait();
@@ -279,7 +279,7 @@ ReferenceSide Regist3RNetwork::reference_side(const HostTensor& img_ref, const H
   require_stage({kReferenceDecoder});
   stage_begin();
   side.layers.push_back(new_tensor(ctx_, {M, Cd}, "ref_layer_0"));
-  ops::record_linear(cs, ctx_, side.enc, weights_.linear("decoder_embed_ref.weight"), side.layers[0],
+  ops::record_linear(cs, side.enc, weights_.linear("decoder_embed_ref.weight"), side.layers[0],
                      with_bias(weights_, "decoder_embed_ref."));
   const BlockShape shape{cfg_.dec_dim, cfg_.dec_heads, cfg_.rope_base};
   for (int j = 0; j + 1 < cfg_.dec_depth; ++j) {
@@ -354,7 +354,7 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
   }
   std::vector<DeviceTensor> dec{enc};
   auto t = new_tensor(ctx_, {M, Cd}, "dec_embed");
-  ops::record_linear(cs, ctx_, enc, weights_.linear("decoder_embed.weight"), t, with_bias(weights_, "decoder_embed."));
+  ops::record_linear(cs, enc, weights_.linear("decoder_embed.weight"), t, with_bias(weights_, "decoder_embed."));
   const BlockShape shape{cfg_.dec_dim, cfg_.dec_heads, cfg_.rope_base};
   for (int64_t i = 0; i < D; ++i) {
     auto o = new_tensor(ctx_, {M, Cd}, "dec_" + std::to_string(i + 1));
@@ -371,7 +371,7 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
   auto pts = new_tensor(ctx_, {B, H, W, 3}, "pts3d");
   auto conf = new_tensor(ctx_, {B, H, W}, "conf");
   record_head(cs, ctx_, ws_, weights_, "downstream_head.", cfg_, g, dec, raw);
-  ops::record_postprocess(cs, ctx_, raw, pts, conf);
+  ops::record_postprocess(cs, raw, pts, conf);
   stage_end(cs, "head");
   cs.submit_and_wait();
 

@@ -36,7 +36,7 @@ std::vector<std::pair<std::string, std::vector<int64_t>>> block_weight_keys(cons
 
 void record_norm(CommandStream& cs, Context& ctx, const DeviceWeights& w, const std::string& prefix,
                  const DeviceTensor& x, const DeviceTensor& y) {
-  ops::record_layer_norm(cs, ctx, x, w.get(prefix + "weight"), w.get(prefix + "bias"), y, kLayerNormEps);
+  ops::record_layer_norm(cs, x, w.get(prefix + "weight"), w.get(prefix + "bias"), y, kLayerNormEps);
 }
 
 namespace {
@@ -70,14 +70,14 @@ void record_self_attention(CommandStream& cs, Context& ctx, Workspace& ws, const
   auto xn = ws.get("norm", {M, C});
   record_norm(cs, ctx, w, prefix + norm + ".", x_in, xn);
   auto qkv = ws.get("qkv", {M, 3 * C});
-  ops::record_linear(cs, ctx, xn, w.linear(prefix + "attn.qkv.weight"), qkv, bias_of(w, prefix + "attn.qkv."));
+  ops::record_linear(cs, xn, w.linear(prefix + "attn.qkv.weight"), qkv, bias_of(w, prefix + "attn.qkv."));
   // q and k are adjacent column ranges [0, C) and [C, 2C): one RoPE pass over 2 x heads.
-  ops::record_rope2d(cs, ctx, qkv, rope_params(ws, g, 3 * C, 0, 2 * s.heads, s));
+  ops::record_rope2d(cs, qkv, rope_params(ws, g, 3 * C, 0, 2 * s.heads, s));
   auto att = ws.get("attn", {M, C});
-  ops::record_attention(cs, ctx, qkv, qkv, qkv, att, ops::self_attention_params(g.batch, g.tokens(), s.heads, s.head_dim()));
+  ops::record_attention(cs, qkv, qkv, qkv, att, ops::self_attention_params(g.batch, g.tokens(), s.heads, s.head_dim()));
   auto o = bias_of(w, prefix + "attn.proj.");
   o.residual = x_in;
-  ops::record_linear(cs, ctx, att, w.linear(prefix + "attn.proj.weight"), x_out, o);
+  ops::record_linear(cs, att, w.linear(prefix + "attn.proj.weight"), x_out, o);
 }
 
 // x_out = x_in + fc2(GELU(fc1(norm(x_in)))).
@@ -91,10 +91,10 @@ void record_mlp(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeig
   auto hidden = ws.get("hidden", {M, fc1.n});
   auto o1 = bias_of(w, prefix + "mlp.fc1.");
   o1.activation = ops::Activation::Gelu;
-  ops::record_linear(cs, ctx, xn, fc1, hidden, o1);
+  ops::record_linear(cs, xn, fc1, hidden, o1);
   auto o2 = bias_of(w, prefix + "mlp.fc2.");
   o2.residual = x_in;
-  ops::record_linear(cs, ctx, hidden, w.linear(prefix + "mlp.fc2.weight"), x_out, o2);
+  ops::record_linear(cs, hidden, w.linear(prefix + "mlp.fc2.weight"), x_out, o2);
 }
 
 }  // namespace
@@ -120,19 +120,19 @@ void record_decoder_block(CommandStream& cs, Context& ctx, Workspace& ws, const 
   auto xn = ws.get("norm", {M, C});
   record_norm(cs, ctx, w, prefix + "norm2.", x1, xn);
   auto q = ws.get("q", {M, C}), k = ws.get("k", {Mk, C}), v = ws.get("v", {Mk, C});
-  ops::record_linear(cs, ctx, xn, w.linear(prefix + "cross_attn.projq.weight"), q, bias_of(w, prefix + "cross_attn.projq."));
-  ops::record_linear(cs, ctx, yn, w.linear(prefix + "cross_attn.projk.weight"), k, bias_of(w, prefix + "cross_attn.projk."));
-  ops::record_linear(cs, ctx, yn, w.linear(prefix + "cross_attn.projv.weight"), v, bias_of(w, prefix + "cross_attn.projv."));
-  ops::record_rope2d(cs, ctx, q, rope_params(ws, xg, C, 0, s.heads, s));
-  ops::record_rope2d(cs, ctx, k, rope_params(ws, yg, C, 0, s.heads, s));
+  ops::record_linear(cs, xn, w.linear(prefix + "cross_attn.projq.weight"), q, bias_of(w, prefix + "cross_attn.projq."));
+  ops::record_linear(cs, yn, w.linear(prefix + "cross_attn.projk.weight"), k, bias_of(w, prefix + "cross_attn.projk."));
+  ops::record_linear(cs, yn, w.linear(prefix + "cross_attn.projv.weight"), v, bias_of(w, prefix + "cross_attn.projv."));
+  ops::record_rope2d(cs, q, rope_params(ws, xg, C, 0, s.heads, s));
+  ops::record_rope2d(cs, k, rope_params(ws, yg, C, 0, s.heads, s));
   auto att = ws.get("attn", {M, C});
-  ops::record_attention(cs, ctx, q, k, v, att,
+  ops::record_attention(cs, q, k, v, att,
                         ops::cross_attention_params(xg.batch, xg.tokens(), yg.tokens(), s.heads, s.head_dim()));
 
   auto x2 = ws.get("residual_b", {M, C});
   auto o = bias_of(w, prefix + "cross_attn.proj.");
   o.residual = x1;
-  ops::record_linear(cs, ctx, att, w.linear(prefix + "cross_attn.proj.weight"), x2, o);
+  ops::record_linear(cs, att, w.linear(prefix + "cross_attn.proj.weight"), x2, o);
 
   record_mlp(cs, ctx, ws, w, prefix, "norm3", s, M, x2, x_out);
 }

@@ -24,7 +24,7 @@ void record_encoder(CommandStream& cs, Context& ctx, Workspace& ws, const Device
                     const DeviceTensor& out) {
   const int64_t M = g.rows(), C = cfg.enc_dim;
   DeviceTensor x[2] = {ws.get("enc_a", {M, C}), ws.get("enc_b", {M, C})};
-  ops::record_patch_embed(cs, ctx, img, w.get(n.patch_embed + "weight"), w.get(n.patch_embed + "bias"),
+  ops::record_patch_embed(cs, img, w.get(n.patch_embed + "weight"), w.get(n.patch_embed + "bias"),
                           x[0].view(0, {g.batch, g.tokens(), C}), cfg.patch_size);
   const BlockShape shape{cfg.enc_dim, cfg.enc_heads, cfg.rope_base};
   for (int i = 0; i < cfg.enc_depth; ++i)

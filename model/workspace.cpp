@@ -36,7 +36,7 @@ const ops::PackedConv2dWeight& Workspace::packed_conv(CommandStream& cs, const s
   auto it = packed_convs_.find(key);
   if (it == packed_convs_.end())
     it = packed_convs_
-             .emplace(key, with_reclaim([&] { return ops::record_pack_conv2d_weight(cs, ctx_, w, key + " (packed)"); },
+             .emplace(key, with_reclaim([&] { return ops::record_pack_conv2d_weight(cs, w, key + " (packed)"); },
                                         "packed conv weights '" + key + "'"))
              .first;
   return it->second;

@@ -68,7 +68,7 @@ void run_case(Context& ctx, const AttentionCase& c) {
   if (c.fused_qkv) {
     auto qkv = r3::test::random_floats(size_t(c.batch * c.nq * 3 * C), 51, -c.range, c.range);
     auto d = r3::test::upload({c.batch * c.nq, 3 * C}, qkv);
-    ops::record_attention(cs, ctx, d, d, d, out, a);
+    ops::record_attention(cs, d, d, d, out, a);
     cs.submit_and_wait();
     ref = attention_ref(qkv, qkv, qkv, a);
   } else {
@@ -82,7 +82,7 @@ void run_case(Context& ctx, const AttentionCase& c) {
     a.v_offset = 8;
     auto dq = r3::test::upload({c.batch * c.nq, C}, q);
     auto dk = r3::test::upload({c.batch * c.nk, C + 8}, k), dv = r3::test::upload({c.batch * c.nk, C + 8}, v);
-    ops::record_attention(cs, ctx, dq, dk, dv, out, a);
+    ops::record_attention(cs, dq, dk, dv, out, a);
     cs.submit_and_wait();
     ref = attention_ref(q, k, v, a);
   }
@@ -114,19 +114,19 @@ TEST_F(AttentionTest, RejectsBadParams) {
   auto out = r3::test::poisoned({8, 64});
   const ops::AttentionParams a = ops::self_attention_params(1, 8, 1, 64);
   CommandStream cs(ctx());
-  EXPECT_NO_THROW(ops::record_attention(cs, ctx(), d, d, d, out, a));
+  EXPECT_NO_THROW(ops::record_attention(cs, d, d, d, out, a));
   auto bad = a;
   bad.nk = 9;  // more keys than rows
-  EXPECT_THROW(ops::record_attention(cs, ctx(), d, d, d, out, bad), Error);
+  EXPECT_THROW(ops::record_attention(cs, d, d, d, out, bad), Error);
   bad = a;
   bad.v_offset = 130;  // not texel aligned, and past the row
-  EXPECT_THROW(ops::record_attention(cs, ctx(), d, d, d, out, bad), Error);
+  EXPECT_THROW(ops::record_attention(cs, d, d, d, out, bad), Error);
   bad = a;
   bad.head_dim = 62;
-  EXPECT_THROW(ops::record_attention(cs, ctx(), d, d, d, out, bad), Error);
+  EXPECT_THROW(ops::record_attention(cs, d, d, d, out, bad), Error);
   auto small_out = r3::test::poisoned({7, 64});
-  EXPECT_THROW(ops::record_attention(cs, ctx(), d, d, d, small_out, a), Error);
-  EXPECT_THROW(ops::record_attention(cs, ctx(), d, d, d, d, a), Error);  // output aliases the input
+  EXPECT_THROW(ops::record_attention(cs, d, d, d, small_out, a), Error);
+  EXPECT_THROW(ops::record_attention(cs, d, d, d, d, a), Error);  // output aliases the input
   cs.submit_and_wait();
 }
 
@@ -209,7 +209,7 @@ TEST_F(AttentionTest, ComposedSelfAttentionMatchesCroco) {
   CommandStream cs(ctx());
   ops::LinearOptions lo;
   lo.bias = dbqkv;
-  ops::record_linear(cs, ctx(), dx, dwqkv, qkv, lo);
+  ops::record_linear(cs, dx, dwqkv, qkv, lo);
   ops::RopeParams rp;
   rp.batch = B;
   rp.tokens_per_image = N;
@@ -218,10 +218,10 @@ TEST_F(AttentionTest, ComposedSelfAttentionMatchesCroco) {
   rp.col_offset = 0;
   rp.num_heads = 2 * H;  // q and k heads are adjacent: one dispatch rotates both
   rp.head_dim = D;
-  ops::record_rope2d(cs, ctx(), qkv, rp);
-  ops::record_attention(cs, ctx(), qkv, qkv, qkv, att, ops::self_attention_params(B, N, H, D));
+  ops::record_rope2d(cs, qkv, rp);
+  ops::record_attention(cs, qkv, qkv, qkv, att, ops::self_attention_params(B, N, H, D));
   lo.bias = dbp;
-  ops::record_linear(cs, ctx(), att, dwp, y, lo);
+  ops::record_linear(cs, att, dwp, y, lo);
   cs.submit_and_wait();
 
   auto rq = composed::linear(x, wqkv, bqkv, B * N, 3 * C, C);
@@ -253,11 +253,11 @@ TEST_F(AttentionTest, ComposedCrossAttentionMatchesCroco) {
   CommandStream cs(ctx());
   ops::LinearOptions lo;
   lo.bias = db[0];
-  ops::record_linear(cs, ctx(), dxq, dw[0], q, lo);
+  ops::record_linear(cs, dxq, dw[0], q, lo);
   lo.bias = db[1];
-  ops::record_linear(cs, ctx(), dxk, dw[1], k, lo);
+  ops::record_linear(cs, dxk, dw[1], k, lo);
   lo.bias = db[2];
-  ops::record_linear(cs, ctx(), dxk, dw[2], v, lo);
+  ops::record_linear(cs, dxk, dw[2], v, lo);
   ops::RopeParams rp;
   rp.batch = B;
   rp.row_stride = C;
@@ -265,13 +265,13 @@ TEST_F(AttentionTest, ComposedCrossAttentionMatchesCroco) {
   rp.head_dim = D;
   rp.tokens_per_image = nq;
   rp.grid_w = qw;
-  ops::record_rope2d(cs, ctx(), q, rp);
+  ops::record_rope2d(cs, q, rp);
   rp.tokens_per_image = nk;
   rp.grid_w = kw;
-  ops::record_rope2d(cs, ctx(), k, rp);
-  ops::record_attention(cs, ctx(), q, k, v, att, ops::cross_attention_params(B, nq, nk, H, D));
+  ops::record_rope2d(cs, k, rp);
+  ops::record_attention(cs, q, k, v, att, ops::cross_attention_params(B, nq, nk, H, D));
   lo.bias = db[3];
-  ops::record_linear(cs, ctx(), att, dw[3], y, lo);
+  ops::record_linear(cs, att, dw[3], y, lo);
   cs.submit_and_wait();
 
   auto rq = composed::linear(xq, w[0], b[0], nq, C, C), rk = composed::linear(xk, w[1], b[1], nk, C, C);
@@ -317,7 +317,7 @@ TEST_F(AttentionTest, DISABLED_TimingModelShape) {
       a.queries_per_invocation = cfgs[c].first;
       a.key_block = cfgs[c].second;
       auto t0 = std::chrono::steady_clock::now();
-      ops::record_attention(cs, ctx(), qkv, qkv, qkv, out, a);
+      ops::record_attention(cs, qkv, qkv, qkv, out, a);
       cs.submit_and_wait();
       if (rep == 0) first_ms[c] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       else ms[c].push_back(cs.timings().at(0).ms);

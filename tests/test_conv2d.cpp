@@ -70,7 +70,7 @@ void check_conv_case(Context& ctx, const ConvCase& c, const KernelConfig* config
   prm.relu_input = c.relu_input;
   prm.residual = c.residual ? &dr : nullptr;
   if (config) prm = ops::with_conv2d_config(prm, *config);
-  ops::record_conv2d(cs, ctx, dx, dw, c.bias ? &db : nullptr, dy, prm);
+  ops::record_conv2d(cs, dx, dw, c.bias ? &db : nullptr, dy, prm);
   cs.submit_and_wait();
   auto cmp = compare(dy.download(), conv2d_ref(c, x, w, b, r, Ho, Wo));
   EXPECT_TRUE(cmp.within(1e-5)) << (config ? config->str() + ": " : std::string()) << cmp.str();
@@ -130,7 +130,7 @@ TEST_F(Conv2dTest, OtherRegisterTiles) {
       ops::Conv2dParams prm{c.stride, c.pad, c.relu_input, c.residual ? &dr : nullptr};
       prm.tile_co = tco, prm.tile_px = tp;
       CommandStream cs(ctx());
-      ops::record_conv2d(cs, ctx(), dx, dw, &db, dy, prm);
+      ops::record_conv2d(cs, dx, dw, &db, dy, prm);
       cs.submit_and_wait();
       auto cmp = compare(dy.download(), conv2d_ref(c, x, w, b, r, Ho, Wo));
       EXPECT_TRUE(cmp.within(1e-5)) << ::testing::PrintToString(c) << " tile " << tco << "x" << tp << ": " << cmp.str();
@@ -149,11 +149,11 @@ TEST_F(Conv2dTest, ResidualConvUnitInTwoDispatches) {
   auto dt = r3::test::poisoned({B, C, H, W}), dy = r3::test::poisoned({B, C, H, W});
   // Weights packed once up front, as the model does at load.
   CommandStream pack(ctx());
-  const auto pw1 = ops::record_pack_conv2d_weight(pack, ctx(), dw1), pw2 = ops::record_pack_conv2d_weight(pack, ctx(), dw2);
+  const auto pw1 = ops::record_pack_conv2d_weight(pack, dw1), pw2 = ops::record_pack_conv2d_weight(pack, dw2);
   pack.submit_and_wait();
   CommandStream cs(ctx());
-  ops::record_conv2d(cs, ctx(), dx, pw1, &db1, dt, {1, 1, true, nullptr});
-  ops::record_conv2d(cs, ctx(), dt, pw2, &db2, dy, {1, 1, true, &dx});
+  ops::record_conv2d(cs, dx, pw1, &db1, dt, {1, 1, true, nullptr});
+  ops::record_conv2d(cs, dt, pw2, &db2, dy, {1, 1, true, &dx});
   cs.submit_and_wait();
   ConvCase c1{B, C, H, W, C, 3, 3, 1, 1, true, true, false};
   auto t = conv2d_ref(c1, x, w1, b1, {}, H, W);
@@ -176,10 +176,10 @@ TEST_F(Conv2dTest, FusionBlockInputInTwoDispatches) {
   auto db1 = r3::test::upload({C}, b1), db2 = r3::test::upload({C}, b2);
   auto dt = r3::test::poisoned({B, C, H, W}), ds = r3::test::poisoned({B, C, H, W});
   CommandStream cs(ctx());
-  ops::record_conv2d(cs, ctx(), dbb, dw1, &db1, dt, {1, 1, true, nullptr});
+  ops::record_conv2d(cs, dbb, dw1, &db1, dt, {1, 1, true, nullptr});
   ops::Conv2dParams second{1, 1, true, &dbb};
   second.residual2 = &da;
-  ops::record_conv2d(cs, ctx(), dt, dw2, &db2, ds, second);
+  ops::record_conv2d(cs, dt, dw2, &db2, ds, second);
   cs.submit_and_wait();
   ConvCase c1{B, C, H, W, C, 3, 3, 1, 1, true, true, false};
   auto t = conv2d_ref(c1, bb, w1, b1, {}, H, W);
@@ -200,7 +200,7 @@ TEST_F(Conv2dTest, Float16WeightsAndBias) {
   auto dw = r3::test::upload_f16({c.Cout, c.Cin, 3, 3}, w), db = r3::test::upload_f16({c.Cout}, b);
   auto dy = r3::test::poisoned({c.B, c.Cout, c.H, c.W});
   CommandStream cs(ctx());
-  ops::record_conv2d(cs, ctx(), dx, dw, &db, dy, {1, 1, false, nullptr});
+  ops::record_conv2d(cs, dx, dw, &db, dy, {1, 1, false, nullptr});
   cs.submit_and_wait();
   auto cmp = compare(dy.download(), conv2d_ref(c, x, w, b, {}, c.H, c.W));
   EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
@@ -213,11 +213,11 @@ TEST_F(Conv2dTest, RejectsBadShapes) {
   auto dy = r3::test::poisoned({1, 4, 5, 5});
   auto dy_bad = r3::test::poisoned({1, 4, 3, 3});
   CommandStream cs(ctx());
-  EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw, nullptr, dy, {1, 1, false, nullptr}), Error);
-  EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, nullptr, dy_bad, {1, 1, false, nullptr}), Error);  // pad 1 keeps 5x5
-  EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, nullptr, dy, {0, 1, false, nullptr}), Error);      // stride 0
-  EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, &dx, dy, {1, 1, false, nullptr}), Error);          // bias size
-  EXPECT_THROW(ops::record_conv2d(cs, ctx(), dx, dw_ok, nullptr, dy, {1, 1, false, &dx}), Error);          // residual shape
+  EXPECT_THROW(ops::record_conv2d(cs, dx, dw, nullptr, dy, {1, 1, false, nullptr}), Error);
+  EXPECT_THROW(ops::record_conv2d(cs, dx, dw_ok, nullptr, dy_bad, {1, 1, false, nullptr}), Error);  // pad 1 keeps 5x5
+  EXPECT_THROW(ops::record_conv2d(cs, dx, dw_ok, nullptr, dy, {0, 1, false, nullptr}), Error);      // stride 0
+  EXPECT_THROW(ops::record_conv2d(cs, dx, dw_ok, &dx, dy, {1, 1, false, nullptr}), Error);          // bias size
+  EXPECT_THROW(ops::record_conv2d(cs, dx, dw_ok, nullptr, dy, {1, 1, false, &dx}), Error);          // residual shape
   EXPECT_EQ(cs.pending(), 0u);
 }
 
@@ -263,9 +263,9 @@ TEST_F(Conv2dTest, DISABLED_RealShapeTimings) {
     auto dy = DeviceTensor::create(ctx(), {1, s.Cout, Ho, Wo}, DType::F32, "y");
     ops::Conv2dParams prm{s.stride, s.pad, s.relu, nullptr};
     CommandStream pack(ctx());
-    const auto pw = ops::record_pack_conv2d_weight(pack, ctx(), dw);
+    const auto pw = ops::record_pack_conv2d_weight(pack, dw);
     pack.submit_and_wait();
-    const double ms = median_ms(ctx(), [&](CommandStream& cs) { ops::record_conv2d(cs, ctx(), dx, pw, &db, dy, prm); });
+    const double ms = median_ms(ctx(), [&](CommandStream& cs) { ops::record_conv2d(cs, dx, pw, &db, dy, prm); });
     const double gflop = 2.0 * double(s.Cout * Ho * Wo) * double(s.Cin * s.k * s.k) * 1e-9;
     std::printf("%-50s %9.2f ms  %6.2f GFLOP  %6.1f GFLOP/s\n", s.what, ms, gflop, gflop / (ms * 1e-3));
   }
@@ -293,7 +293,7 @@ TEST_F(Conv2dTest, SplitsBatchesLargerThanOneBinding) {
   CommandStream cs(ctx());
   ops::Conv2dParams prm{1, 1, true, &dr};
   prm.residual2 = &dr2;
-  ops::record_conv2d(cs, ctx(), dx, dw, &db, dy, prm);
+  ops::record_conv2d(cs, dx, dw, &db, dy, prm);
   ops::set_max_binding_bytes_for_testing(0);
   EXPECT_EQ(cs.pending(), 1u + size_t(c.B));  // weight pack + one conv per item
   cs.submit_and_wait();

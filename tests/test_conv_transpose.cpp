@@ -39,7 +39,7 @@ TEST_P(ConvTransposeTest, MatchesReference) {
   auto db = c.f16 ? r3::test::upload_f16({c.Cout}, b) : r3::test::upload({c.Cout}, b);
   auto dy = r3::test::poisoned({c.B, c.Cout, Ho, Wo});
   CommandStream cs(ctx());
-  ops::record_conv_transpose(cs, ctx(), dx, dw, c.bias ? &db : nullptr, dy, c.s);
+  ops::record_conv_transpose(cs, dx, dw, c.bias ? &db : nullptr, dy, c.s);
   cs.submit_and_wait();
 
   std::vector<float> ref(size_t(c.B * c.Cout * Ho * Wo));
@@ -70,9 +70,9 @@ TEST_F(ConvTransposeTest, RejectsBadShapes) {
   auto dw_conv_layout = r3::test::upload({5, 3, 2, 2}, std::vector<float>(60, 1.f));
   auto dy = r3::test::poisoned({1, 5, 4, 4});
   CommandStream cs(ctx());
-  EXPECT_THROW(ops::record_conv_transpose(cs, ctx(), dx, dw_conv_layout, nullptr, dy, 2), Error);
-  EXPECT_THROW(ops::record_conv_transpose(cs, ctx(), dx, dw, nullptr, dy, 4), Error);  // kernel != stride
-  EXPECT_THROW(ops::record_conv_transpose(cs, ctx(), dx, dw, &dx, dy, 2), Error);      // bias size
+  EXPECT_THROW(ops::record_conv_transpose(cs, dx, dw_conv_layout, nullptr, dy, 2), Error);
+  EXPECT_THROW(ops::record_conv_transpose(cs, dx, dw, nullptr, dy, 4), Error);  // kernel != stride
+  EXPECT_THROW(ops::record_conv_transpose(cs, dx, dw, &dx, dy, 2), Error);      // bias size
   EXPECT_EQ(cs.pending(), 0u);
 }
 
@@ -92,7 +92,7 @@ TEST_F(ConvTransposeTest, DISABLED_RealShapeTimings) {
     std::vector<double> ms;
     for (int r = 0; r < 4; ++r) {
       CommandStream cs(ctx(), true);
-      ops::record_conv_transpose(cs, ctx(), dx, dw, &db, dy, sh.s);
+      ops::record_conv_transpose(cs, dx, dw, &db, dy, sh.s);
       cs.submit_and_wait();
       if (r > 0) ms.push_back(cs.timings().at(0).ms);
     }

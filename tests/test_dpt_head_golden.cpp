@@ -49,12 +49,12 @@ struct DptHeadRunner {
                              ops::conv2d_output_size(x.dim(3), w.dim(3), stride, pad)});
     ops::Conv2dParams prm{stride, pad, relu_input, residual};
     prm.residual2 = residual2;
-    ops::record_conv2d(cs, ctx, x, w, bias ? &b : nullptr, y, prm);
+    ops::record_conv2d(cs, x, w, bias ? &b : nullptr, y, prm);
     return y;
   }
   DeviceTensor upsample(const DeviceTensor& x) const {
     DeviceTensor y = tensor({x.dim(0), x.dim(1), 2 * x.dim(2), 2 * x.dim(3)});
-    ops::record_upsample_bilinear2x(cs, ctx, x, y);
+    ops::record_upsample_bilinear2x(cs, x, y);
     return y;
   }
   // RCU(x) = x + conv2(relu(conv1(relu(x)))) (+ extra, added last).
@@ -76,14 +76,14 @@ struct DptHeadRunner {
     for (int k = 0; k < 4; ++k) {
       const DeviceTensor& tok = hooked[size_t(k)];
       DeviceTensor x = tensor({tok.dim(0), tok.dim(2), h, w});
-      ops::record_tokens_to_nchw(cs, ctx, tok, x);
+      ops::record_tokens_to_nchw(cs, tok, x);
       const std::string ap = "act_postprocess." + std::to_string(k);
       x = conv(x, ap + ".0", 1, 0, false);
       if (k < 2) {
         const DeviceTensor wt = param(ap + ".1.weight"), bt = param(ap + ".1.bias");
         const int s = k == 0 ? 4 : 2;
         DeviceTensor y = tensor({x.dim(0), wt.dim(1), x.dim(2) * s, x.dim(3) * s});
-        ops::record_conv_transpose(cs, ctx, x, wt, &bt, y, s);
+        ops::record_conv_transpose(cs, x, wt, &bt, y, s);
         x = y;
       } else if (k == 3) {
         x = conv(x, ap + ".1", 2, 1, false);
@@ -95,14 +95,14 @@ struct DptHeadRunner {
     }
     DeviceTensor p4full = refinenet(4, L[3], nullptr);
     DeviceTensor p4 = tensor({p4full.dim(0), p4full.dim(1), L[2].dim(2), L[2].dim(3)});
-    ops::record_crop(cs, ctx, p4full, p4);
+    ops::record_crop(cs, p4full, p4);
     DeviceTensor p3 = refinenet(3, p4, &L[2]);
     DeviceTensor p2 = refinenet(2, p3, &L[1]);
     DeviceTensor p1 = refinenet(1, p2, &L[0]);
     DeviceTensor y = conv(p1, "head.0", 1, 1, false);
     y = conv(upsample(y), "head.2", 1, 1, false);
     y = conv(y, "head.4", 1, 0, true);  // the ReLU between head.2 and head.4, applied on load
-    ops::record_postprocess(cs, ctx, y, pts, conf);
+    ops::record_postprocess(cs, y, pts, conf);
   }
 };
 
@@ -149,9 +149,9 @@ TEST_F(DptHeadGoldenTest, Dust3rTinyLinearHeadsMatchPytorch) {
     CommandStream cs(ctx());
     ops::LinearOptions lo;
     lo.bias = pb;
-    ops::record_linear(cs, ctx(), tokens, pw, feat, lo);
-    ops::record_pixel_shuffle(cs, ctx(), feat, out, 16);
-    ops::record_postprocess(cs, ctx(), out, pts, conf);
+    ops::record_linear(cs, tokens, pw, feat, lo);
+    ops::record_pixel_shuffle(cs, feat, out, 16);
+    ops::record_postprocess(cs, out, pts, conf);
     cs.submit_and_wait();
     auto cp = compare(pts.download(), expected.at("pts3d_" + v).to_float());
     auto cc = compare(conf.download(), expected.at("conf_" + v).to_float());

@@ -80,7 +80,7 @@ TEST_F(DptOpsTest, UpsampleBilinear2xMatchesTorch) {
     auto dx = r3::test::upload({B, C, H, W}, x);
     auto dy = r3::test::poisoned({B, C, 2 * H, 2 * W});
     CommandStream cs(ctx());
-    ops::record_upsample_bilinear2x(cs, ctx(), dx, dy);
+    ops::record_upsample_bilinear2x(cs, dx, dy);
     cs.submit_and_wait();
     auto out = dy.download();
     // Against the exact geometry (double) and against PyTorch's float arithmetic,
@@ -101,8 +101,8 @@ TEST_F(DptOpsTest, BatchesLargerThanOneBindingAreSplit) {
   auto up = r3::test::poisoned({B, C, 2 * H, 2 * W}), crop = r3::test::poisoned({B, C, 3, 2});
   ops::set_max_binding_bytes_for_testing(dx.bytes() / 2);
   CommandStream cs(ctx());
-  ops::record_upsample_bilinear2x(cs, ctx(), dx, up);
-  ops::record_crop(cs, ctx(), dx, crop);
+  ops::record_upsample_bilinear2x(cs, dx, up);
+  ops::record_crop(cs, dx, crop);
   ops::set_max_binding_bytes_for_testing(0);
   EXPECT_EQ(cs.pending(), 2u * B);
   cs.submit_and_wait();
@@ -122,7 +122,7 @@ TEST_F(DptOpsTest, CropKeepsTopLeft) {
     auto dx = r3::test::upload({B, C, H, W}, x);
     auto dy = r3::test::poisoned({B, C, h, w});
     CommandStream cs(ctx());
-    ops::record_crop(cs, ctx(), dx, dy);
+    ops::record_crop(cs, dx, dy);
     cs.submit_and_wait();
     std::vector<float> ref;
     for (int64_t p = 0; p < B * C; ++p)
@@ -133,7 +133,7 @@ TEST_F(DptOpsTest, CropKeepsTopLeft) {
   auto dx = r3::test::upload({1, 2, 3, 3}, std::vector<float>(18, 1.f));
   auto dy = r3::test::poisoned({1, 2, 4, 3});
   CommandStream cs(ctx());
-  EXPECT_THROW(ops::record_crop(cs, ctx(), dx, dy), Error);
+  EXPECT_THROW(ops::record_crop(cs, dx, dy), Error);
 }
 
 TEST_F(DptOpsTest, TokensToNchwTransposes) {
@@ -144,7 +144,7 @@ TEST_F(DptOpsTest, TokensToNchwTransposes) {
     auto dx = r3::test::upload({B, N, C}, x);
     auto dy = r3::test::poisoned({B, C, h, w});
     CommandStream cs(ctx());
-    ops::record_tokens_to_nchw(cs, ctx(), dx, dy);
+    ops::record_tokens_to_nchw(cs, dx, dy);
     cs.submit_and_wait();
     std::vector<float> ref(size_t(B * C * N));
     for (int64_t b = 0; b < B; ++b)
@@ -155,7 +155,7 @@ TEST_F(DptOpsTest, TokensToNchwTransposes) {
   auto dx = r3::test::upload({1, 6, 2}, std::vector<float>(12, 1.f));
   auto dy = r3::test::poisoned({1, 2, 2, 2});
   CommandStream cs(ctx());
-  EXPECT_THROW(ops::record_tokens_to_nchw(cs, ctx(), dx, dy), Error);
+  EXPECT_THROW(ops::record_tokens_to_nchw(cs, dx, dy), Error);
 }
 
 TEST_F(DptOpsTest, PixelShuffleFromTokens) {
@@ -167,7 +167,7 @@ TEST_F(DptOpsTest, PixelShuffleFromTokens) {
     auto dx = r3::test::upload({B, h * w, C * r * r}, x);
     auto dy = r3::test::poisoned({B, C, h * r, w * r});
     CommandStream cs(ctx());
-    ops::record_pixel_shuffle(cs, ctx(), dx, dy, int(r));
+    ops::record_pixel_shuffle(cs, dx, dy, int(r));
     cs.submit_and_wait();
     // PyTorch: f = x.transpose(1,2).view(B, C*r*r, h, w); pixel_shuffle(f, r).
     std::vector<float> ref(size_t(B * C * h * r * w * r));
@@ -188,7 +188,7 @@ TEST_F(DptOpsTest, Relu) {
     auto dx = r3::test::upload({n}, x);
     auto dy = r3::test::poisoned({n});
     CommandStream cs(ctx());
-    ops::record_relu(cs, ctx(), dx, dy);
+    ops::record_relu(cs, dx, dy);
     cs.submit_and_wait();
     std::vector<float> ref;
     for (float v : x) ref.push_back(std::max(v, 0.f));
@@ -218,16 +218,16 @@ TEST_F(DptOpsTest, DISABLED_RealShapeTimings) {
   for (const Up u : {Up{256, 96, 128}, Up{128, 192, 256}}) {
     auto dx = DeviceTensor::create(ctx(), {1, u.C, u.H, u.W}, DType::F32, "x");
     auto dy = DeviceTensor::create(ctx(), {1, u.C, 2 * u.H, 2 * u.W}, DType::F32, "y");
-    const double ms = median_ms(ctx(), [&](CommandStream& cs) { ops::record_upsample_bilinear2x(cs, ctx(), dx, dy); });
+    const double ms = median_ms(ctx(), [&](CommandStream& cs) { ops::record_upsample_bilinear2x(cs, dx, dy); });
     std::printf("upsample_bilinear2x %lldx%lldx%lld: %8.2f ms  %6.1f MB/s written\n", (long long)u.C, (long long)u.H,
                 (long long)u.W, ms, double(dy.bytes()) / (ms * 1e3));
   }
   auto tok = DeviceTensor::create(ctx(), {1, 768, 1024}, DType::F32, "tokens");
   auto nchw = DeviceTensor::create(ctx(), {1, 1024, 24, 32}, DType::F32, "nchw");
   std::printf("tokens_to_nchw 768x1024: %8.2f ms\n",
-              median_ms(ctx(), [&](CommandStream& cs) { ops::record_tokens_to_nchw(cs, ctx(), tok, nchw); }));
+              median_ms(ctx(), [&](CommandStream& cs) { ops::record_tokens_to_nchw(cs, tok, nchw); }));
   auto img = DeviceTensor::create(ctx(), {1, 4, 384, 512}, DType::F32, "img");
   std::printf("pixel_shuffle 768x1024 -> 4x384x512: %8.2f ms\n",
-              median_ms(ctx(), [&](CommandStream& cs) { ops::record_pixel_shuffle(cs, ctx(), tok, img, 16); }));
+              median_ms(ctx(), [&](CommandStream& cs) { ops::record_pixel_shuffle(cs, tok, img, 16); }));
 }
 }  // namespace

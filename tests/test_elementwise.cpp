@@ -17,7 +17,7 @@ TEST_P(ElementwiseTest, AddMatchesHost) {
   auto da = r3::test::upload({n}, a), db = r3::test::upload({n}, b);
   auto dy = r3::test::poisoned({n});
   CommandStream cs(ctx());
-  ops::record_add(cs, ctx(), da, db, dy);
+  ops::record_add(cs, da, db, dy);
   cs.submit_and_wait();
   auto y = dy.download();
   // fp32 a + b is exact-rounded on both sides: bit-identical.
@@ -34,7 +34,7 @@ TEST_F(ElementwiseTest, AddInPlaceOnViews) {
     auto da_all = r3::test::upload({n + 8}, a), db = r3::test::upload({n}, b);
     auto da = da_all.view(4, {n});
     CommandStream cs(ctx());
-    ops::record_add(cs, ctx(), da, db, da);
+    ops::record_add(cs, da, db, da);
     cs.submit_and_wait();
     auto y = da_all.download();
     for (int64_t i = 0; i < n + 8; ++i) {
@@ -48,10 +48,10 @@ TEST_F(ElementwiseTest, AddRejectsBadShapes) {
   auto da = r3::test::upload({8}, std::vector<float>(8, 1.f)), db = r3::test::upload({7}, std::vector<float>(7, 1.f));
   auto dy = r3::test::poisoned({8});
   CommandStream cs(ctx());
-  EXPECT_THROW(ops::record_add(cs, ctx(), da, db, dy), Error);
+  EXPECT_THROW(ops::record_add(cs, da, db, dy), Error);
   auto big = r3::test::upload({16}, std::vector<float>(16, 1.f));
   // Output overlapping its input by a shifted range.
-  EXPECT_THROW(ops::record_add(cs, ctx(), big.view(0, {8}), da, big.view(4, {8})), Error);
+  EXPECT_THROW(ops::record_add(cs, big.view(0, {8}), da, big.view(4, {8})), Error);
 }
 
 }  // namespace

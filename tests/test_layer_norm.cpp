@@ -45,7 +45,7 @@ void check_case(Context& ctx, const LayerNormCase& c, ops::LayerNormVariant vari
   auto dx = r3::test::upload({c.M, c.C}, x), dg = r3::test::upload({c.C}, g), db = r3::test::upload({c.C}, b);
   auto dy = r3::test::poisoned({c.M, c.C});
   CommandStream cs(ctx);
-  ops::record_layer_norm(cs, ctx, dx, dg, db, dy, c.eps, variant);
+  ops::record_layer_norm(cs, dx, dg, db, dy, c.eps, variant);
   cs.submit_and_wait();
   auto cmp = compare(dy.download(), layer_norm_ref(x, g, b, c.M, c.C, c.eps));
   EXPECT_TRUE(cmp.within(1e-5)) << ops::layer_norm_variant_name(variant) << ": " << cmp.str();
@@ -102,7 +102,7 @@ TEST_F(LayerNormTest, ConstantRowGivesBeta) {
   auto dx = r3::test::upload({M, C}, x), dg = r3::test::upload({C}, g), db = r3::test::upload({C}, b);
   auto dy = r3::test::poisoned({M, C});
   CommandStream cs(ctx());
-  ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, 1e-6f);
+  ops::record_layer_norm(cs, dx, dg, db, dy, 1e-6f);
   cs.submit_and_wait();
   auto y = dy.download();
   for (int64_t i = 0; i < M * C; ++i) EXPECT_EQ(y[size_t(i)], b[size_t(i % C)]) << "element " << i;
@@ -121,7 +121,7 @@ TEST_F(LayerNormTest, ViewsAtAnOffset) {
     auto dys = r3::test::poisoned({M * C + 8});
     auto dx = dxs.view(4, {M, C}), dg = dgs.view(4, {C}), dy = dys.view(4, {M, C});
     CommandStream cs(ctx());
-    ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, 1e-6f, v);
+    ops::record_layer_norm(cs, dx, dg, db, dy, 1e-6f, v);
     cs.submit_and_wait();
     std::vector<float> x(xs.begin() + 4, xs.end()), g(gs.begin() + 4, gs.end());
     auto all = dys.download();
@@ -141,7 +141,7 @@ TEST_F(LayerNormTest, InPlace) {
     auto g = r3::test::random_floats(size_t(C), 25), b = r3::test::random_floats(size_t(C), 26);
     auto dx = r3::test::upload({M, C}, x), dg = r3::test::upload({C}, g), db = r3::test::upload({C}, b);
     CommandStream cs(ctx());
-    ops::record_layer_norm(cs, ctx(), dx, dg, db, dx, 1e-6f, v);
+    ops::record_layer_norm(cs, dx, dg, db, dx, 1e-6f, v);
     cs.submit_and_wait();
     auto cmp = compare(dx.download(), layer_norm_ref(x, g, b, M, C, 1e-6));
     EXPECT_TRUE(cmp.within(1e-5)) << ops::layer_norm_variant_name(v) << " C=" << C << ": " << cmp.str();
@@ -154,8 +154,8 @@ TEST_F(LayerNormTest, RejectsMismatchedShapes) {
   auto dg8 = r3::test::upload({8}, std::vector<float>(8, 1.f));
   auto dy = r3::test::poisoned({4, 8}), dy_bad = r3::test::poisoned({4, 7});
   CommandStream cs(ctx());
-  EXPECT_THROW(ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, 1e-6f), Error);
-  EXPECT_THROW(ops::record_layer_norm(cs, ctx(), dx, dg8, db, dy_bad, 1e-6f), Error);
+  EXPECT_THROW(ops::record_layer_norm(cs, dx, dg, db, dy, 1e-6f), Error);
+  EXPECT_THROW(ops::record_layer_norm(cs, dx, dg8, db, dy_bad, 1e-6f), Error);
 }
 
 // Real-model shape (encoder LayerNorm, 768 tokens x 1024). Run with
@@ -169,7 +169,7 @@ TEST_F(LayerNormTest, DISABLED_TimingModelShape) {
   CommandStream cs(ctx(), true);
   std::vector<double> ms;
   for (int rep = 0; rep < 7; ++rep) {
-    ops::record_layer_norm(cs, ctx(), dx, dg, db, dy, 1e-6f);
+    ops::record_layer_norm(cs, dx, dg, db, dy, 1e-6f);
     cs.submit_and_wait();
     if (rep > 0) ms.push_back(cs.timings().at(0).ms);
   }

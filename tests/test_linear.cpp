@@ -85,7 +85,7 @@ void check_linear_case(Context& ctx, const VariantCase& c, ops::GemmVariant vari
   ops::PackedLinearWeight pw;
   if (!c.packed) {
     dw = r3::test::upload({c.N, c.K}, w);
-    ops::record_linear(cs, ctx, dx, dw, dy, opt);
+    ops::record_linear(cs, dx, dw, dy, opt);
   } else if (c.f16) {
     // The model's float16 weights: packed on the host, stored as float16; the
     // reference uses the rounded values.
@@ -93,10 +93,10 @@ void check_linear_case(Context& ctx, const VariantCase& c, ops::GemmVariant vari
     pw.packed = r3::test::upload_f16({(c.K + 3) / 4, ops::linear_packed_columns(c.N), 4}, packed);
     pw.n = c.N, pw.k = c.K;
     w = ops::unpack_linear_weight(packed, c.N, c.K);
-    ops::record_linear(cs, ctx, dx, pw, dy, opt);
+    ops::record_linear(cs, dx, pw, dy, opt);
   } else {
     pw = ops::upload_packed_linear_weight(ctx, w, c.N, c.K);
-    ops::record_linear(cs, ctx, dx, pw, dy, opt);
+    ops::record_linear(cs, dx, pw, dy, opt);
   }
   cs.submit_and_wait();
   auto ref = linear_ref(x, w, c.bias ? &b : nullptr, c.gelu, c.residual ? &r : nullptr, c.M, c.N, c.K);
@@ -163,7 +163,7 @@ TEST_F(PackedLinearTest, DevicePackMatchesHostPack) {
     auto w = r3::test::random_floats(size_t(N * K), 31);
     auto dw = r3::test::upload({N, K}, w);
     CommandStream cs(ctx());
-    auto pw = ops::record_pack_linear_weight(cs, ctx(), dw);
+    auto pw = ops::record_pack_linear_weight(cs, dw);
     cs.submit_and_wait();
     EXPECT_EQ(pw.n, N);
     EXPECT_EQ(pw.k, K);
@@ -217,11 +217,11 @@ TEST_F(PackedLinearTest, RejectsMismatchedShapes) {
   auto pw = ops::upload_packed_linear_weight(ctx(), std::vector<float>(21, 1.f), 3, 7);
   auto dy = r3::test::poisoned({4, 3});
   CommandStream cs(ctx());
-  EXPECT_THROW(ops::record_linear(cs, ctx(), dx, pw, dy), Error);  // K 8 vs 7
+  EXPECT_THROW(ops::record_linear(cs, dx, pw, dy), Error);  // K 8 vs 7
   auto dx9 = r3::test::upload({4, 9}, std::vector<float>(36, 1.f));
   auto bad = pw;
   bad.k = 9;  // shapes agree, but the packed tensor is too small for K = 9
-  EXPECT_THROW(ops::record_linear(cs, ctx(), dx9, bad, dy), Error);
+  EXPECT_THROW(ops::record_linear(cs, dx9, bad, dy), Error);
 }
 
 TEST_F(LinearTest, GeluMatchesErfOverWideRange) {
@@ -238,7 +238,7 @@ TEST_F(LinearTest, GeluMatchesErfOverWideRange) {
   CommandStream cs(ctx());
   ops::LinearOptions opt;
   opt.activation = ops::Activation::Gelu;
-  ops::record_linear(cs, ctx(), dx, dw, dy, opt);
+  ops::record_linear(cs, dx, dw, dy, opt);
   cs.submit_and_wait();
   auto y = dy.download();
   // Relative error down to |gelu| = 1e-12 (x ~ -7); below that the float32
@@ -257,7 +257,7 @@ TEST_F(LinearTest, RejectsMismatchedShapes) {
   auto dw = r3::test::upload({3, 7}, std::vector<float>(21, 1.f));
   auto dy = r3::test::poisoned({4, 3});
   CommandStream cs(ctx());
-  EXPECT_THROW(ops::record_linear(cs, ctx(), dx, dw, dy), Error);
+  EXPECT_THROW(ops::record_linear(cs, dx, dw, dy), Error);
 }
 
 // GEMM variants (issue #6), each forced, against the naive reference. Every
@@ -314,7 +314,7 @@ void record_small_linear(Context& ctx, const ops::LinearOptions& opt) {
   auto pw = ops::upload_packed_linear_weight(ctx, std::vector<float>(24, 1.f), 3, 8);
   auto dy = r3::test::poisoned({4, 3});
   CommandStream cs(ctx);
-  ops::record_linear(cs, ctx, dx, pw, dy, opt);
+  ops::record_linear(cs, dx, pw, dy, opt);
 }
 
 // Cooperative matrices: a separate test, so that a device without them shows
@@ -434,8 +434,8 @@ TEST_F(PackedLinearTest, DISABLED_TimeVariants) {
       std::vector<double> ms;
       for (int rep = 0; rep < 4; ++rep) {
         CommandStream cs(ctx());
-        if (v.packed) ops::record_linear(cs, ctx(), dx, pw, dy, o);
-        else ops::record_linear(cs, ctx(), dx, dw, dy, o);
+        if (v.packed) ops::record_linear(cs, dx, pw, dy, o);
+        else ops::record_linear(cs, dx, dw, dy, o);
         auto t0 = std::chrono::steady_clock::now();
         cs.submit_and_wait();
         ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());

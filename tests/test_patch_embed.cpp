@@ -37,7 +37,7 @@ TEST_P(PatchEmbedTest, MatchesReference) {
   auto db = c.f16 ? r3::test::upload_f16({c.C}, b) : r3::test::upload({c.C}, b);
   auto dy = r3::test::poisoned({c.B, N, c.C});
   CommandStream cs(ctx());
-  ops::record_patch_embed(cs, ctx(), dx, dw, db, dy, c.patch);
+  ops::record_patch_embed(cs, dx, dw, db, dy, c.patch);
   cs.submit_and_wait();
 
   std::vector<float> ref(size_t(c.B * N * c.C));
@@ -71,10 +71,10 @@ TEST_F(PatchEmbedTest, RejectsBadShapes) {
   auto db = r3::test::upload({4}, std::vector<float>(4, 1.f));
   auto dy = r3::test::poisoned({1, 1, 4});
   CommandStream cs(ctx());
-  EXPECT_THROW(ops::record_patch_embed(cs, ctx(), dx, dw, db, dy), Error);
+  EXPECT_THROW(ops::record_patch_embed(cs, dx, dw, db, dy), Error);
   auto dx16 = r3::test::upload({1, 3, 16, 16}, std::vector<float>(3 * 256, 1.f));
   auto dy_bad = r3::test::poisoned({1, 2, 4});
-  EXPECT_THROW(ops::record_patch_embed(cs, ctx(), dx16, dw, db, dy_bad), Error);
+  EXPECT_THROW(ops::record_patch_embed(cs, dx16, dw, db, dy_bad), Error);
   EXPECT_EQ(cs.pending(), 0u);
 }
 
@@ -93,7 +93,7 @@ TEST_F(PatchEmbedTest, DISABLED_RealShapeTiming) {
     std::vector<double> ms;
     for (int r = 0; r < 4; ++r) {
       CommandStream cs(ctx(), true);
-      ops::record_patch_embed(cs, ctx(), dx, dw, db, dy);
+      ops::record_patch_embed(cs, dx, dw, db, dy);
       cs.submit_and_wait();
       if (r > 0) ms.push_back(cs.timings().at(0).ms);
     }

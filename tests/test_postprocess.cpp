@@ -61,7 +61,7 @@ TEST_F(PostprocessTest, MatchesExpm1AndExp) {
   auto dx = r3::test::upload({B, 4, H, W}, out);
   auto dp = r3::test::poisoned({B, H, W, 3}), dc = r3::test::poisoned({B, H, W});
   CommandStream cs(ctx());
-  ops::record_postprocess(cs, ctx(), dx, dp, dc);
+  ops::record_postprocess(cs, dx, dp, dc);
   cs.submit_and_wait();
   const Reference ref = postprocess_ref(out, B, HW);
   const auto pts = dp.download(), conf = dc.download();
@@ -90,7 +90,7 @@ TEST_F(PostprocessTest, ZeroVectorGivesZeroPoint) {
   auto dx = r3::test::upload({1, 4, 1, 1}, out);
   auto dp = r3::test::poisoned({1, 1, 1, 3}), dc = r3::test::poisoned({1, 1, 1});
   CommandStream cs(ctx());
-  ops::record_postprocess(cs, ctx(), dx, dp, dc);
+  ops::record_postprocess(cs, dx, dp, dc);
   cs.submit_and_wait();
   EXPECT_EQ(dp.download(), std::vector<float>(3, 0.f));
   EXPECT_EQ(dc.download(), std::vector<float>{2.f});
@@ -100,7 +100,7 @@ TEST_F(PostprocessTest, RejectsBadShapes) {
   auto dx = r3::test::upload({1, 3, 2, 2}, std::vector<float>(12, 0.f));
   auto dp = r3::test::poisoned({1, 2, 2, 3}), dc = r3::test::poisoned({1, 2, 2});
   CommandStream cs(ctx());
-  EXPECT_THROW(ops::record_postprocess(cs, ctx(), dx, dp, dc), Error);
+  EXPECT_THROW(ops::record_postprocess(cs, dx, dp, dc), Error);
   EXPECT_EQ(cs.pending(), 0u);
 }
 
@@ -114,7 +114,7 @@ TEST_F(PostprocessTest, DISABLED_RealShapeTiming) {
   auto dc = DeviceTensor::create(ctx(), {1, 384, 512}, DType::F32, "conf");
   for (int r = 0; r < 3; ++r) {
     CommandStream cs(ctx(), true);
-    ops::record_postprocess(cs, ctx(), dx, dp, dc);
+    ops::record_postprocess(cs, dx, dp, dc);
     cs.submit_and_wait();
     if (r == 2) std::printf("postprocess 384x512: %8.2f ms\n", cs.timings().at(0).ms);
   }

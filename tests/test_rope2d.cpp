@@ -69,7 +69,7 @@ class Rope2dTest : public r3::test::VulkanTest, public ::testing::WithParamInter
     ops::RopeParams q = p;
     q.table = table;
     CommandStream cs(ctx());
-    ops::record_rope2d(cs, ctx(), dt, q);
+    ops::record_rope2d(cs, dt, q);
     cs.submit_and_wait();
     auto out = dt.download();
     auto ref = rope_ref(host, p);
@@ -145,20 +145,20 @@ TEST_F(Rope2dTest, RejectsBadParams) {
   auto p = params_of(c);
   auto bad = p;
   bad.head_dim = 6;
-  EXPECT_THROW(ops::record_rope2d(cs, ctx(), dt, bad), Error);
+  EXPECT_THROW(ops::record_rope2d(cs, dt, bad), Error);
   bad = p;
   bad.col_offset = 4;  // past the row
-  EXPECT_THROW(ops::record_rope2d(cs, ctx(), dt, bad), Error);
+  EXPECT_THROW(ops::record_rope2d(cs, dt, bad), Error);
   bad = p;
   bad.grid_w = 3;  // 20 tokens are not a multiple of 3
-  EXPECT_THROW(ops::record_rope2d(cs, ctx(), dt, bad), Error);
+  EXPECT_THROW(ops::record_rope2d(cs, dt, bad), Error);
   bad = p;
   bad.batch = 2;  // more rows than the tensor holds
-  EXPECT_THROW(ops::record_rope2d(cs, ctx(), dt, bad), Error);
+  EXPECT_THROW(ops::record_rope2d(cs, dt, bad), Error);
   auto small_table = ops::make_rope2d_table(ctx(), 4, 64, 100.f);  // grid needs 5 positions
   bad = p;
   bad.table = &small_table;
-  EXPECT_THROW(ops::record_rope2d(cs, ctx(), dt, bad), Error);
+  EXPECT_THROW(ops::record_rope2d(cs, dt, bad), Error);
 }
 
 // Real-model shape: q and k of a fused qkv [768, 3072] (16 heads x 64, 24x32
@@ -175,11 +175,11 @@ TEST_F(Rope2dTest, DISABLED_TimingModelShape) {
   CommandStream cs(ctx(), true);
   std::vector<double> one, two;
   for (int rep = 0; rep < 9; ++rep) {
-    ops::record_rope2d(cs, ctx(), dt, p);
+    ops::record_rope2d(cs, dt, p);
     cs.submit_and_wait();
     if (rep > 0) one.push_back(cs.timings().at(0).ms);
-    ops::record_rope2d(cs, ctx(), dt, pq);
-    ops::record_rope2d(cs, ctx(), dt, pk);
+    ops::record_rope2d(cs, dt, pq);
+    ops::record_rope2d(cs, dt, pk);
     cs.submit_and_wait();
     if (rep > 0) two.push_back(cs.timings().at(0).ms + cs.timings().at(1).ms);
   }

@@ -123,7 +123,7 @@ TEST_F(RuntimeTest, StorageBindingLimitIsEnforced) {
   auto x = r3::test::upload({1, 4}, {1, 2, 3, 4});
   auto w = r3::test::upload({1, 4}, {1, 2, 3, 4});
   CommandStream cs(ctx());
-  auto msg = error_of([&] { ops::record_linear(cs, ctx(), x, w, big.view(0, {1, 1})); });
+  auto msg = error_of([&] { ops::record_linear(cs, x, w, big.view(0, {1, 1})); });
   EXPECT_EQ(msg, "");  // a small view of a big buffer is fine
   cs.submit_and_wait();
   const Kernel& k = ctx().kernels().get("gemm", SpecConstants().set(0, 64));
@@ -138,20 +138,20 @@ TEST_F(RuntimeTest, BarriersOnlyWhereBuffersOverlap) {
   auto w = r3::test::upload({16, 16}, r3::test::random_floats(256, 2));
   auto y1 = r3::test::poisoned({8, 16}), y2 = r3::test::poisoned({8, 16}), y3 = r3::test::poisoned({8, 16});
   CommandStream cs(ctx());
-  ops::record_linear(cs, ctx(), x, w, y1);
-  ops::record_linear(cs, ctx(), x, w, y2);  // independent: reads x, w; writes y2
+  ops::record_linear(cs, x, w, y1);
+  ops::record_linear(cs, x, w, y2);  // independent: reads x, w; writes y2
   cs.submit_and_wait();
   EXPECT_EQ(cs.last_barrier_count(), 0u);
-  ops::record_linear(cs, ctx(), x, w, y1);
-  ops::record_linear(cs, ctx(), y1, w, y2);  // reads y1 written just before
-  ops::record_linear(cs, ctx(), x, w, y3);   // independent of both: no new barrier needed...
-  ops::record_linear(cs, ctx(), x, w, y1);   // ...but this overwrites y1, read by the second: barrier
+  ops::record_linear(cs, x, w, y1);
+  ops::record_linear(cs, y1, w, y2);  // reads y1 written just before
+  ops::record_linear(cs, x, w, y3);   // independent of both: no new barrier needed...
+  ops::record_linear(cs, x, w, y1);   // ...but this overwrites y1, read by the second: barrier
   cs.submit_and_wait();
   EXPECT_EQ(cs.last_barrier_count(), 2u);
   // Two views of one buffer that do not overlap need no barrier.
   auto whole = r3::test::poisoned({16, 16});
-  ops::record_linear(cs, ctx(), x, w, whole.view(0, {8, 16}));
-  ops::record_linear(cs, ctx(), x, w, whole.view(128, {8, 16}));
+  ops::record_linear(cs, x, w, whole.view(0, {8, 16}));
+  ops::record_linear(cs, x, w, whole.view(128, {8, 16}));
   cs.submit_and_wait();
   EXPECT_EQ(cs.last_barrier_count(), 0u);
   auto a = whole.download(), b = y3.download();
@@ -167,15 +167,15 @@ TEST_F(RuntimeTest, ChainedDispatchesSeeEachOthersResults) {
   auto w = r3::test::upload({16, 16}, r3::test::random_floats(256, 4));
   auto y1 = r3::test::poisoned({17, 16}), y2 = r3::test::poisoned({17, 16});
   CommandStream cs(ctx());
-  ops::record_linear(cs, ctx(), x, w, y1);
-  ops::record_linear(cs, ctx(), y1, w, y2);
+  ops::record_linear(cs, x, w, y1);
+  ops::record_linear(cs, y1, w, y2);
   cs.submit_and_wait();
   auto fused = y2.download();
   y1.poison();
   y2.poison();
-  ops::record_linear(cs, ctx(), x, w, y1);
+  ops::record_linear(cs, x, w, y1);
   cs.submit_and_wait();
-  ops::record_linear(cs, ctx(), y1, w, y2);
+  ops::record_linear(cs, y1, w, y2);
   cs.submit_and_wait();
   EXPECT_EQ(fused, y2.download());
 }
@@ -186,7 +186,7 @@ TEST_F(RuntimeTest, TimestampsPerDispatch) {
   auto w = r3::test::upload({16, 16}, r3::test::random_floats(256, 2));
   auto y = r3::test::poisoned({8, 16});
   CommandStream cs(ctx(), /*profile=*/true);
-  ops::record_linear(cs, ctx(), x, w, y);
+  ops::record_linear(cs, x, w, y);
   auto y_copy = r3::test::poisoned({8, 16});
   cs.copy(y, y_copy);
   cs.submit_and_wait();

@@ -122,7 +122,7 @@ TEST_F(TuningTest, LinearUsesTheTableEntryAndMeasuresOnFirstUse) {
   auto run = [&]() {
     auto dy = r3::test::poisoned({M, N});
     CommandStream cs(ctx(), /*profile=*/true);
-    ops::record_linear(cs, ctx(), dx, pw, dy);
+    ops::record_linear(cs, dx, pw, dy);
     cs.submit_and_wait();
     auto cmp = r3::test::compare(dy.download(), ref);
     EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
@@ -165,12 +165,12 @@ TEST_F(TuningTest, ConvAndAttentionUseTheTableEntry) {
   auto dw = r3::test::upload({6, 3, 3, 3}, r3::test::random_floats(162, 4));
   auto dy = r3::test::poisoned({1, 6, 5, 9});
   CommandStream cs(ctx(), /*profile=*/true);
-  auto packed = ops::record_pack_conv2d_weight(cs, ctx(), dw);
+  auto packed = ops::record_pack_conv2d_weight(cs, dw);
   ops::Conv2dParams prm;
   prm.pad = 1;
   ctx().tuning().set(ops::conv2d_shape_class(dx.shape, packed, false, prm),
                      TunedEntry{KernelConfig().set("tco", 8).set("tpx", 4), 0});
-  ops::record_conv2d(cs, ctx(), dx, packed, nullptr, dy, prm);
+  ops::record_conv2d(cs, dx, packed, nullptr, dy, prm);
   cs.submit_and_wait();
   EXPECT_EQ(label_config(cs), "tco=8 tpx=4");
   // attention
@@ -179,7 +179,7 @@ TEST_F(TuningTest, ConvAndAttentionUseTheTableEntry) {
   auto qkv = r3::test::upload({5, 48}, r3::test::random_floats(240, 5));
   auto out = r3::test::poisoned({5, 16});
   ctx().tuning().set(ops::attention_shape_class(a), TunedEntry{KernelConfig().set("tq", 4).set("kb", 8), 0});
-  ops::record_attention(cs, ctx(), qkv, qkv, qkv, out, a);
+  ops::record_attention(cs, qkv, qkv, qkv, out, a);
   cs.submit_and_wait();
   EXPECT_EQ(label_config(cs), "tq=4 kb=8");
 }

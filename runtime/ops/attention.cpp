@@ -62,8 +62,9 @@ AttentionParams with_attention_config(AttentionParams a, const KernelConfig& c) 
   return a;
 }
 
-void record_attention(CommandStream& cs, Context& ctx, const DeviceTensor& q, const DeviceTensor& k,
+void record_attention(CommandStream& cs, const DeviceTensor& q, const DeviceTensor& k,
                       const DeviceTensor& v, const DeviceTensor& out, const AttentionParams& params) {
+  Context& ctx = cs.context();
   const std::string op = "attention";
   AttentionParams a = params;
   if (!a.queries_per_invocation && !a.key_block) {
@@ -73,8 +74,9 @@ void record_attention(CommandStream& cs, Context& ctx, const DeviceTensor& q, co
       auto sk = &k == &q ? sq : std::make_shared<DeviceTensor>(tuning_scratch(ctx, k.shape, "tuning k"));
       auto sv = &v == &q ? sq : &v == &k ? sk : std::make_shared<DeviceTensor>(tuning_scratch(ctx, v.shape, "tuning v"));
       auto so = std::make_shared<DeviceTensor>(DeviceTensor::create(ctx, out.shape, DType::F32, "tuning out"));
-      return [=, &ctx](CommandStream& s, const KernelConfig& cfg) {
-        record_attention(s, ctx, *sq, *sk, *sv, *so, with_attention_config(params, cfg));
+      return [=](CommandStream& s, const KernelConfig& cfg) {
+        record_attention(s, *sq
+, *sk, *sv, *so, with_attention_config(params, cfg));
       };
     });
     a = with_attention_config(a, c ? *c : KernelConfig());

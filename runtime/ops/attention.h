@@ -47,7 +47,7 @@ AttentionParams with_attention_config(AttentionParams params, const KernelConfig
 // out: [B*nq, num_heads*head_dim] (any shape with that element count), heads
 // concatenated in order, ready for the output projection. Requires head_dim,
 // strides and offsets to be multiples of 4 and q/k/v bound at 16-byte offsets.
-void record_attention(CommandStream& cs, Context& ctx, const DeviceTensor& q, const DeviceTensor& k,
+void record_attention(CommandStream& cs, const DeviceTensor& q, const DeviceTensor& k,
                       const DeviceTensor& v, const DeviceTensor& out, const AttentionParams& params);
 
 // Multiply-adds counted as 2 FLOPs: Q K^T and P V.

@@ -72,8 +72,9 @@ std::pair<int, int> default_conv2d_tile(const DeviceInfo& info, int64_t Cout, in
 
 }  // namespace
 
-PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
+PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, const DeviceTensor& w,
                                              const std::string& label) {
+  Context& ctx = cs.context();
   const std::string op = "conv2d weight pack";
   require(w.shape.size() == 4 && w.numel() >= 1, op, "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
   require(is_param_dtype(w), op, "weights must be float32 or float16");
@@ -94,8 +95,9 @@ PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, co
   return pw;
 }
 
-void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedConv2dWeight& w,
+void record_conv2d(CommandStream& cs, const DeviceTensor& x, const PackedConv2dWeight& w,
                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& prm) {
+  Context& ctx = cs.context();
   const std::string op = "conv2d";
   require(w.packed.valid() && w.packed.shape.size() == 3 && w.packed.shape[0] == (w.cin + 3) / 4 * w.kh * w.kw &&
               w.packed.shape[1] % kCoutAlign == 0 && w.packed.shape[1] >= w.cout && w.packed.shape[2] == 4 &&
@@ -109,13 +111,13 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
       DeviceTensor r, r2;
       if (prm.residual) r = batch_item(*prm.residual, b), item.residual = &r;
       if (prm.residual2) r2 = batch_item(*prm.residual2, b), item.residual2 = &r2;
-      record_conv2d(cs, ctx, batch_item(x, b), w, bias, batch_item(y, b), item);
+      record_conv2d(cs, batch_item(x, b), w, bias, batch_item(y, b), item);
     }
     return;
   }
   if (!prm.tile_co && !prm.tile_px) {
     auto record = [&](CommandStream& s, const DeviceTensor& xx, const DeviceTensor& yy, const Conv2dParams& p) {
-      record_conv2d(s, ctx, xx, w, bias, yy, p);
+      record_conv2d(s, xx, w, bias, yy, p);
     };
     if (auto c = tuned_config(ctx, conv2d_shape_class(x.shape, w, bias != nullptr, prm),
                               conv2d_candidates(ctx.info(), w.cout, w.kh, w.kw, prm.stride, y.shape[3]),
@@ -227,12 +229,13 @@ Conv2dParams with_conv2d_config(Conv2dParams p, const KernelConfig& c) {
   return p;
 }
 
-void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+void record_conv2d(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& w,
                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& prm) {
-  require(w.shape.size() == 4, "conv2d", "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
+  require(w.shape.size() == 4, "conv2d",
+ "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
   require(is_param_dtype(w), "conv2d", "weights must be float32 or float16");
   check_conv2d(x, w.shape[0], w.shape[1], w.shape[2], w.shape[3], bias, y, prm);
-  record_conv2d(cs, ctx, x, record_pack_conv2d_weight(cs, ctx, w), bias, y, prm);
+  record_conv2d(cs, x, record_pack_conv2d_weight(cs, w), bias, y, prm);
 }
 
 }  // namespace r3::ops

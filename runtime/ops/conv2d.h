@@ -31,7 +31,7 @@ struct PackedConv2dWeight {
 // Records the repacking of w [Cout, Cin, kh, kw] (PyTorch Conv2d layout, float32
 // or float16) into a new float32 device tensor. Pack once at model load;
 // dispatches later in the same stream may use the result (the stream orders them).
-PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
+PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, const DeviceTensor& w,
                                              const std::string& label = "conv2d weight (packed)");
 
 // Kernel tuning (runtime/tuning.h): with no tile forced, record_conv2d takes
@@ -51,12 +51,12 @@ int64_t conv2d_output_size(int64_t n, int64_t k, int stride, int pad);
 // null (float32 or float16), y: [B, Cout, Ho, Wo]; activations float32.
 // y must not overlap x, w, bias or the residuals.
 // FLOPs: 2 * B * Cout * Ho * Wo * Cin * kh * kw.
-void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedConv2dWeight& w,
+void record_conv2d(CommandStream& cs, const DeviceTensor& x, const PackedConv2dWeight& w,
                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& params = {});
 
 // The same with w [Cout, Cin, kh, kw] in PyTorch layout, repacked into a
 // temporary on every call (one extra small dispatch; prefer packing once).
-void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+void record_conv2d(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& w,
                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& params = {});
 
 }  // namespace r3::ops

@@ -7,8 +7,9 @@
 
 namespace r3::ops {
 
-void record_conv_transpose(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+void record_conv_transpose(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& w,
                            const DeviceTensor* bias, const DeviceTensor& y, int stride) {
+  Context& ctx = cs.context();
   const std::string op = "conv_transpose";
   require(x.shape.size() == 4, op, "input must be [B, Cin, H, W], got " + x.shape_str());
   require(stride >= 1 && stride <= 16, op, "stride " + std::to_string(stride) + " out of range 1..16");
@@ -25,7 +26,7 @@ void record_conv_transpose(CommandStream& cs, Context& ctx, const DeviceTensor& 
   require_float32(op, {&x, &y}, "float32 activations");
   require(is_param_dtype(w) && is_param_dtype(bias), op, "weight and bias must be float32 or float16");
   if (needs_batch_split(ctx, B, {&x, &y})) {
-    for (int64_t b = 0; b < B; ++b) record_conv_transpose(cs, ctx, batch_item(x, b), w, bias, batch_item(y, b), stride);
+    for (int64_t b = 0; b < B; ++b) record_conv_transpose(cs, batch_item(x, b), w, bias, batch_item(y, b), stride);
     return;
   }
   require_int32_indexing(op, {x.numel(), y.numel()});

@@ -10,7 +10,7 @@ namespace r3::ops {
 // y: [B, Cout, s*H, s*W].
 // out[b,o,s*y+i,s*x+j] = bias[o] + sum_c x[b,c,y,x] * w[c,o,i,j].
 // FLOPs: 2 * B * Cin * Cout * s*s * H * W.
-void record_conv_transpose(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+void record_conv_transpose(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& w,
                            const DeviceTensor* bias, const DeviceTensor& y, int stride);
 
 }  // namespace r3::ops

@@ -6,7 +6,8 @@
 
 namespace r3::ops {
 
-void record_crop(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y) {
+void record_crop(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& y) {
+  Context& ctx = cs.context();
   const std::string op = "crop";
   require(x.shape.size() == 4 && y.shape.size() == 4, op, "input and output must be [B, C, H, W], got " + x.shape_str() +
                                                               " and " + y.shape_str());
@@ -15,7 +16,7 @@ void record_crop(CommandStream& cs, Context& ctx, const DeviceTensor& x, const D
           op, "output " + y.shape_str() + " is not a crop of input " + x.shape_str());
   require_float32(op, {&x, &y});
   if (needs_batch_split(ctx, x.shape[0], {&x, &y})) {
-    for (int64_t b = 0; b < x.shape[0]; ++b) record_crop(cs, ctx, batch_item(x, b), batch_item(y, b));
+    for (int64_t b = 0; b < x.shape[0]; ++b) record_crop(cs, batch_item(x, b), batch_item(y, b));
     return;
   }
   require_int32_indexing(op, {x.numel()});

@@ -6,6 +6,6 @@
 namespace r3::ops {
 
 // x: [B, C, H, W], y: [B, C, h, w] with h <= H, w <= W.
-void record_crop(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y);
+void record_crop(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& y);
 
 }  // namespace r3::ops

@@ -5,8 +5,9 @@
 
 namespace r3::ops {
 
-void record_add(CommandStream& cs, Context& ctx, const DeviceTensor& a, const DeviceTensor& b,
+void record_add(CommandStream& cs, const DeviceTensor& a, const DeviceTensor& b,
                 const DeviceTensor& y) {
+  Context& ctx = cs.context();
   const std::string op = "add";
   const int64_t n = a.numel();
   require(n > 0, op, "input " + a.shape_str() + " is empty");

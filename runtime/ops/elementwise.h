@@ -7,7 +7,7 @@ namespace r3::ops {
 // y = a + b; a, b and y have the same element count (shapes may differ only in
 // how the same count is viewed, e.g. [B*N, C] and [B, N, C]). y may alias
 // neither a nor b partially; y == a or y == b exactly (in place) is allowed.
-void record_add(CommandStream& cs, Context& ctx, const DeviceTensor& a, const DeviceTensor& b,
+void record_add(CommandStream& cs, const DeviceTensor& a, const DeviceTensor& b,
                 const DeviceTensor& y);
 
 }  // namespace r3::ops

@@ -32,8 +32,9 @@ LayerNormVariant resolve_layer_norm_variant(const DeviceInfo& info, LayerNormVar
                                                                                           : LayerNormVariant::PerRow;
 }
 
-void record_layer_norm(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& gamma,
+void record_layer_norm(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& gamma,
                        const DeviceTensor& beta, const DeviceTensor& y, float eps, LayerNormVariant variant) {
+  Context& ctx = cs.context();
   const std::string op = "layer_norm";
   require(!x.shape.empty() && x.shape.back() > 0, op, "input " + x.shape_str() + " has no channel dim");
   const int64_t C = x.shape.back();

@@ -23,7 +23,7 @@ LayerNormVariant resolve_layer_norm_variant(const DeviceInfo& info, LayerNormVar
 // element count as x, written row-major [M, C]; y may be x itself (in place)
 // or another tensor, but must not partially overlap x.
 // The model uses eps = 1e-6 everywhere (the retrieval projector 1e-5).
-void record_layer_norm(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& gamma,
+void record_layer_norm(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& gamma,
                        const DeviceTensor& beta, const DeviceTensor& y, float eps,
                        LayerNormVariant variant = LayerNormVariant::Auto);
 

@@ -29,8 +29,9 @@ PackedLinearWeight upload_packed_linear_weight(Context& ctx, std::span<const flo
   return pw;
 }
 
-PackedLinearWeight record_pack_linear_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
+PackedLinearWeight record_pack_linear_weight(CommandStream& cs, const DeviceTensor& w,
                                              const std::string& label) {
+  Context& ctx = cs.context();
   const std::string op = "linear weight pack";
   require(w.shape.size() == 2 && w.numel() >= 1, op, "weight must be [N, K], got " + w.shape_str());
   require(is_param_dtype(w), op, "weights must be float32 or float16");
@@ -175,8 +176,9 @@ int pick_tile_m(int64_t M) {
 }
 
 // The tiled kernel; w_packed selects the W layout (wn: its texel columns).
-void record_tiled(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& wt, bool w_packed,
+void record_tiled(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& wt, bool w_packed,
                   int64_t wn, int64_t M, int64_t N, int64_t K, const DeviceTensor& y, const LinearOptions& opt) {
+  Context& ctx = cs.context();
   const bool cpu = ctx.info().is_cpu();
   int tm = opt.tile_m ? opt.tile_m : cpu ? pick_tile_m(M) : 8;
   int tn = opt.tile_n ? opt.tile_n : cpu ? (N <= 4 ? 4 : N <= 8 ? 8 : 16) : 8;
@@ -208,8 +210,9 @@ void record_tiled(CommandStream& cs, Context& ctx, const DeviceTensor& x, const 
 }
 
 // The shared-memory kernel; w_packed selects the W layout (wn: its texel columns).
-void record_smem(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& wt, bool w_packed,
+void record_smem(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& wt, bool w_packed,
                  int64_t wn, int64_t M, int64_t N, int64_t K, const DeviceTensor& y, const LinearOptions& opt) {
+  Context& ctx = cs.context();
   if (auto why = gemm_variant_unavailable(ctx.info(), GemmVariant::SharedMemory); !why.empty())
     throw Error("linear: the shared-memory variant cannot run: " + why);
   const SmemTile t = resolve_smem_tile(ctx.info(), M, opt.smem);
@@ -241,8 +244,9 @@ void refuse_coopmat(const Context& ctx) {
 
 namespace {
 
-void record_linear_torch(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+void record_linear_torch(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& w,
                          const DeviceTensor& y, const LinearOptions& opt) {
+  Context& ctx = cs.context();
   const std::string op = "linear";
   require(w.shape.size() == 2, op, "weight must be [N, K], got " + w.shape_str());
   const int64_t N = w.shape[0], K = w.shape[1];
@@ -250,13 +254,13 @@ void record_linear_torch(CommandStream& cs, Context& ctx, const DeviceTensor& x,
   require_float32(op, {&w}, "float32 weight (pack float16 weights)");
   require_int32_indexing(op, {N * K}, "weight");
   switch (resolve_gemm_variant(ctx.info(), opt)) {
-    case GemmVariant::SharedMemory: record_smem(cs, ctx, x, w, false, N, M, N, K, y, opt); return;
+    case GemmVariant::SharedMemory: record_smem(cs, x, w, false, N, M, N, K, y, opt); return;
     case GemmVariant::CoopMatrix: refuse_coopmat(ctx); return;
     default: break;
   }
   // PyTorch layout read as RGBA texels by the tiled kernel (~30% slower than packed).
   if (K % 4 == 0 && x.offset % 16 == 0 && w.offset % 16 == 0 && (opt.tile_n == 0 || opt.tile_n % 4 == 0)) {
-    record_tiled(cs, ctx, x, w, false, N, M, N, K, y, opt);
+    record_tiled(cs, x, w, false, N, M, N, K, y, opt);
     return;
   }
   // Fallback: small tiles, R32F loads.
@@ -275,8 +279,9 @@ void record_linear_torch(CommandStream& cs, Context& ctx, const DeviceTensor& x,
               push, linear_groups(ctx, tiles, 64), "linear " + std::to_string(M) + "x" + std::to_string(N) + "x" + std::to_string(K));
 }
 
-void record_linear_packed(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedLinearWeight& w,
+void record_linear_packed(CommandStream& cs, const DeviceTensor& x, const PackedLinearWeight& w,
                           const DeviceTensor& y, const LinearOptions& opt) {
+  Context& ctx = cs.context();
   const std::string op = "linear";
   require(w.packed.valid() && w.n >= 1 && w.k >= 1 && w.packed.numel() == linear_packed_size(w.n, w.k), op,
           "packed weight " + w.packed.shape_str() + " is not the packed layout of [" + std::to_string(w.n) + ", " +
@@ -288,12 +293,12 @@ void record_linear_packed(CommandStream& cs, Context& ctx, const DeviceTensor& x
   const int64_t M = check_linear(x, w.n, w.k, y, opt);
   switch (resolve_gemm_variant(ctx.info(), opt)) {
     case GemmVariant::SharedMemory:
-      record_smem(cs, ctx, x, w.packed, true, linear_packed_columns(w.n), M, w.n, w.k, y, opt);
+      record_smem(cs, x, w.packed, true, linear_packed_columns(w.n), M, w.n, w.k, y, opt);
       return;
     case GemmVariant::CoopMatrix: refuse_coopmat(ctx); return;
     default: break;
   }
-  record_tiled(cs, ctx, x, w.packed, true, linear_packed_columns(w.n), M, w.n, w.k, y, opt);
+  record_tiled(cs, x, w.packed, true, linear_packed_columns(w.n), M, w.n, w.k, y, opt);
 }
 
 // Options with nothing forced: the op may take its configuration from the tuning table.
@@ -377,31 +382,33 @@ LinearOptions with_linear_config(LinearOptions opt, const KernelConfig& c) {
   return opt;
 }
 
-void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+void record_linear(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& w,
                    const DeviceTensor& y, const LinearOptions& opt) {
+  Context& ctx = cs.context();
   require(w.shape.size() == 2, "linear", "weight must be [N, K], got " + w.shape_str());
   check_linear(x, w.shape[0], w.shape[1], y, opt);
   auto rec = [&](CommandStream& s, const DeviceTensor& xx, const DeviceTensor& yy, const LinearOptions& o) {
-    record_linear_torch(s, ctx, xx, w, yy, o);
+    record_linear_torch(s, xx, w, yy, o);
   };
   // The PyTorch layout's fallback kernel (odd K, unaligned) has no tiles to tune.
   const bool tiled_path = w.shape[1] % 4 == 0 && x.offset % 16 == 0 && w.offset % 16 == 0;
   if (auto c = tiled_path ? linear_tuned(ctx, x, w.shape[0], w.shape[1], w.dtype, false, y, opt, rec) : std::nullopt)
-    record_linear_torch(cs, ctx, x, w, y, with_linear_config(opt, *c));
+    record_linear_torch(cs, x, w, y, with_linear_config(opt, *c));
   else
-    record_linear_torch(cs, ctx, x, w, y, opt);
+    record_linear_torch(cs, x, w, y, opt);
 }
 
-void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedLinearWeight& w,
+void record_linear(CommandStream& cs, const DeviceTensor& x, const PackedLinearWeight& w,
                    const DeviceTensor& y, const LinearOptions& opt) {
+  Context& ctx = cs.context();
   check_linear(x, w.n, w.k, y, opt);
   auto rec = [&](CommandStream& s, const DeviceTensor& xx, const DeviceTensor& yy, const LinearOptions& o) {
-    record_linear_packed(s, ctx, xx, w, yy, o);
+    record_linear_packed(s, xx, w, yy, o);
   };
   if (auto c = linear_tuned(ctx, x, w.n, w.k, w.packed.dtype, true, y, opt, rec))
-    record_linear_packed(cs, ctx, x, w, y, with_linear_config(opt, *c));
+    record_linear_packed(cs, x, w, y, with_linear_config(opt, *c));
   else
-    record_linear_packed(cs, ctx, x, w, y, opt);
+    record_linear_packed(cs, x, w, y, opt);
 }
 
 }  // namespace r3::ops

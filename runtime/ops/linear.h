@@ -81,7 +81,7 @@ PackedLinearWeight upload_packed_linear_weight(Context& ctx, std::span<const flo
 // Records the packing of a device weight w [N, K] (float32 or float16) into a
 // new float32 tensor (same layout as pack_linear_weight). For tests and small
 // weights; the model packs on the host to avoid a second device copy.
-PackedLinearWeight record_pack_linear_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
+PackedLinearWeight record_pack_linear_weight(CommandStream& cs, const DeviceTensor& w,
                                              const std::string& label = "linear weight (packed)");
 
 // Kernel tuning (runtime/tuning.h). With nothing forced in the options
@@ -98,11 +98,11 @@ LinearOptions with_linear_config(LinearOptions opt, const KernelConfig& config);
 // x: [..., K] (M = numel / K rows), w: [N, K], y: [..., N] with M rows. Any
 // shape. CpuTiled: K % 4 == 0 with 16-byte aligned x / w uses the tiled kernel,
 // else the small-tile fallback; SharedMemory: any shape. FLOPs: 2 * M * N * K.
-void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+void record_linear(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& w,
                    const DeviceTensor& y, const LinearOptions& opt = {});
 
 // The same with a packed weight (fastest; any M, N, K).
-void record_linear(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedLinearWeight& w,
+void record_linear(CommandStream& cs, const DeviceTensor& x, const PackedLinearWeight& w,
                    const DeviceTensor& y, const LinearOptions& opt = {});
 
 }  // namespace r3::ops

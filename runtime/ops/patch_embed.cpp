@@ -6,8 +6,9 @@
 
 namespace r3::ops {
 
-void record_patch_embed(CommandStream& cs, Context& ctx, const DeviceTensor& img, const DeviceTensor& w,
+void record_patch_embed(CommandStream& cs, const DeviceTensor& img, const DeviceTensor& w,
                         const DeviceTensor& bias, const DeviceTensor& tokens, int patch) {
+  Context& ctx = cs.context();
   const std::string op = "patch_embed";
   require(patch >= 1 && patch <= 64, op, "patch size " + std::to_string(patch) + " out of range 1..64");
   require(img.shape.size() == 4, op, "image must be [B, Cin, H, W], got " + img.shape_str());

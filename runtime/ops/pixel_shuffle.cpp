@@ -6,7 +6,8 @@
 
 namespace r3::ops {
 
-void record_pixel_shuffle(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y, int r) {
+void record_pixel_shuffle(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& y, int r) {
+  Context& ctx = cs.context();
   const std::string op = "pixel_shuffle";
   require(r >= 1 && r <= 64, op, "factor " + std::to_string(r) + " out of range 1..64");
   require(x.shape.size() == 3, op, "input must be [B, N, C*r*r], got " + x.shape_str());
@@ -20,7 +21,7 @@ void record_pixel_shuffle(CommandStream& cs, Context& ctx, const DeviceTensor& x
               std::to_string(C * r * r) + "] for output " + y.shape_str());
   require_float32(op, {&x, &y});
   if (needs_batch_split(ctx, B, {&x, &y})) {
-    for (int64_t b = 0; b < B; ++b) record_pixel_shuffle(cs, ctx, batch_item(x, b), batch_item(y, b), r);
+    for (int64_t b = 0; b < B; ++b) record_pixel_shuffle(cs, batch_item(x, b), batch_item(y, b), r);
     return;
   }
   require_int32_indexing(op, {x.numel()});

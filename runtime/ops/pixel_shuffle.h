@@ -7,6 +7,6 @@ namespace r3::ops {
 
 // x: [B, N=h*w, C*r*r], y: [B, C, h*r, w*r] (h, w taken from y);
 // y[b, c, r*ty+i, r*tx+j] = x[b, ty*w+tx, c*r*r + i*r + j].
-void record_pixel_shuffle(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y, int r);
+void record_pixel_shuffle(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& y, int r);
 
 }  // namespace r3::ops

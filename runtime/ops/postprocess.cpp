@@ -6,8 +6,9 @@
 
 namespace r3::ops {
 
-void record_postprocess(CommandStream& cs, Context& ctx, const DeviceTensor& head_out, const DeviceTensor& pts3d,
+void record_postprocess(CommandStream& cs, const DeviceTensor& head_out, const DeviceTensor& pts3d,
                         const DeviceTensor& conf) {
+  Context& ctx = cs.context();
   const std::string op = "postprocess";
   require(head_out.shape.size() == 4 && head_out.shape[1] == 4, op, "head output must be [B, 4, H, W], got " + head_out.shape_str());
   const int64_t B = head_out.shape[0], H = head_out.shape[2], W = head_out.shape[3];
@@ -17,7 +18,7 @@ void record_postprocess(CommandStream& cs, Context& ctx, const DeviceTensor& hea
   require_float32(op, {&head_out, &pts3d, &conf});
   if (needs_batch_split(ctx, B, {&head_out, &pts3d, &conf})) {
     for (int64_t b = 0; b < B; ++b)
-      record_postprocess(cs, ctx, batch_item(head_out, b), batch_item(pts3d, b), batch_item(conf, b));
+      record_postprocess(cs, batch_item(head_out, b), batch_item(pts3d, b), batch_item(conf, b));
     return;
   }
   require_int32_indexing(op, {head_out.numel()});

@@ -7,7 +7,7 @@
 namespace r3::ops {
 
 // head_out: [B, 4, H, W] (NCHW); pts3d: [B, H, W, 3]; conf: [B, H, W].
-void record_postprocess(CommandStream& cs, Context& ctx, const DeviceTensor& head_out, const DeviceTensor& pts3d,
+void record_postprocess(CommandStream& cs, const DeviceTensor& head_out, const DeviceTensor& pts3d,
                         const DeviceTensor& conf);
 
 }  // namespace r3::ops

@@ -5,7 +5,8 @@
 
 namespace r3::ops {
 
-void record_relu(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y) {
+void record_relu(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& y) {
+  Context& ctx = cs.context();
   const std::string op = "relu";
   require(x.numel() == y.numel() && x.numel() >= 1, op, "input " + x.shape_str() + " and output " + y.shape_str() +
                                                             " must have the same number of elements");

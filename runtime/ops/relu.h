@@ -6,6 +6,6 @@
 namespace r3::ops {
 
 // x and y: the same number of elements, not overlapping.
-void record_relu(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y);
+void record_relu(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& y);
 
 }  // namespace r3::ops

@@ -28,7 +28,8 @@ DeviceTensor make_rope2d_table(Context& ctx, int64_t positions, int64_t head_dim
   return DeviceTensor::from_floats(ctx, {positions, 2, Q}, tab, "rope2d table");
 }
 
-void record_rope2d(CommandStream& cs, Context& ctx, const DeviceTensor& t, const RopeParams& rp) {
+void record_rope2d(CommandStream& cs, const DeviceTensor& t, const RopeParams& rp) {
+  Context& ctx = cs.context();
   const std::string op = "rope2d";
   auto s = [](int64_t v) { return std::to_string(v); };
   require(rp.batch > 0 && rp.tokens_per_image > 0 && rp.grid_w > 0 && rp.num_heads > 0, op,

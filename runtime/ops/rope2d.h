@@ -29,6 +29,6 @@ DeviceTensor make_rope2d_table(Context& ctx, int64_t positions, int64_t head_dim
 // batch*tokens_per_image rows of `t` in place; all other values stay untouched.
 // On a fused qkv [B*N, 3C] the q and k heads are adjacent, so one call with
 // col_offset = 0 and num_heads = 2 * heads rotates both q and k.
-void record_rope2d(CommandStream& cs, Context& ctx, const DeviceTensor& t, const RopeParams& params);
+void record_rope2d(CommandStream& cs, const DeviceTensor& t, const RopeParams& params);
 
 }  // namespace r3::ops

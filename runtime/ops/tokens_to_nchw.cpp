@@ -6,7 +6,8 @@
 
 namespace r3::ops {
 
-void record_tokens_to_nchw(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y) {
+void record_tokens_to_nchw(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& y) {
+  Context& ctx = cs.context();
   const std::string op = "tokens_to_nchw";
   require(x.shape.size() == 3, op, "input must be [B, N, C], got " + x.shape_str());
   require(y.shape.size() == 4, op, "output must be [B, C, h, w], got " + y.shape_str());
@@ -16,7 +17,7 @@ void record_tokens_to_nchw(CommandStream& cs, Context& ctx, const DeviceTensor& 
           "output " + y.shape_str() + " does not hold the tokens " + x.shape_str());
   require_float32(op, {&x, &y});
   if (needs_batch_split(ctx, B, {&x, &y})) {
-    for (int64_t b = 0; b < B; ++b) record_tokens_to_nchw(cs, ctx, batch_item(x, b), batch_item(y, b));
+    for (int64_t b = 0; b < B; ++b) record_tokens_to_nchw(cs, batch_item(x, b), batch_item(y, b));
     return;
   }
   require_int32_indexing(op, {x.numel()});

@@ -5,6 +5,6 @@
 namespace r3::ops {
 
 // x: [B, N=h*w, C] (rows of C values), y: [B, C, h, w].
-void record_tokens_to_nchw(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y);
+void record_tokens_to_nchw(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& y);
 
 }  // namespace r3::ops

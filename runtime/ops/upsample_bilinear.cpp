@@ -13,7 +13,8 @@ namespace {
 float align_corners_scale(int64_t in, int64_t out) { return out > 1 ? float(in - 1) / float(out - 1) : 0.0f; }
 }  // namespace
 
-void record_upsample_bilinear2x(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y) {
+void record_upsample_bilinear2x(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& y) {
+  Context& ctx = cs.context();
   const std::string op = "upsample_bilinear2x";
   require(x.shape.size() == 4, op, "input must be [B, C, H, W], got " + x.shape_str());
   const int64_t B = x.shape[0], C = x.shape[1], H = x.shape[2], W = x.shape[3];
@@ -22,7 +23,7 @@ void record_upsample_bilinear2x(CommandStream& cs, Context& ctx, const DeviceTen
           "output " + y.shape_str() + " is not twice the size of input " + x.shape_str());
   require_float32(op, {&x, &y});
   if (needs_batch_split(ctx, B, {&x, &y})) {
-    for (int64_t b = 0; b < B; ++b) record_upsample_bilinear2x(cs, ctx, batch_item(x, b), batch_item(y, b));
+    for (int64_t b = 0; b < B; ++b) record_upsample_bilinear2x(cs, batch_item(x, b), batch_item(y, b));
     return;
   }
   require_int32_indexing(op, {y.numel()});

@@ -6,6 +6,6 @@
 namespace r3::ops {
 
 // x: [B, C, H, W], y: [B, C, 2H, 2W]. Bytes moved: ~4 * (x.numel() + y.numel()).
-void record_upsample_bilinear2x(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& y);
+void record_upsample_bilinear2x(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& y);
 
 }  // namespace r3::ops

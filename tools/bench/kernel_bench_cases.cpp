@@ -43,12 +43,12 @@ KernelBenchCase linear_case(int64_t M, int64_t K, int64_t N, bool gelu, ops::Gem
         ops::upload_packed_linear_weight(ctx, filled_values(N * K, 0.05f), N, K, "w (packed)", storage));
     auto b = std::make_shared<DeviceTensor>(filled(ctx, {N}, 1.f, "b"));
     auto y = std::make_shared<DeviceTensor>(DeviceTensor::create(ctx, {M, N}, DType::F32, "y"));
-    return std::function<void(CommandStream&)>([&ctx, x, w, b, y, gelu, variant](CommandStream& cs) {
+    return std::function<void(CommandStream&)>([x, w, b, y, gelu, variant](CommandStream& cs) {
       ops::LinearOptions o;
       o.variant = variant;
       o.bias = *b;
       o.activation = gelu ? ops::Activation::Gelu : ops::Activation::None;
-      ops::record_linear(cs, ctx, *x, *w, *y, o);
+      ops::record_linear(cs, *x, *w, *y, o);
     });
   };
   return c;
@@ -71,7 +71,7 @@ KernelBenchCase attention_case(int64_t heads, int64_t n, int64_t d) {
     auto qkv = keep(filled(ctx, {n, 3 * C}, 1.f, "qkv"));
     auto out = keep(DeviceTensor::create(ctx, {n, C}, DType::F32, "out"));
     return std::function<void(CommandStream&)>(
-        [&ctx, qkv, out, a](CommandStream& cs) { ops::record_attention(cs, ctx, *qkv, *qkv, *qkv, *out, a); });
+        [qkv, out, a](CommandStream& cs) { ops::record_attention(cs, *qkv, *qkv, *qkv, *out, a); });
   };
   return c;
 }
@@ -87,7 +87,7 @@ KernelBenchCase layer_norm_case(int64_t M, int64_t C, ops::LayerNormVariant vari
     auto x = keep(filled(ctx, {M, C}, 1.f, "x")), y = keep(DeviceTensor::create(ctx, {M, C}, DType::F32, "y"));
     auto g = keep(filled(ctx, {C}, 1.f, "g")), b = keep(filled(ctx, {C}, 1.f, "b"));
     return std::function<void(CommandStream&)>(
-        [&ctx, x, y, g, b, variant](CommandStream& cs) { ops::record_layer_norm(cs, ctx, *x, *g, *b, *y, 1e-6f, variant); });
+        [x, y, g, b, variant](CommandStream& cs) { ops::record_layer_norm(cs, *x, *g, *b, *y, 1e-6f, variant); });
   };
   return c;
 }
@@ -107,10 +107,10 @@ KernelBenchCase rope_case(int64_t h, int64_t w, int64_t heads, int64_t d) {
     r.row_stride = 3 * C;
     r.num_heads = 2 * heads;
     r.head_dim = d;
-    return std::function<void(CommandStream&)>([&ctx, t, table, r](CommandStream& cs) {
+    return std::function<void(CommandStream&)>([t, table, r](CommandStream& cs) {
       auto p = r;
       p.table = table.get();
-      ops::record_rope2d(cs, ctx, *t, p);
+      ops::record_rope2d(cs, *t, p);
     });
   };
   return c;
@@ -129,13 +129,13 @@ KernelBenchCase conv_case(int64_t cin, int64_t cout, int64_t k, int64_t H, int64
     auto b = keep(filled(ctx, {cout}, 1.f, "b"));
     auto y = keep(DeviceTensor::create(ctx, {1, cout, Ho, Wo}, DType::F32, "y"));
     CommandStream pack(ctx);
-    auto packed = keep(ops::record_pack_conv2d_weight(pack, ctx, *w));
+    auto packed = keep(ops::record_pack_conv2d_weight(pack, *w));
     pack.submit_and_wait();
-    return std::function<void(CommandStream&)>([&ctx, x, packed, b, y, stride, pad](CommandStream& cs) {
+    return std::function<void(CommandStream&)>([x, packed, b, y, stride, pad](CommandStream& cs) {
       ops::Conv2dParams p;
       p.stride = stride;
       p.pad = pad;
-      ops::record_conv2d(cs, ctx, *x, *packed, b.get(), *y, p);
+      ops::record_conv2d(cs, *x, *packed, b.get(), *y, p);
     });
   };
   return c;
@@ -152,7 +152,7 @@ KernelBenchCase patch_embed_case(int64_t cin, int64_t H, int64_t W) {
     auto b = keep(filled(ctx, {1024}, 1.f, "b"));
     auto t = keep(DeviceTensor::create(ctx, {1, H / 16 * W / 16, 1024}, DType::F32, "tokens"));
     return std::function<void(CommandStream&)>(
-        [&ctx, img, w, b, t](CommandStream& cs) { ops::record_patch_embed(cs, ctx, *img, *w, *b, *t, 16); });
+        [img, w, b, t](CommandStream& cs) { ops::record_patch_embed(cs, *img, *w, *b, *t, 16); });
   };
   return c;
 }

@@ -151,8 +151,8 @@ int64_t check_linear(const DeviceTensor& x, int64_t N, int64_t K, const DeviceTe
           "output " + y.shape_str() + " is not [" + std::to_string(M) + ", " + std::to_string(N) + "]");
   require(!opt.bias || opt.bias->numel() == N, op, "bias must have " + std::to_string(N) + " values");
   require(!opt.residual || opt.residual->numel() == M * N, op, "residual must be [M, N]");
-  require_float32(op, {&x, &y, ptr(opt.residual)}, "float32 activations");
-  require(is_param_dtype(ptr(opt.bias)), op, "bias must be float32 or float16");
+  require_float32(op, {&x, &y, pointer_or_null(opt.residual)}, "float32 activations");
+  require(is_param_dtype(pointer_or_null(opt.bias)), op, "bias must be float32 or float16");
   require_int32_indexing(op, {M * K, M * N});
   require(opt.tile_m >= 0 && opt.tile_m <= 32 && (opt.tile_n == 0 || opt.tile_n == 4 || opt.tile_n == 8 || opt.tile_n == 16),
           op, "register tile " + std::to_string(opt.tile_m) + " x " + std::to_string(opt.tile_n) +
@@ -202,7 +202,7 @@ void record_tiled(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& 
                            int32_t(tiles), int32_t(wn), opt.bias ? 1 : 0, opt.residual ? 1 : 0};
   cs.dispatch(k,
               {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(wt, param_texel_format(wt, true)),
-               bind_optional(ctx, opt.bias, param_texel_format(ptr(opt.bias))), bind_optional(ctx, opt.residual), bind(y)},
+               bind_optional(ctx, opt.bias, param_texel_format(pointer_or_null(opt.bias))), bind_optional(ctx, opt.residual), bind(y)},
               push, linear_groups(ctx, tiles, uint32_t(local)),
               std::string(w_packed ? "linear(packed) " : "linear ") + std::to_string(M) + "x" + std::to_string(N) + "x" +
                   std::to_string(K) + " [tm=" + std::to_string(tm) + " tn=" + std::to_string(tn) +
@@ -227,7 +227,7 @@ void record_smem(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& w
   const VkFormat w_format = w_packed ? param_texel_format(wt, true) : VK_FORMAT_R32_SFLOAT;
   cs.dispatch(k,
               {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(wt, w_format),
-               bind_optional(ctx, opt.bias, param_texel_format(ptr(opt.bias))), bind_optional(ctx, opt.residual), bind(y)},
+               bind_optional(ctx, opt.bias, param_texel_format(pointer_or_null(opt.bias))), bind_optional(ctx, opt.residual), bind(y)},
               push, {ceil_div(N, t.bn), ceil_div(M, t.bm), 1},
               std::string(w_packed ? "linear(packed, smem) " : "linear(smem) ") + std::to_string(M) + "x" +
                   std::to_string(N) + "x" + std::to_string(K) + " [bm=" + std::to_string(t.bm) + " bn=" +
@@ -275,7 +275,7 @@ void record_linear_torch(CommandStream& cs, const DeviceTensor& x, const DeviceT
   const int64_t tiles = int64_t(ceil_div(M, tm)) * push.tiles_n;
   cs.dispatch(k,
               {bind(x, VK_FORMAT_R32_SFLOAT), bind(w, VK_FORMAT_R32_SFLOAT),
-               bind_optional(ctx, opt.bias, param_texel_format(ptr(opt.bias))), bind_optional(ctx, opt.residual), bind(y)},
+               bind_optional(ctx, opt.bias, param_texel_format(pointer_or_null(opt.bias))), bind_optional(ctx, opt.residual), bind(y)},
               push, linear_groups(ctx, tiles, 64), "linear " + std::to_string(M) + "x" + std::to_string(N) + "x" + std::to_string(K));
 }
 

@@ -20,7 +20,7 @@ Binding bind_optional(Context& ctx, const DeviceTensor* t, VkFormat texel_format
 }
 
 Binding bind_optional(Context& ctx, const std::optional<DeviceTensor>& t, VkFormat texel_format) {
-  return bind_optional(ctx, ptr(t), texel_format);
+  return bind_optional(ctx, pointer_or_null(t), texel_format);
 }
 
 void require(bool cond, const std::string& op, const std::string& what) {

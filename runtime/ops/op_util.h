@@ -25,7 +25,7 @@ Binding bind_optional(Context& ctx, const DeviceTensor* t, VkFormat texel_format
 Binding bind_optional(Context& ctx, const std::optional<DeviceTensor>& t, VkFormat texel_format = VK_FORMAT_R32_SFLOAT);
 
 // The tensor an optional holds, or null (for the checks below).
-inline const DeviceTensor* ptr(const std::optional<DeviceTensor>& t) { return t ? &*t : nullptr; }
+inline const DeviceTensor* pointer_or_null(const std::optional<DeviceTensor>& t) { return t ? &*t : nullptr; }
 
 // Throws r3::Error "<op>: <what> ..." when `cond` is false.
 void require(bool cond, const std::string& op, const std::string& what);

@@ -16,6 +16,8 @@
 #include "core/parallel.h"
 #include "runtime/context.h"
 #include "runtime/ops/conv2d_weight_layout.h"
+#include "runtime/ops/linear_weight_layout.h"
+
 
 namespace r3 {
 namespace {

@@ -29,7 +29,7 @@ struct DptContext {
     cp.pad = pad;
     cp.relu_input = relu_input;
     cp.residual = residual;
-    ops::record_conv2d(cs, ctx, x, w.conv2d(keys::weight(p)), bias ? &w.get(keys::bias(p)) : nullptr, y, cp);
+    ops::record_conv2d(cs, x, w.conv2d(keys::weight(p)), bias ? &w.get(keys::bias(p)) : nullptr, y, cp);
   }
   DeviceTensor tensor(const std::string& slot, int64_t c, int64_t h, int64_t wd) {
     return ws.get(slot, {B, c, h, wd});
@@ -49,12 +49,12 @@ struct DptContext {
       auto r1 = tensor(tag + "_rcu1", F, h, wd);
       rcu(level, 1, *skip, r1, tag + "_tmp");
       sum = tensor(tag + "_sum", F, h, wd);
-      ops::record_add(cs, ctx, a, r1, sum);
+      ops::record_add(cs, a, r1, sum);
     }
     auto r2 = tensor(tag + "_rcu2", F, h, wd);
     rcu(level, 2, sum, r2, tag + "_tmp");
     auto up = tensor(tag + "_up", F, 2 * h, 2 * wd);
-    ops::record_upsample_bilinear2x(cs, ctx, r2, up);
+    ops::record_upsample_bilinear2x(cs, r2, up);
     conv(n.out_conv(level), up, out, 1, 0);
   }
 };
@@ -87,9 +87,9 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
     const auto& pw = w.linear(keys::weight(proj));
     auto feat = ws.get("head_linear", {g.rows(), pw.n});
     ops::LinearOptions o;
-    o.bias = &w.get(keys::bias(proj));
-    ops::record_linear(cs, ctx, decout.back(), pw, feat, o);
-    ops::record_pixel_shuffle(cs, ctx, feat.view(0, {B, g.tokens(), pw.n}), head_raw, int(P));
+    o.bias = w.get(keys::bias(proj));
+    ops::record_linear(cs, decout.back(), pw, feat, o);
+    ops::record_pixel_shuffle(cs, feat.view(0, {B, g.tokens(), pw.n}), head_raw, int(P));
     return;
   }
   const DptNames n(prefix);
@@ -104,7 +104,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
     const DeviceTensor& tok = decout[size_t(hooks[size_t(k)])];
     const int64_t C = tok.shape.back();
     auto nchw = d.tensor("dpt_nchw", C, h, wd);
-    ops::record_tokens_to_nchw(cs, ctx, tok.view(0, {B, g.tokens(), C}), nchw);
+    ops::record_tokens_to_nchw(cs, tok.view(0, {B, g.tokens(), C}), nchw);
     auto proj = d.tensor("dpt_proj", L[size_t(k)], h, wd);
     d.conv(n.act_postprocess(k, 0), nchw, proj, 1, 0);
     DeviceTensor feat = proj;
@@ -112,7 +112,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
       const int s = k == 0 ? 4 : 2;
       const std::string up = n.act_postprocess(k, 1);
       feat = d.tensor("dpt_act", L[size_t(k)], s * h, s * wd);
-      ops::record_conv_transpose(cs, ctx, proj, w.get(keys::weight(up)), &w.get(keys::bias(up)), feat, s);
+      ops::record_conv_transpose(cs, proj, w.get(keys::weight(up)), &w.get(keys::bias(up)), feat, s);
     } else if (k == 3) {
       feat = d.tensor("dpt_act", L[3], (h - 1) / 2 + 1, (wd - 1) / 2 + 1);
       d.conv(n.act_postprocess(3, 1), proj, feat, 2, 1);
@@ -127,7 +127,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
   DeviceTensor p4 = p4_full;
   if (p4_full.shape[2] != h || p4_full.shape[3] != wd) {
     p4 = d.tensor("dpt_path4", F, h, wd);
-    ops::record_crop(cs, ctx, p4_full, p4);
+    ops::record_crop(cs, p4_full, p4);
   }
   auto p3 = d.tensor("dpt_path3", F, 2 * h, 2 * wd);
   d.fusion(3, p4, &rn[2], p3, "rf3");
@@ -140,7 +140,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
   auto t0 = d.tensor("dpt_head0", cfg.dpt_head_mid_dim, 8 * h, 8 * wd);
   d.conv(n.head(0), p1, t0, 1, 1);
   auto t1 = d.tensor("dpt_head_up", cfg.dpt_head_mid_dim, 16 * h, 16 * wd);
-  ops::record_upsample_bilinear2x(cs, ctx, t0, t1);
+  ops::record_upsample_bilinear2x(cs, t0, t1);
   auto t2 = d.tensor("dpt_head2", cfg.dpt_last_dim, 16 * h, 16 * wd);
   d.conv(n.head(2), t1, t2, 1, 1);
   // The ReLU after head.2 is applied on load by the last 1x1 conv.

@@ -18,8 +18,8 @@ namespace {
 void record_linear_layer(CommandStream& cs, Context& ctx, const DeviceWeights& w, const std::string& p,
                          const DeviceTensor& x, const DeviceTensor& y) {
   ops::LinearOptions o;
-  o.bias = &w.get(keys::bias(p));
-  ops::record_linear(cs, ctx, x, w.linear(keys::weight(p)), y, o);
+  o.bias = w.get(keys::bias(p));
+  ops::record_linear(cs, x, w.linear(keys::weight(p)), y, o);
 }
 
 DeviceTensor new_tensor(Context& ctx, std::vector<int64_t> shape, const std::string& label) {
@@ -164,7 +164,7 @@ TensorMap Dust3rNetwork::forward_encoded(const DeviceTensor& enc1, const DeviceT
       pts[v] = new_tensor(ctx_, {g.batch, H, W, 3}, "pts3d");
       conf[v] = new_tensor(ctx_, {g.batch, H, W}, "conf");
       record_head(cs, ctx_, ws_, weights_, v == 0 ? keys::kHead1 : keys::kHead2, cfg_, g, v == 0 ? dec1 : dec2, raw[v]);
-      ops::record_postprocess(cs, ctx_, raw[v], pts[v], conf[v]);
+      ops::record_postprocess(cs, raw[v], pts[v], conf[v]);
     }
   };
   run_stage({kStageTargetDecoder, kStageHead}, {{"decoders", decoders}, {"heads", heads}});
@@ -328,7 +328,7 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
     pts = new_tensor(ctx_, {B, H, W, 3}, "pts3d");
     conf = new_tensor(ctx_, {B, H, W}, "conf");
     record_head(cs, ctx_, ws_, weights_, keys::kHead, cfg_, g, dec, raw);
-    ops::record_postprocess(cs, ctx_, raw, pts, conf);
+    ops::record_postprocess(cs, raw, pts, conf);
   };
   run_stage({kStageTargetDecoder, kStageHead}, {{"target decoder", decoder}, {"head", head}});
 

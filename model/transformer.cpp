@@ -13,14 +13,14 @@ namespace r3 {
 
 void record_norm(CommandStream& cs, Context& ctx, const DeviceWeights& w, const std::string& prefix,
                  const DeviceTensor& x, const DeviceTensor& y) {
-  ops::record_layer_norm(cs, ctx, x, w.get(keys::weight(prefix)), w.get(keys::bias(prefix)), y, kLayerNormEps);
+  ops::record_layer_norm(cs, x, w.get(keys::weight(prefix)), w.get(keys::bias(prefix)), y, kLayerNormEps);
 }
 
 namespace {
 
 ops::LinearOptions bias_of(const DeviceWeights& w, const std::string& prefix) {
   ops::LinearOptions o;
-  o.bias = &w.get(keys::bias(prefix));
+  o.bias = w.get(keys::bias(prefix));
   return o;
 }
 
@@ -51,24 +51,14 @@ void record_self_attention(CommandStream& cs, Context& ctx, Workspace& ws, const
   auto xn = ws.get("norm", {M, C});
   record_norm(cs, ctx, w, prefix + norm, x_in, xn);
   auto qkv = ws.get("qkv", {M, 3 * C});
-  ops::record_linear(cs, ctx, xn, linear_of(w, prefix + keys::kQkv), qkv, bias_of(w, prefix + keys::kQkv));
+  ops::record_linear(cs, xn, linear_of(w, prefix + keys::kQkv), qkv, bias_of(w, prefix + keys::kQkv));
   // q and k are adjacent column ranges [0, C) and [C, 2C): one RoPE pass over 2 x heads.
-  ops::record_rope2d(cs, ctx, qkv, rope_params(ws, g, 3 * C, 0, 2 * s.heads, s));
+  ops::record_rope2d(cs, qkv, rope_params(ws, g, 3 * C, 0, 2 * s.heads, s));
   auto att = ws.get("attn", {M, C});
-  ops::AttentionParams a;
-  a.batch = g.batch;
-  a.num_heads = s.heads;
-  a.head_dim = s.head_dim();
-  a.nq = a.nk = g.tokens();
-  a.q_stride = a.k_stride = a.v_stride = 3 * C;
-  a.q_offset = 0;
-  a.k_offset = C;
-  a.v_offset = 2 * C;
-  a.scale = 1.0f / std::sqrt(float(s.head_dim()));
-  ops::record_attention(cs, ctx, qkv, qkv, qkv, att, a);
+  ops::record_attention(cs, qkv, qkv, qkv, att, ops::self_attention_params(g.batch, g.tokens(), s.heads, s.head_dim()));
   auto o = bias_of(w, prefix + keys::kAttnProj);
-  o.residual = &x_in;
-  ops::record_linear(cs, ctx, att, linear_of(w, prefix + keys::kAttnProj), x_out, o);
+  o.residual = x_in;
+  ops::record_linear(cs, att, linear_of(w, prefix + keys::kAttnProj), x_out, o);
 }
 
 // x_out = x_in + fc2(GELU(fc1(norm(x_in)))).
@@ -82,10 +72,10 @@ void record_mlp(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeig
   auto hidden = ws.get("hidden", {M, fc1.n});
   auto o1 = bias_of(w, prefix + keys::kFc1);
   o1.activation = ops::Activation::Gelu;
-  ops::record_linear(cs, ctx, xn, fc1, hidden, o1);
+  ops::record_linear(cs, xn, fc1, hidden, o1);
   auto o2 = bias_of(w, prefix + keys::kFc2);
-  o2.residual = &x_in;
-  ops::record_linear(cs, ctx, hidden, linear_of(w, prefix + keys::kFc2), x_out, o2);
+  o2.residual = x_in;
+  ops::record_linear(cs, hidden, linear_of(w, prefix + keys::kFc2), x_out, o2);
 }
 
 }  // namespace
@@ -111,26 +101,19 @@ void record_decoder_block(CommandStream& cs, Context& ctx, Workspace& ws, const 
   auto xn = ws.get("norm", {M, C});
   record_norm(cs, ctx, w, prefix + keys::kNorm2, x1, xn);
   auto q = ws.get("q", {M, C}), k = ws.get("k", {Mk, C}), v = ws.get("v", {Mk, C});
-  ops::record_linear(cs, ctx, xn, linear_of(w, prefix + keys::kCrossQ), q, bias_of(w, prefix + keys::kCrossQ));
-  ops::record_linear(cs, ctx, yn, linear_of(w, prefix + keys::kCrossK), k, bias_of(w, prefix + keys::kCrossK));
-  ops::record_linear(cs, ctx, yn, linear_of(w, prefix + keys::kCrossV), v, bias_of(w, prefix + keys::kCrossV));
-  ops::record_rope2d(cs, ctx, q, rope_params(ws, xg, C, 0, s.heads, s));
-  ops::record_rope2d(cs, ctx, k, rope_params(ws, yg, C, 0, s.heads, s));
+  ops::record_linear(cs, xn, linear_of(w, prefix + keys::kCrossQ), q, bias_of(w, prefix + keys::kCrossQ));
+  ops::record_linear(cs, yn, linear_of(w, prefix + keys::kCrossK), k, bias_of(w, prefix + keys::kCrossK));
+  ops::record_linear(cs, yn, linear_of(w, prefix + keys::kCrossV), v, bias_of(w, prefix + keys::kCrossV));
+  ops::record_rope2d(cs, q, rope_params(ws, xg, C, 0, s.heads, s));
+  ops::record_rope2d(cs, k, rope_params(ws, yg, C, 0, s.heads, s));
   auto att = ws.get("attn", {M, C});
-  ops::AttentionParams a;
-  a.batch = xg.batch;
-  a.num_heads = s.heads;
-  a.head_dim = s.head_dim();
-  a.nq = xg.tokens();
-  a.nk = yg.tokens();
-  a.q_stride = a.k_stride = a.v_stride = C;
-  a.q_offset = a.k_offset = a.v_offset = 0;
-  a.scale = 1.0f / std::sqrt(float(s.head_dim()));
-  ops::record_attention(cs, ctx, q, k, v, att, a);
+  ops::record_attention(cs, q, k, v, att,
+                        ops::cross_attention_params(xg.batch, xg.tokens(), yg.tokens(), s.heads, s.head_dim()));
+
   auto x2 = ws.get("residual_b", {M, C});
   auto o = bias_of(w, prefix + keys::kCrossProj);
-  o.residual = &x1;
-  ops::record_linear(cs, ctx, att, linear_of(w, prefix + keys::kCrossProj), x2, o);
+  o.residual = x1;
+  ops::record_linear(cs, att, linear_of(w, prefix + keys::kCrossProj), x2, o);
 
   record_mlp(cs, ctx, ws, w, prefix, keys::kNorm3, s, M, x2, x_out);
 }

@@ -8,6 +8,8 @@
 #include <fstream>
 
 #include "runtime/ops/linear.h"
+#include "runtime/ops/op_util.h"
+#include "runtime/ops/shader_contracts.h"
 #include "runtime/runtime.h"
 #include "tests/support/vulkan_env.h"
 
@@ -40,7 +42,59 @@ TEST_F(RuntimeTest, ReflectsGemmInterface) {
   EXPECT_THROW(reflect_spirv(std::vector<uint32_t>{1, 2, 3}, "junk"), Error);
 }
 
+// Every shader's C++ push-constant struct and specialization-id enum
+// (runtime/ops/*_shader.h) agree with its reflected interface, and every
+// embedded shader has them.
+TEST(ShaderContracts, EveryShaderMatchesItsHostMirror) {
+  std::set<std::string> covered;
+  for (const auto& c : ops::shader_contracts()) {
+    EXPECT_EQ(ops::check_shader_contract(c), "") << c.shader;
+    EXPECT_TRUE(covered.insert(c.shader).second) << c.shader << " listed twice";
+  }
+  for (const auto& name : embedded_shader_names()) EXPECT_TRUE(covered.count(name)) << name << " has no host contract";
+  // A mismatch names the shader, the struct and both sizes, and the id sets.
+  auto bad = ops::shader_contracts().front();
+  const uint32_t reflected = bad.push_bytes;
+  bad.push_bytes += 4;
+  bad.spec_ids.insert(99);
+  const std::string why = ops::check_shader_contract(bad);
+  for (const std::string& part : {bad.shader, bad.push_struct, std::to_string(reflected), std::to_string(bad.push_bytes),
+                                  std::string("99")})
+    EXPECT_NE(why.find(part), std::string::npos) << part << " missing in: " << why;
+  EXPECT_NE(ops::check_shader_contract({"no_such_shader", "X", 4, {}}), "");
+}
+
+// The argument checks the ops share (runtime/ops/op_util.h).
+TEST_F(RuntimeTest, OpArgumentChecks) {
+  auto whole = DeviceTensor::create(ctx(), {64}, DType::F32, "whole");
+  const auto a = whole.view(0, {16}), a_again = whole.view(0, {16}), shifted = whole.view(8, {16}),
+             head = whole.view(0, {8}), apart = whole.view(16, {16});
+  auto other = DeviceTensor::create(ctx(), {16}, DType::F32, "other");
+  EXPECT_TRUE(ops::overlaps(a, a_again));
+  EXPECT_FALSE(ops::partially_overlaps(a, a_again));  // in place
+  EXPECT_TRUE(ops::partially_overlaps(a, shifted));
+  EXPECT_TRUE(ops::partially_overlaps(a, head));      // same start, shorter
+  EXPECT_FALSE(ops::overlaps(a, apart));              // adjacent ranges share no byte
+  EXPECT_FALSE(ops::overlaps(a, other));
+  EXPECT_NO_THROW(ops::require_no_partial_overlap("op", a, {&a_again, &apart, nullptr}));
+  EXPECT_NE(error_of([&] { ops::require_no_partial_overlap("op", a, {&apart, &shifted}); }).find("op: output partially"),
+            std::string::npos);
+  EXPECT_NE(error_of([&] { ops::require_no_overlap("op", a, {&a_again}); }).find("op: output overlaps"), std::string::npos);
+
+  EXPECT_NO_THROW(ops::require_int32_indexing("op", {0, ops::kMaxInt32Index}));
+  EXPECT_NE(error_of([] { ops::require_int32_indexing("op", {1, int64_t(1) << 31}, "tile count"); })
+                .find("op: tile count too large for 32-bit indexing"),
+            std::string::npos);
+
+  auto half = DeviceTensor::create(ctx(), {4}, DType::F16, "half");
+  EXPECT_NO_THROW(ops::require_float32("op", {&a, nullptr}));
+  const std::string msg = error_of([&] { ops::require_float32("op", {&a, &half}); });
+  EXPECT_NE(msg.find("op: float32 tensors only"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("F16 [4]"), std::string::npos) << msg;
+}
+
 TEST_F(RuntimeTest, RejectsBadDispatches) {
+
   const Kernel& k = ctx().kernels().get("gemm", SpecConstants().set(0, 64));
   auto t = r3::test::upload({16}, std::vector<float>(16, 1.f));
   CommandStream cs(ctx());
@@ -69,7 +123,7 @@ TEST_F(RuntimeTest, StorageBindingLimitIsEnforced) {
   auto x = r3::test::upload({1, 4}, {1, 2, 3, 4});
   auto w = r3::test::upload({1, 4}, {1, 2, 3, 4});
   CommandStream cs(ctx());
-  auto msg = error_of([&] { ops::record_linear(cs, ctx(), x, w, big.view(0, {1, 1})); });
+  auto msg = error_of([&] { ops::record_linear(cs, x, w, big.view(0, {1, 1})); });
   EXPECT_EQ(msg, "");  // a small view of a big buffer is fine
   cs.submit_and_wait();
   const Kernel& k = ctx().kernels().get("gemm", SpecConstants().set(0, 64));
@@ -84,20 +138,20 @@ TEST_F(RuntimeTest, BarriersOnlyWhereBuffersOverlap) {
   auto w = r3::test::upload({16, 16}, r3::test::random_floats(256, 2));
   auto y1 = r3::test::poisoned({8, 16}), y2 = r3::test::poisoned({8, 16}), y3 = r3::test::poisoned({8, 16});
   CommandStream cs(ctx());
-  ops::record_linear(cs, ctx(), x, w, y1);
-  ops::record_linear(cs, ctx(), x, w, y2);  // independent: reads x, w; writes y2
+  ops::record_linear(cs, x, w, y1);
+  ops::record_linear(cs, x, w, y2);  // independent: reads x, w; writes y2
   cs.submit_and_wait();
   EXPECT_EQ(cs.last_barrier_count(), 0u);
-  ops::record_linear(cs, ctx(), x, w, y1);
-  ops::record_linear(cs, ctx(), y1, w, y2);  // reads y1 written just before
-  ops::record_linear(cs, ctx(), x, w, y3);   // independent of both: no new barrier needed...
-  ops::record_linear(cs, ctx(), x, w, y1);   // ...but this overwrites y1, read by the second: barrier
+  ops::record_linear(cs, x, w, y1);
+  ops::record_linear(cs, y1, w, y2);  // reads y1 written just before
+  ops::record_linear(cs, x, w, y3);   // independent of both: no new barrier needed...
+  ops::record_linear(cs, x, w, y1);   // ...but this overwrites y1, read by the second: barrier
   cs.submit_and_wait();
   EXPECT_EQ(cs.last_barrier_count(), 2u);
   // Two views of one buffer that do not overlap need no barrier.
   auto whole = r3::test::poisoned({16, 16});
-  ops::record_linear(cs, ctx(), x, w, whole.view(0, {8, 16}));
-  ops::record_linear(cs, ctx(), x, w, whole.view(128, {8, 16}));
+  ops::record_linear(cs, x, w, whole.view(0, {8, 16}));
+  ops::record_linear(cs, x, w, whole.view(128, {8, 16}));
   cs.submit_and_wait();
   EXPECT_EQ(cs.last_barrier_count(), 0u);
   auto a = whole.download(), b = y3.download();
@@ -113,15 +167,15 @@ TEST_F(RuntimeTest, ChainedDispatchesSeeEachOthersResults) {
   auto w = r3::test::upload({16, 16}, r3::test::random_floats(256, 4));
   auto y1 = r3::test::poisoned({17, 16}), y2 = r3::test::poisoned({17, 16});
   CommandStream cs(ctx());
-  ops::record_linear(cs, ctx(), x, w, y1);
-  ops::record_linear(cs, ctx(), y1, w, y2);
+  ops::record_linear(cs, x, w, y1);
+  ops::record_linear(cs, y1, w, y2);
   cs.submit_and_wait();
   auto fused = y2.download();
   y1.poison();
   y2.poison();
-  ops::record_linear(cs, ctx(), x, w, y1);
+  ops::record_linear(cs, x, w, y1);
   cs.submit_and_wait();
-  ops::record_linear(cs, ctx(), y1, w, y2);
+  ops::record_linear(cs, y1, w, y2);
   cs.submit_and_wait();
   EXPECT_EQ(fused, y2.download());
 }
@@ -132,7 +186,7 @@ TEST_F(RuntimeTest, TimestampsPerDispatch) {
   auto w = r3::test::upload({16, 16}, r3::test::random_floats(256, 2));
   auto y = r3::test::poisoned({8, 16});
   CommandStream cs(ctx(), /*profile=*/true);
-  ops::record_linear(cs, ctx(), x, w, y);
+  ops::record_linear(cs, x, w, y);
   auto y_copy = r3::test::poisoned({8, 16});
   cs.copy(y, y_copy);
   cs.submit_and_wait();

@@ -150,7 +150,7 @@ TEST_F(WeightLayoutsTest, HostConvPackingMatchesTheDevicePacking) {
     ops::pack_conv2d_weight_into(values["f"].data(), shape[0], shape[1], shape[2], shape[3], host.data());
     CommandStream cs(ctx());
     auto w = r3::test::upload(shape, values["f"]);
-    auto packed = ops::record_pack_conv2d_weight(cs, ctx(), w);
+    auto packed = ops::record_pack_conv2d_weight(cs, w);
     cs.submit_and_wait();
     EXPECT_EQ(packed.packed.shape, ops::conv2d_packed_shape(shape[0], shape[1], shape[2], shape[3]));
     EXPECT_EQ(packed.packed.download(), host) << shape_string(shape);
@@ -200,8 +200,8 @@ TEST_F(WeightLayoutsTest, ConvFiltersBelongToTheirGroup) {
     for (auto& v : rounded) v = half_to_float(float_to_half(v));
     auto raw = r3::test::upload({16, 64, 1, 1}, rounded);
     CommandStream cs(ctx());
-    ops::record_conv2d(cs, ctx(), x, w16.conv2d("head.b.weight"), &w16.get("head.b.bias"), y16);
-    ops::record_conv2d(cs, ctx(), x, raw, &w32.get("head.b.bias"), y32);
+    ops::record_conv2d(cs, x, w16.conv2d("head.b.weight"), &w16.get("head.b.bias"), y16);
+    ops::record_conv2d(cs, x, raw, &w32.get("head.b.bias"), y32);
     cs.submit_and_wait();
     auto cmp = r3::test::compare(y16.download(), y32.download());
     EXPECT_TRUE(cmp.within(1e-6)) << cmp.str();

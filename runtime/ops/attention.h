@@ -30,7 +30,15 @@ struct AttentionParams {
   int key_block = 0;
 };
 
+// The two layouts the model uses, scale head_dim^-0.5 (croco), tiling from the tuning table:
+// - self-attention on the fused qkv GEMM output [B*tokens, 3C], C = heads * head_dim:
+//   q, k and v at columns 0, C and 2C of rows 3C wide (the same tensor three times);
+AttentionParams self_attention_params(int64_t batch, int64_t tokens, int64_t heads, int64_t head_dim);
+// - cross-attention on separate projections q [B*nq, C], k and v [B*nk, C].
+AttentionParams cross_attention_params(int64_t batch, int64_t nq, int64_t nk, int64_t heads, int64_t head_dim);
+
 // Kernel tuning (runtime/tuning.h).
+
 std::string attention_shape_class(const AttentionParams& params);
 // The tilings tried (the default 16 x 4 first).
 std::vector<KernelConfig> attention_candidates(const DeviceInfo& info);
@@ -39,7 +47,7 @@ AttentionParams with_attention_config(AttentionParams params, const KernelConfig
 // out: [B*nq, num_heads*head_dim] (any shape with that element count), heads
 // concatenated in order, ready for the output projection. Requires head_dim,
 // strides and offsets to be multiples of 4 and q/k/v bound at 16-byte offsets.
-void record_attention(CommandStream& cs, Context& ctx, const DeviceTensor& q, const DeviceTensor& k,
+void record_attention(CommandStream& cs, const DeviceTensor& q, const DeviceTensor& k,
                       const DeviceTensor& v, const DeviceTensor& out, const AttentionParams& params);
 
 // Multiply-adds counted as 2 FLOPs: Q K^T and P V.

@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "runtime/ops/batch_split.h"
+#include "runtime/ops/conv2d_shader.h"
 #include "runtime/ops/kernel_tuner.h"
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/param_format.h"
@@ -45,12 +46,9 @@ std::array<int64_t, 2> check_conv2d(const DeviceTensor& x, int64_t wcout, int64_
   require(!prm.residual || prm.residual->shape == yshape, op, "residual must have the output's shape " + y.shape_str());
   require(!prm.residual2 || prm.residual2->shape == yshape, op, "residual2 must have the output's shape " + y.shape_str());
   require(!prm.residual2 || prm.residual, op, "residual2 without residual");
-  require(x.dtype == DType::F32 && y.dtype == DType::F32 && (!prm.residual || prm.residual->dtype == DType::F32) &&
-              (!prm.residual2 || prm.residual2->dtype == DType::F32),
-          op, "float32 activations only");
+  require_float32(op, {&x, &y, prm.residual, prm.residual2}, "float32 activations");
   require(is_param_dtype(bias), op, "bias must be float32 or float16");
-  require(x.numel() < (int64_t(1) << 31) && y.numel() < (int64_t(1) << 31), op,
-          "tensor too large for 32-bit indexing");
+  require_int32_indexing(op, {x.numel(), y.numel()});
 
   return {Ho, Wo};
 }
@@ -74,37 +72,38 @@ std::pair<int, int> default_conv2d_tile(const DeviceInfo& info, int64_t Cout, in
 
 }  // namespace
 
-PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, Context& ctx, const DeviceTensor& w,
+PackedConv2dWeight record_pack_conv2d_weight(CommandStream& cs, const DeviceTensor& w,
                                              const std::string& label) {
+  Context& ctx = cs.context();
   const std::string op = "conv2d weight pack";
   require(w.shape.size() == 4 && w.numel() >= 1, op, "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
   require(is_param_dtype(w), op, "weights must be float32 or float16");
-  require(w.numel() < (int64_t(1) << 31), op, "weight " + w.shape_str() + " too large for 32-bit indexing");
+  require_int32_indexing(op, {w.numel()}, "weight " + w.shape_str());
   PackedConv2dWeight pw;
   pw.cout = w.shape[0], pw.cin = w.shape[1], pw.kh = w.shape[2], pw.kw = w.shape[3];
   const int64_t T = pw.kh * pw.kw, cin4 = (pw.cin + 3) / 4;
   const int64_t coutp = (pw.cout + kCoutAlign - 1) / kCoutAlign * kCoutAlign;
   const int64_t total = cin4 * T * coutp * 4;
-  require(total < (int64_t(1) << 31), op, "weight " + w.shape_str() + " too large for 32-bit indexing");
+  require_int32_indexing(op, {total}, "packed weight of " + w.shape_str());
   pw.packed = DeviceTensor::create(ctx, {cin4 * T, coutp, 4}, DType::F32, label);
   SpecConstants sc;
-  sc.set(0, 64);
+  sc.set(ConvWeightPackSpec::LocalSize, 64);
   const Kernel& k = ctx.kernels().get("conv_weight_pack", sc);
-  struct { int32_t Cout, Cin, T, CoutP, total; } push{int32_t(pw.cout), int32_t(pw.cin), int32_t(T), int32_t(coutp),
-                                                      int32_t(total)};
+  const ConvWeightPackPush push{int32_t(pw.cout), int32_t(pw.cin), int32_t(T), int32_t(coutp), int32_t(total)};
   cs.dispatch(k, {bind(w, param_texel_format(w)), bind(pw.packed)}, push, linear_groups(ctx, total, 64),
               "conv2d weight pack " + w.shape_str());
   return pw;
 }
 
-void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const PackedConv2dWeight& w,
+void record_conv2d(CommandStream& cs, const DeviceTensor& x, const PackedConv2dWeight& w,
                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& prm) {
+  Context& ctx = cs.context();
   const std::string op = "conv2d";
   require(w.packed.valid() && w.packed.shape.size() == 3 && w.packed.shape[0] == (w.cin + 3) / 4 * w.kh * w.kw &&
               w.packed.shape[1] % kCoutAlign == 0 && w.packed.shape[1] >= w.cout && w.packed.shape[2] == 4 &&
               is_param_dtype(w.packed) && w.packed.offset % 16 == 0,
           op, "packed weight " + w.packed.shape_str() + " does not come from record_pack_conv2d_weight");
-  require(w.packed.numel() < (int64_t(1) << 31), op, "packed weight too large for 32-bit indexing");
+  require_int32_indexing(op, {w.packed.numel()}, "packed weight");
   const auto [Ho, Wo] = check_conv2d(x, w.cout, w.cin, w.kh, w.kw, bias, y, prm);
   if (needs_batch_split(ctx, x.shape[0], {&x, &y, prm.residual, prm.residual2})) {
     for (int64_t b = 0; b < x.shape[0]; ++b) {
@@ -112,13 +111,13 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
       DeviceTensor r, r2;
       if (prm.residual) r = batch_item(*prm.residual, b), item.residual = &r;
       if (prm.residual2) r2 = batch_item(*prm.residual2, b), item.residual2 = &r2;
-      record_conv2d(cs, ctx, batch_item(x, b), w, bias, batch_item(y, b), item);
+      record_conv2d(cs, batch_item(x, b), w, bias, batch_item(y, b), item);
     }
     return;
   }
   if (!prm.tile_co && !prm.tile_px) {
     auto record = [&](CommandStream& s, const DeviceTensor& xx, const DeviceTensor& yy, const Conv2dParams& p) {
-      record_conv2d(s, ctx, xx, w, bias, yy, p);
+      record_conv2d(s, xx, w, bias, yy, p);
     };
     if (auto c = tuned_config(ctx, conv2d_shape_class(x.shape, w, bias != nullptr, prm),
                               conv2d_candidates(ctx.info(), w.cout, w.kh, w.kw, prm.stride, y.shape[3]),
@@ -162,20 +161,21 @@ void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const
                      (!prm.residual2 || prm.residual2->offset % 16 == 0);
   const VkFormat rfmt = vec_y ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT;
   SpecConstants sc;
-  sc.set(0, 64).set(1, tco).set(2, tp).set(3, int32_t(KH)).set(4, int32_t(KW)).set(5, prm.stride).set(6, prm.pad)
-      .set(7, vec_x ? 1 : 0).set(8, il ? 1 : 0).set(9, vec_y ? 1 : 0);
+  using S = Conv2dSpec;
+  sc.set(S::LocalSize, 64).set(S::TileCout, tco).set(S::TilePixels, tp).set(S::KernelH, int32_t(KH))
+      .set(S::KernelW, int32_t(KW)).set(S::Stride, prm.stride).set(S::Pad, prm.pad).set(S::Vec4Input, vec_x ? 1 : 0)
+      .set(S::Interleave, il ? 1 : 0).set(S::Vec4Output, vec_y ? 1 : 0);
   const Kernel& k = ctx.kernels().get("conv2d", sc);
-  struct {
-    int32_t B, Cin, H, W, Cout, Ho, Wo, coutp, tiles_x, co_blocks, tiles;
-    int32_t relu, has_bias, has_residual, has_residual2;
-  } push{};
+  Conv2dPush push{};
+
   push.B = int32_t(B), push.Cin = int32_t(Cin), push.H = int32_t(H), push.W = int32_t(W);
   push.Cout = int32_t(Cout), push.Ho = int32_t(Ho), push.Wo = int32_t(Wo);
   push.coutp = int32_t(w.packed.shape[1]);
   push.tiles_x = int32_t(il ? 8 * ceil_div(Wo, 8 * tp) : ceil_div(Wo, tp));
   push.co_blocks = int32_t(ceil_div(Cout, tco));
   const int64_t tiles = B * push.co_blocks * Ho * push.tiles_x;
-  require(tiles < (int64_t(1) << 31), op, "too many tiles");
+  require_int32_indexing(op, {tiles}, "tile count");
+
   push.tiles = int32_t(tiles);
   push.relu = prm.relu_input ? 1 : 0;
   push.has_bias = bias ? 1 : 0;
@@ -229,12 +229,13 @@ Conv2dParams with_conv2d_config(Conv2dParams p, const KernelConfig& c) {
   return p;
 }
 
-void record_conv2d(CommandStream& cs, Context& ctx, const DeviceTensor& x, const DeviceTensor& w,
+void record_conv2d(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& w,
                    const DeviceTensor* bias, const DeviceTensor& y, const Conv2dParams& prm) {
-  require(w.shape.size() == 4, "conv2d", "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
+  require(w.shape.size() == 4, "conv2d",
+ "weight must be [Cout, Cin, kh, kw], got " + w.shape_str());
   require(is_param_dtype(w), "conv2d", "weights must be float32 or float16");
   check_conv2d(x, w.shape[0], w.shape[1], w.shape[2], w.shape[3], bias, y, prm);
-  record_conv2d(cs, ctx, x, record_pack_conv2d_weight(cs, ctx, w), bias, y, prm);
+  record_conv2d(cs, x, record_pack_conv2d_weight(cs, w), bias, y, prm);
 }
 
 }  // namespace r3::ops

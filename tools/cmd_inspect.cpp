@@ -9,7 +9,6 @@
 #include "model/architecture/model_description.h"
 #include "model/architecture/weight_schema.h"
 #include "model/checkpoint/checkpoint.h"
-#include "tools/args.h"
 #include "tools/command.h"
 #include "tools/flag_set.h"
 

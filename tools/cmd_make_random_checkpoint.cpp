@@ -11,7 +11,6 @@
 #include "model/checkpoint/checkpoint.h"
 #include "model/checkpoint/pth_writer.h"
 #include "model/checkpoint/safetensors.h"
-#include "tools/args.h"
 #include "tools/command.h"
 #include "tools/flag_set.h"
 

@@ -3,60 +3,93 @@
 #include <regex>
 
 #include "runtime/ops/kernel_tuner.h"
-#include "tools/args.h"
 #include "tools/bench/bench.h"
 #include "tools/bench/kernel_bench.h"
+#include "tools/flag_set.h"
 
 namespace r3::bench {
 
-int run_kernel_bench(const std::vector<std::string>& argv) {
-  tools::Args args(argv, {"help", "sweep"}, {"filter", "device", "reps", "variant"});
-  auto join = [](const std::vector<std::string>& v) {
-    std::string s;
-    for (auto& x : v) s += (s.empty() ? "" : ", ") + x;
-    return s;
-  };
-  if (args.flag("help")) {
-    std::printf(
-        "usage: regist3r bench kernels [--filter REGEX] [--device D] [--reps N] [--variant LIST]\n"
-        "  Times each kernel at the real model's shapes (GPU timestamps, median of N runs, default 5)\n"
-        "  and prints GFLOP/s (compute-bound ops) or GB/s (memory-bound ops).\n"
-        "  --variant: comma-separated kernel variants to time, or 'all' (default: auto, the one the\n"
-        "  model uses on this device); variants the device cannot run are listed as not run.\n"
-        "  The config column is the kernel configuration used: the tuning table's entry for this device,\n"
-        "  driver and shape (`regist3r tune`), else the built-in default.\n"
-        "  --sweep: time every candidate configuration of the tunable kernels (linear, conv2d, attention)\n"
-        "  for each case and mark the fastest (the choice `regist3r tune` would store); nothing is saved.\n"
-        "    linear:     %s\n"
-        "    layer_norm: %s\n",
-        join(linear_variant_names()).c_str(), join(layer_norm_variant_names()).c_str());
+namespace {
+
+std::string join(const std::vector<std::string>& v) {
+  std::string s;
+  for (auto& x : v) s += (s.empty() ? "" : ", ") + x;
+  return s;
+}
+
+struct KernelBenchSettings {
+  std::string filter = ".*";
+  std::string device;
+  int reps = 5;
+  std::vector<std::string> variants;  // "auto", "all" or variant names
+  bool sweep = false;
+};
+
+const tools::FlagSet<KernelBenchSettings>& kernel_bench_flags() {
+  using S = KernelBenchSettings;
+  using Flag = tools::FlagSpec<S>;
+  static const tools::FlagSet<S> flags(
+      "bench kernels", "",
+      "Times each kernel at the real model's shapes (GPU timestamps, median of N runs) and prints GFLOP/s "
+      "(compute-bound ops) or GB/s (memory-bound ops). The config column is the kernel configuration used: the "
+      "tuning table's entry for this device, driver and shape (`regist3r tune`), else the built-in default.\n"
+      "Variants: linear: " + join(linear_variant_names()) + "; layer_norm: " + join(layer_norm_variant_names()) + ".",
+      {
+          Flag{"filter", "REGEX", ".*", "only the cases whose name matches",
+               [](S& s, const std::string& v) {
+                 try {
+                   std::regex check(v);
+                 } catch (const std::regex_error&) {
+                   throw Error("'" + v + "' is not a regular expression");
+                 }
+                 s.filter = v;
+               }},
+          Flag{"device", "D", "", "Vulkan device index or name (`regist3r devices` lists them)",
+               [](S& s, const std::string& v) { s.device = v; }},
+          Flag{"reps", "N", "5", "timed runs per case (the median is printed)",
+               [](S& s, const std::string& v) { s.reps = std::max(1, tools::parse_int(v)); }},
+          Flag{"variant", "LIST", "auto",
+               "comma-separated kernel variants to time, or 'all'; auto: the one the model uses on this device. "
+               "Variants the device cannot run are listed as not run",
+               [](S& s, const std::string& list) {
+                 s.variants.clear();
+                 size_t start = 0;
+                 while (start <= list.size()) {
+                   size_t end = list.find(',', start);
+                   if (end == std::string::npos) end = list.size();
+                   std::string name = list.substr(start, end - start);
+                   auto known = [&](const std::vector<std::string>& names) {
+                     return std::find(names.begin(), names.end(), name) != names.end();
+                   };
+                   if (name != "auto" && name != "all" && !known(linear_variant_names()) &&
+                       !known(layer_norm_variant_names()))
+                     throw Error("unknown variant '" + name + "' (all; linear: " + join(linear_variant_names()) +
+                                 "; layer_norm: " + join(layer_norm_variant_names()) + ")");
+                   s.variants.push_back(name);
+                   start = end + 1;
+                 }
+               }},
+          Flag{"sweep", "", "",
+               "time every candidate configuration of the tunable kernels (linear, conv2d, attention) for each case "
+               "and mark the fastest (the choice `regist3r tune` would store); nothing is saved",
+               [](S& s, const std::string&) { s.sweep = true; }},
+      });
+  return flags;
+}
+
+int kernel_bench(const std::vector<std::string>& argv) {
+  KernelBenchSettings settings;
+  if (kernel_bench_flags().parse(argv, settings).help) {
+    std::printf("%s", kernel_bench_flags().usage().c_str());
     return 0;
   }
-  std::vector<std::string> variants;
-  {
-    const std::string list = args.get_or("variant", "auto");
-    size_t start = 0;
-    while (start <= list.size()) {
-      size_t end = list.find(',', start);
-      if (end == std::string::npos) end = list.size();
-      std::string name = list.substr(start, end - start);
-      auto known = [&](const std::vector<std::string>& names) {
-        return std::find(names.begin(), names.end(), name) != names.end();
-      };
-      if (name != "all" && !known(linear_variant_names()) && !known(layer_norm_variant_names())) {
-        std::fprintf(stderr, "regist3r bench kernels: unknown --variant '%s' (all; linear: %s; layer_norm: %s)\n",
-                     name.c_str(), join(linear_variant_names()).c_str(), join(layer_norm_variant_names()).c_str());
-        return 1;
-      }
-      variants.push_back(name);
-      start = end + 1;
-    }
-  }
-  std::regex filter(args.get_or("filter", ".*"));
-  const int reps = std::max(1, args.get_int("reps", 5));
+  const std::vector<std::string> variants =
+      settings.variants.empty() ? std::vector<std::string>{"auto"} : settings.variants;
+  std::regex filter(settings.filter);
+  const int reps = settings.reps;
   ContextOptions opt;
-  opt.device = args.get_or("device", "");
-  const bool sweep = args.flag("sweep");
+  opt.device = settings.device;
+  const bool sweep = settings.sweep;
   if (sweep) opt.tuning_path = "off";  // an empty in-memory table: every case is measured
   Context ctx(opt);
   const auto& info = ctx.info();
@@ -125,6 +158,12 @@ int run_kernel_bench(const std::vector<std::string>& argv) {
     return 1;
   }
   return 0;
+}
+
+}  // namespace
+
+int run_kernel_bench(const std::vector<std::string>& argv) {
+  return kernel_bench_flags().run([&] { return kernel_bench(argv); });
 }
 
 }  // namespace r3::bench

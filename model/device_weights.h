@@ -93,7 +93,7 @@ class DeviceWeights {
   WeightLookup lookup_;
   WeightStorage storage_;
   std::map<std::string, Group> groups_;
-  std::map<std::string, std::string> group_of_;    // key -> group (first registration wins)
+  std::map<std::string, std::string> group_of_;    // key -> group (each key listed once)
   std::map<std::string, DeviceTensor> resident_;   // key -> tensor
   std::map<std::string, ops::PackedLinearWeight> resident_linear_;  // packed Linear weights
   std::map<std::string, ops::PackedConv2dWeight> resident_conv_;    // packed Conv2d filters

@@ -213,7 +213,7 @@ ReferenceSide Regist3RNetwork::reference_side(const HostTensor& img_ref, const H
   auto g = grid(B, H, W);
   ReferenceSide side;
   side.grid = g;
-  // Inference normalisation of the reference pointmap (reference_spec.md §5.4).
+  // Inference normalisation of the reference pointmap (pointmap_normalization.h).
   auto img = img_ref.to_float(), pts = pts_ref.to_float(), conf = conf_ref.to_float();
   std::vector<float> pts_n(pts.size());
   side.norms = normalize_pointmaps(pts, int(B), pts_n);

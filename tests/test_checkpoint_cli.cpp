@@ -43,6 +43,20 @@ TEST(CheckpointCli, InspectAndConvert) {
   EXPECT_NE(r.out.find("layer_dims [4, 8, 12, 16]"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("ref_encoder"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("F32"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("weight table"), std::string::npos) << r.out;  // only with --tensors
+
+  // The weight table: stage and device layout of each tensor.
+  r = run("inspect --tensors " + pth);
+  ASSERT_EQ(r.status, 0) << r.out;
+  auto row = [&](const std::string& name) {
+    const size_t at = r.out.find("  " + name + " ");
+    return at == std::string::npos ? std::string() : r.out.substr(at, r.out.find('\n', at) - at);
+  };
+  EXPECT_NE(row("downstream_head.dpt.head.0.weight").find("head"), std::string::npos) << r.out;
+  EXPECT_NE(row("downstream_head.dpt.head.0.weight").find("conv2d"), std::string::npos) << r.out;
+  EXPECT_NE(row("enc_blocks_ref.0.mlp.fc1.weight").find("reference encoder"), std::string::npos) << r.out;
+  EXPECT_NE(row("enc_blocks_ref.0.mlp.fc1.weight").find("linear"), std::string::npos) << r.out;
+  EXPECT_NE(row("patch_embed.proj.weight").find("plain"), std::string::npos) << r.out;
 
   r = run("convert " + pth + " " + dir + "/h.safetensors --fp16");
   ASSERT_EQ(r.status, 0) << r.out;

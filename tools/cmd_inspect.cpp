@@ -34,14 +34,16 @@ std::string with_commas(int64_t n) {
 }
 
 int inspect(const std::vector<std::string>& argv) {
-  Args a(argv, {"help", "json", "read-all"}, {});
+  Args a(argv, {"help", "json", "read-all", "tensors"}, {});
   if (a.flag("help") || a.positional().size() != 1) {
     std::fprintf(stderr,
-                 "usage: regist3r inspect MODEL [--json] [--read-all]\n"
+                 "usage: regist3r inspect MODEL [--json] [--read-all] [--tensors]\n"
                  "  MODEL: a .pth (torch.save), a .safetensors, or a Hugging Face folder (config.json +\n"
                  "  model.safetensors). Prints the model kind, constructor, dims, parameter counts and dtypes.\n"
                  "  --json      print the model description as JSON only\n"
-                 "  --read-all  also read every weight byte (prints a checksum; for load measurements)\n");
+                 "  --read-all  also read every weight byte (prints a checksum; for load measurements)\n"
+                 "  --tensors   also list the weight table: every tensor the architecture reads, with its\n"
+                 "              shape, residency stage and device layout\n");
     return a.flag("help") ? 0 : 2;
   }
   const Checkpoint c = load_checkpoint(a.positional()[0]);
@@ -102,6 +104,12 @@ int inspect(const std::vector<std::string>& argv) {
     for (size_t i = 0; i < unused.size() && i < 6; ++i) u += (i ? ", " : "") + unused[i];
     if (unused.size() > 6) u += ", ...";
     std::printf("not used:     %zu (%s)\n", unused.size(), u.c_str());
+  }
+  if (a.flag("tensors")) {
+    std::printf("weight table: name, shape, stage, layout\n");
+    for (auto& s : weight_schema(d))
+      std::printf("  %-56s %-20s %-18s %s\n", s.name.c_str(), shape_string(s.shape).c_str(), s.stage.c_str(),
+                  weight_layout_name(s.layout));
   }
   if (a.flag("read-all")) {
     uint64_t sum = 0;

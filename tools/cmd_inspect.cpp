@@ -34,7 +34,7 @@ std::string with_commas(int64_t n) {
 }
 
 struct InspectSettings {
-  bool json = false, read_all = false;
+  bool json = false, read_all = false, tensors = false;
 };
 
 const FlagSet<InspectSettings>& inspect_flags() {
@@ -46,7 +46,11 @@ const FlagSet<InspectSettings>& inspect_flags() {
       {Flag{"json", "", "", "print the model description as JSON only",
             [](InspectSettings& s, const std::string&) { s.json = true; }},
        Flag{"read-all", "", "", "also read every weight byte (prints a checksum; for load measurements)",
-            [](InspectSettings& s, const std::string&) { s.read_all = true; }}});
+            [](InspectSettings& s, const std::string&) { s.read_all = true; }},
+       Flag{"tensors", "", "",
+            "also list the weight table: every tensor the architecture reads, with its shape, residency stage and "
+            "device layout",
+            [](InspectSettings& s, const std::string&) { s.tensors = true; }}});
   return flags;
 }
 
@@ -115,6 +119,12 @@ int inspect(const std::vector<std::string>& argv) {
     for (size_t i = 0; i < unused.size() && i < 6; ++i) u += (i ? ", " : "") + unused[i];
     if (unused.size() > 6) u += ", ...";
     std::printf("not used:     %zu (%s)\n", unused.size(), u.c_str());
+  }
+  if (s.tensors) {
+    std::printf("weight table: name, shape, stage, layout\n");
+    for (auto& w : weight_schema(d))
+      std::printf("  %-56s %-20s %-18s %s\n", w.name.c_str(), shape_string(w.shape).c_str(), w.stage.c_str(),
+                  weight_layout_name(w.layout));
   }
   if (s.read_all) {
     uint64_t sum = 0;

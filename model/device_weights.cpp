@@ -12,6 +12,7 @@
 #include <sys/mman.h>
 #endif
 
+#include "core/format.h"
 #include "core/invalid_setting.h"
 #include "core/parallel.h"
 #include "runtime/context.h"
@@ -28,8 +29,6 @@ constexpr size_t kChunk = size_t(256) << 20;
 bool is_weight_key(const std::string& key) {
   return key.size() > 7 && key.compare(key.size() - 7, 7, ".weight") == 0;
 }
-
-std::string mib(size_t b) { return std::to_string(b >> 20) + " MiB"; }
 
 // Maps the pages of a source tensor in one call before it is read: checkpoint
 // tensors live in a file mapping, and a page fault per 4 KiB page costs more
@@ -222,8 +221,8 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
   } catch (const OutOfDeviceMemory& e) {
     evict(name, g);
     std::string hint = storage_ == WeightStorage::F32 ? "float16 weights or a smaller batch" : "a smaller batch or image size";
-    throw OutOfDeviceMemory("stage '" + name + "' needs " + mib(g.bytes) + " of weights (" + weight_storage_name(storage_) +
-                ") on the device, " + mib(ctx_.allocated_bytes()) + " of " + mib(ctx_.heap_budget()) +
+    throw OutOfDeviceMemory("stage '" + name + "' needs " + format_mib(g.bytes) + " of weights (" + weight_storage_name(storage_) +
+                ") on the device, " + format_mib(ctx_.allocated_bytes()) + " of " + format_mib(ctx_.heap_budget()) +
                 " in use: " + e.what() + " (" + hint + " would need less)");
   } catch (...) {
     evict(name, g);  // nothing half-resident

@@ -15,7 +15,6 @@ namespace {
 
 struct DptContext {
   CommandStream& cs;
-  Context& ctx;
   Workspace& ws;
   const DeviceWeights& w;
   const DptNames& n;
@@ -61,7 +60,7 @@ struct DptContext {
 
 }  // namespace
 
-void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
+void record_head(CommandStream& cs, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
                  const ModelDescription& cfg, const TokenGrid& g, const std::vector<DeviceTensor>& decout,
                  const DeviceTensor& head_raw) {
   if (cfg.head_type == ModelDescription::HeadType::Dpt && g.batch > 1) {
@@ -74,7 +73,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
     for (int64_t b = 0; b < g.batch; ++b) {
       std::vector<DeviceTensor> dec;
       for (auto& t : decout) dec.push_back(t.view(b * N * t.shape.back(), {N, t.shape.back()}));
-      record_head(cs, ctx, ws, w, prefix, cfg, one, dec,
+      record_head(cs, ws, w, prefix, cfg, one, dec,
                   head_raw.view(b * per_raw, {1, head_raw.shape[1], head_raw.shape[2], head_raw.shape[3]}));
     }
     return;
@@ -93,7 +92,7 @@ void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWei
     return;
   }
   const DptNames n(prefix);
-  DptContext d{cs, ctx, ws, w, n, B};
+  DptContext d{cs, ws, w, n, B};
   const auto hooks = cfg.dpt_hooks();
   const auto& L = cfg.dpt_layer_dims;
   const int64_t F = cfg.dpt_feature_dim;

@@ -16,7 +16,7 @@ namespace r3 {
 // The head under `prefix` ("downstream_head." or "downstream_head1.").
 // decout: the decoder token list [enc, blk1, ..., blk_D] (D = dec_depth), each [B*N, dim].
 // Writes head_raw [B, 4, H, W] with H = 16 h, W = 16 w.
-void record_head(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
+void record_head(CommandStream& cs, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
                  const ModelDescription& cfg, const TokenGrid& grid, const std::vector<DeviceTensor>& decout,
                  const DeviceTensor& head_raw);
 

@@ -15,7 +15,7 @@ namespace r3 {
 namespace {
 
 // y = x W^T + b with the Linear layer under `p` ("decoder_embed.").
-void record_linear_layer(CommandStream& cs, Context& ctx, const DeviceWeights& w, const std::string& p,
+void record_linear_layer(CommandStream& cs, const DeviceWeights& w, const std::string& p,
                          const DeviceTensor& x, const DeviceTensor& y) {
   ops::LinearOptions o;
   o.bias = w.get(keys::bias(p));
@@ -103,7 +103,7 @@ DeviceTensor NetworkBase::encode(const DeviceTensor& img) {
   auto g = grid(img.shape[0], img.shape[2], img.shape[3]);
   auto out = new_tensor(ctx_, {g.rows(), cfg_.enc_embed_dim}, "encoder features");
   run_stage({kStageTargetEncoder}, {{"target encoder", [&](CommandStream& cs) {
-               record_encoder(cs, ctx_, ws_, weights_, EncoderNames::target(), cfg_, g, img, out);
+               record_encoder(cs, ws_, weights_, EncoderNames::target(), cfg_, g, img, out);
              }}});
   return out;
 }
@@ -137,24 +137,24 @@ TensorMap Dust3rNetwork::forward_encoded(const DeviceTensor& enc1, const DeviceT
   DeviceTensor raw[2], pts[2], conf[2];
   auto decoders = [&](CommandStream& cs) {
     auto f1 = new_tensor(ctx_, {M, Cd}, "dec1_embed"), f2 = new_tensor(ctx_, {M, Cd}, "dec2_embed");
-    record_linear_layer(cs, ctx_, weights_, keys::kDecoderEmbed, enc1, f1);
-    record_linear_layer(cs, ctx_, weights_, keys::kDecoderEmbed, enc2, f2);
+    record_linear_layer(cs, weights_, keys::kDecoderEmbed, enc1, f1);
+    record_linear_layer(cs, weights_, keys::kDecoderEmbed, enc2, f2);
     const BlockShape shape{cfg_.dec_embed_dim, cfg_.dec_num_heads, cfg_.rope_base};
     DeviceTensor x1 = f1, x2 = f2;
     for (int i = 0; i < D; ++i) {
       // Simultaneous update: both blocks read the previous layer's outputs.
       auto g1 = new_tensor(ctx_, {M, Cd}, "dec1_" + std::to_string(i + 1));
       auto g2 = new_tensor(ctx_, {M, Cd}, "dec2_" + std::to_string(i + 1));
-      record_decoder_block(cs, ctx_, ws_, weights_, keys::indexed(keys::kDecoderBlocks, i), shape, g, x1, g, x2, g1);
-      record_decoder_block(cs, ctx_, ws_, weights_, keys::indexed(keys::kDecoderBlocks2, i), shape, g, x2, g, x1, g2);
+      record_decoder_block(cs, ws_, weights_, keys::indexed(keys::kDecoderBlocks, i), shape, g, x1, g, x2, g1);
+      record_decoder_block(cs, ws_, weights_, keys::indexed(keys::kDecoderBlocks2, i), shape, g, x2, g, x1, g2);
       dec1.push_back(g1);
       dec2.push_back(g2);
       x1 = g1;
       x2 = g2;
     }
     auto n1 = new_tensor(ctx_, {M, Cd}, "dec1_norm"), n2 = new_tensor(ctx_, {M, Cd}, "dec2_norm");
-    record_norm(cs, ctx_, weights_, keys::kDecoderNorm, dec1.back(), n1);
-    record_norm(cs, ctx_, weights_, keys::kDecoderNorm, dec2.back(), n2);
+    record_norm(cs, weights_, keys::kDecoderNorm, dec1.back(), n1);
+    record_norm(cs, weights_, keys::kDecoderNorm, dec2.back(), n2);
     dec1.back() = n1;
     dec2.back() = n2;
   };
@@ -163,7 +163,7 @@ TensorMap Dust3rNetwork::forward_encoded(const DeviceTensor& enc1, const DeviceT
       raw[v] = new_tensor(ctx_, {g.batch, 4, H, W}, "head_raw");
       pts[v] = new_tensor(ctx_, {g.batch, H, W, 3}, "pts3d");
       conf[v] = new_tensor(ctx_, {g.batch, H, W}, "conf");
-      record_head(cs, ctx_, ws_, weights_, v == 0 ? keys::kHead1 : keys::kHead2, cfg_, g, v == 0 ? dec1 : dec2, raw[v]);
+      record_head(cs, ws_, weights_, v == 0 ? keys::kHead1 : keys::kHead2, cfg_, g, v == 0 ? dec1 : dec2, raw[v]);
       ops::record_postprocess(cs, raw[v], pts[v], conf[v]);
     }
   };
@@ -232,15 +232,15 @@ ReferenceSide Regist3RNetwork::reference_side(const HostTensor& img_ref, const H
   const int64_t M = g.rows(), Cd = cfg_.dec_embed_dim;
   side.enc = new_tensor(ctx_, {M, cfg_.enc_embed_dim}, "enc_ref");
   run_stage({kStageReferenceEncoder}, {{"reference encoder", [&](CommandStream& cs) {
-               record_encoder(cs, ctx_, ws_, weights_, EncoderNames::reference(), cfg_, g, side.input, side.enc);
+               record_encoder(cs, ws_, weights_, EncoderNames::reference(), cfg_, g, side.input, side.enc);
              }}});
   run_stage({kStageReferenceDecoder}, {{"reference decoder", [&](CommandStream& cs) {
                side.layers.push_back(new_tensor(ctx_, {M, Cd}, "ref_layer_0"));
-               record_linear_layer(cs, ctx_, weights_, keys::kRefDecoderEmbed, side.enc, side.layers[0]);
+               record_linear_layer(cs, weights_, keys::kRefDecoderEmbed, side.enc, side.layers[0]);
                const BlockShape shape{cfg_.dec_embed_dim, cfg_.dec_num_heads, cfg_.rope_base};
                for (int j = 0; j + 1 < cfg_.dec_depth; ++j) {
                  side.layers.push_back(new_tensor(ctx_, {M, Cd}, "ref_layer_" + std::to_string(j + 1)));
-                 record_block(cs, ctx_, ws_, weights_, keys::indexed(keys::kRefDecoderBlocks, j), shape, g,
+                 record_block(cs, ws_, weights_, keys::indexed(keys::kRefDecoderBlocks, j), shape, g,
                               side.layers[size_t(j)], side.layers[size_t(j + 1)]);
                }
              }}});
@@ -309,25 +309,25 @@ TensorMap Regist3RNetwork::register_targets(const std::vector<const ReferenceSid
     }
     dec = {enc};
     auto t = new_tensor(ctx_, {M, Cd}, "dec_embed");
-    record_linear_layer(cs, ctx_, weights_, keys::kDecoderEmbed, enc, t);
+    record_linear_layer(cs, weights_, keys::kDecoderEmbed, enc, t);
     const BlockShape shape{cfg_.dec_embed_dim, cfg_.dec_num_heads, cfg_.rope_base};
     for (int i = 0; i < D; ++i) {
       auto o = new_tensor(ctx_, {M, Cd}, "dec_" + std::to_string(i + 1));
       // Target block i cross-attends to reference output i (block 0 to the plain projection).
-      record_decoder_block(cs, ctx_, ws_, weights_, keys::indexed(keys::kDecoderBlocks, i), shape, g, t, g,
+      record_decoder_block(cs, ws_, weights_, keys::indexed(keys::kDecoderBlocks, i), shape, g, t, g,
                            R[size_t(i)], o);
       dec.push_back(o);
       t = o;
     }
     auto normed = new_tensor(ctx_, {M, Cd}, "dec_norm");
-    record_norm(cs, ctx_, weights_, keys::kDecoderNorm, dec.back(), normed);
+    record_norm(cs, weights_, keys::kDecoderNorm, dec.back(), normed);
     dec.back() = normed;
   };
   auto head = [&](CommandStream& cs) {
     raw = new_tensor(ctx_, {B, 4, H, W}, "head_raw");
     pts = new_tensor(ctx_, {B, H, W, 3}, "pts3d");
     conf = new_tensor(ctx_, {B, H, W}, "conf");
-    record_head(cs, ctx_, ws_, weights_, keys::kHead, cfg_, g, dec, raw);
+    record_head(cs, ws_, weights_, keys::kHead, cfg_, g, dec, raw);
     ops::record_postprocess(cs, raw, pts, conf);
   };
   run_stage({kStageTargetDecoder, kStageHead}, {{"target decoder", decoder}, {"head", head}});

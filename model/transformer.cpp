@@ -11,7 +11,7 @@
 
 namespace r3 {
 
-void record_norm(CommandStream& cs, Context& ctx, const DeviceWeights& w, const std::string& prefix,
+void record_norm(CommandStream& cs, const DeviceWeights& w, const std::string& prefix,
                  const DeviceTensor& x, const DeviceTensor& y) {
   ops::record_layer_norm(cs, x, w.get(keys::weight(prefix)), w.get(keys::bias(prefix)), y, kLayerNormEps);
 }
@@ -44,12 +44,12 @@ ops::RopeParams rope_params(Workspace& ws, const TokenGrid& g, int64_t row_strid
 }
 
 // x_out = x_in + proj(SelfAttention(norm(x_in))), norm weights under `norm`.
-void record_self_attention(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w,
+void record_self_attention(CommandStream& cs, Workspace& ws, const DeviceWeights& w,
                            const std::string& prefix, const std::string& norm, const BlockShape& s,
                            const TokenGrid& g, const DeviceTensor& x_in, const DeviceTensor& x_out) {
   const int64_t M = g.rows(), C = s.dim;
   auto xn = ws.get("norm", {M, C});
-  record_norm(cs, ctx, w, prefix + norm, x_in, xn);
+  record_norm(cs, w, prefix + norm, x_in, xn);
   auto qkv = ws.get("qkv", {M, 3 * C});
   ops::record_linear(cs, xn, linear_of(w, prefix + keys::kQkv), qkv, bias_of(w, prefix + keys::kQkv));
   // q and k are adjacent column ranges [0, C) and [C, 2C): one RoPE pass over 2 x heads.
@@ -62,12 +62,12 @@ void record_self_attention(CommandStream& cs, Context& ctx, Workspace& ws, const
 }
 
 // x_out = x_in + fc2(GELU(fc1(norm(x_in)))).
-void record_mlp(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
+void record_mlp(CommandStream& cs, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
                 const std::string& norm, const BlockShape& s, int64_t M, const DeviceTensor& x_in,
                 const DeviceTensor& x_out) {
   const int64_t C = s.dim;
   auto xn = ws.get("norm", {M, C});
-  record_norm(cs, ctx, w, prefix + norm, x_in, xn);
+  record_norm(cs, w, prefix + norm, x_in, xn);
   const auto& fc1 = linear_of(w, prefix + keys::kFc1);
   auto hidden = ws.get("hidden", {M, fc1.n});
   auto o1 = bias_of(w, prefix + keys::kFc1);
@@ -80,26 +80,26 @@ void record_mlp(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeig
 
 }  // namespace
 
-void record_block(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
+void record_block(CommandStream& cs, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
                   const BlockShape& s, const TokenGrid& g, const DeviceTensor& x_in, const DeviceTensor& x_out) {
   auto mid = ws.get("residual_a", {g.rows(), s.dim});
-  record_self_attention(cs, ctx, ws, w, prefix, keys::kNorm1, s, g, x_in, mid);
-  record_mlp(cs, ctx, ws, w, prefix, keys::kNorm2, s, g.rows(), mid, x_out);
+  record_self_attention(cs, ws, w, prefix, keys::kNorm1, s, g, x_in, mid);
+  record_mlp(cs, ws, w, prefix, keys::kNorm2, s, g.rows(), mid, x_out);
 }
 
-void record_decoder_block(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w,
+void record_decoder_block(CommandStream& cs, Workspace& ws, const DeviceWeights& w,
                           const std::string& prefix, const BlockShape& s, const TokenGrid& xg,
                           const DeviceTensor& x_in, const TokenGrid& yg, const DeviceTensor& y,
                           const DeviceTensor& x_out) {
   const int64_t M = xg.rows(), Mk = yg.rows(), C = s.dim;
   auto x1 = ws.get("residual_a", {M, C});
-  record_self_attention(cs, ctx, ws, w, prefix, keys::kNorm1, s, xg, x_in, x1);
+  record_self_attention(cs, ws, w, prefix, keys::kNorm1, s, xg, x_in, x1);
 
   // Cross-attention: queries from norm2(x1), keys and values from norm_y(y).
   auto yn = ws.get("norm_y", {Mk, C});
-  record_norm(cs, ctx, w, prefix + keys::kNormY, y, yn);
+  record_norm(cs, w, prefix + keys::kNormY, y, yn);
   auto xn = ws.get("norm", {M, C});
-  record_norm(cs, ctx, w, prefix + keys::kNorm2, x1, xn);
+  record_norm(cs, w, prefix + keys::kNorm2, x1, xn);
   auto q = ws.get("q", {M, C}), k = ws.get("k", {Mk, C}), v = ws.get("v", {Mk, C});
   ops::record_linear(cs, xn, linear_of(w, prefix + keys::kCrossQ), q, bias_of(w, prefix + keys::kCrossQ));
   ops::record_linear(cs, yn, linear_of(w, prefix + keys::kCrossK), k, bias_of(w, prefix + keys::kCrossK));
@@ -115,7 +115,7 @@ void record_decoder_block(CommandStream& cs, Context& ctx, Workspace& ws, const 
   o.residual = x1;
   ops::record_linear(cs, att, linear_of(w, prefix + keys::kCrossProj), x2, o);
 
-  record_mlp(cs, ctx, ws, w, prefix, keys::kNorm3, s, M, x2, x_out);
+  record_mlp(cs, ws, w, prefix, keys::kNorm3, s, M, x2, x_out);
 }
 
 }  // namespace r3

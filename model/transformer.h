@@ -27,18 +27,18 @@ struct BlockShape {
 constexpr float kLayerNormEps = 1e-6f;
 
 // x_out = Block(x_in); x_in and x_out are [rows, dim] and must not alias.
-void record_block(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
+void record_block(CommandStream& cs, Workspace& ws, const DeviceWeights& w, const std::string& prefix,
                   const BlockShape& shape, const TokenGrid& grid, const DeviceTensor& x_in,
                   const DeviceTensor& x_out);
 
 // x_out = DecoderBlock(x_in, memory y); y has the grid `y_grid` (same batch).
-void record_decoder_block(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w,
+void record_decoder_block(CommandStream& cs, Workspace& ws, const DeviceWeights& w,
                           const std::string& prefix, const BlockShape& shape, const TokenGrid& x_grid,
                           const DeviceTensor& x_in, const TokenGrid& y_grid, const DeviceTensor& y,
                           const DeviceTensor& x_out);
 
 // y = LayerNorm(x) with the affine parameters `prefix`weight / bias.
-void record_norm(CommandStream& cs, Context& ctx, const DeviceWeights& w, const std::string& prefix,
+void record_norm(CommandStream& cs, const DeviceWeights& w, const std::string& prefix,
                  const DeviceTensor& x, const DeviceTensor& y);
 
 }  // namespace r3

@@ -13,7 +13,7 @@
 namespace r3 {
 
 // img [B, Cin, H, W] -> out [B*N, enc_dim] (after the final norm).
-void record_encoder(CommandStream& cs, Context& ctx, Workspace& ws, const DeviceWeights& w, const EncoderNames& n,
+void record_encoder(CommandStream& cs, Workspace& ws, const DeviceWeights& w, const EncoderNames& n,
                     const ModelDescription& cfg, const TokenGrid& grid, const DeviceTensor& img,
                     const DeviceTensor& out);
 

@@ -49,7 +49,7 @@ const int OFF = (4 - PAD % 4) % 4;             // segment start within its first
 const int NV = (OFF + SEG + 3) / 4;            // aligned texels covering the segment
 
 layout(binding = 0) uniform textureBuffer X;   // [B, Cin, H, W]: RGBA32F if VEC_X, else R32F
-layout(binding = 1) uniform textureBuffer Wp;  // packed weight, RGBA32F (see above)
+layout(binding = 1) uniform textureBuffer Wp;  // packed weight, RGBA32F or RGBA16F (f16 weights; read as float)
 layout(binding = 2) uniform textureBuffer Bias;  // [Cout] R32F
 layout(binding = 3) uniform textureBuffer R;   // [B, Cout, Ho, Wo] residual: R32F, RGBA32F if VEC_Y
 layout(binding = 4) writeonly buffer Y { float y[]; };

@@ -23,6 +23,8 @@ std::string format_mib(uint64_t bytes) {
   return os.str();
 }
 
+std::string format_whole_mib(uint64_t bytes) { return std::to_string(bytes >> 20) + " MiB"; }
+
 std::string format_bytes(uint64_t bytes) {
   std::ostringstream os;
   os.precision(3);

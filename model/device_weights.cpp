@@ -221,8 +221,8 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
   } catch (const OutOfDeviceMemory& e) {
     evict(name, g);
     std::string hint = storage_ == WeightStorage::F32 ? "float16 weights or a smaller batch" : "a smaller batch or image size";
-    throw OutOfDeviceMemory("stage '" + name + "' needs " + format_mib(g.bytes) + " of weights (" + weight_storage_name(storage_) +
-                ") on the device, " + format_mib(ctx_.allocated_bytes()) + " of " + format_mib(ctx_.heap_budget()) +
+    throw OutOfDeviceMemory("stage '" + name + "' needs " + format_whole_mib(g.bytes) + " of weights (" + weight_storage_name(storage_) +
+                ") on the device, " + format_whole_mib(ctx_.allocated_bytes()) + " of " + format_whole_mib(ctx_.heap_budget()) +
                 " in use: " + e.what() + " (" + hint + " would need less)");
   } catch (...) {
     evict(name, g);  // nothing half-resident

@@ -1,8 +1,8 @@
 #include "model/networks.h"
 
+#include "model/architecture/pointmap_normalization.h"
 #include "model/architecture/weight_names.h"
 #include "model/architecture/weight_schema.h"
-#include "model/pointmap_normalization.h"
 
 #include <chrono>
 #include <cmath>
@@ -213,7 +213,7 @@ ReferenceSide Regist3RNetwork::reference_side(const HostTensor& img_ref, const H
   auto g = grid(B, H, W);
   ReferenceSide side;
   side.grid = g;
-  // Normalise the reference pointmap as Regist3R.inference does (model/pointmap_normalization.h).
+  // Normalise the reference pointmap as Regist3R.inference does (model/architecture/pointmap_normalization.h).
   auto img = img_ref.to_float(), pts = pts_ref.to_float(), conf = conf_ref.to_float();
   std::vector<float> pts_n(pts.size());
   side.norms = normalize_pointmaps(pts, int(B), pts_n);

@@ -16,9 +16,9 @@
 #include <vector>
 
 #include "model/architecture/model_description.h"
+#include "model/architecture/pointmap_normalization.h"
 #include "model/device_weights.h"
 #include "model/heads.h"
-#include "model/pointmap_normalization.h"
 #include "model/vit_encoder.h"
 #include "model/workspace.h"
 

@@ -5,8 +5,8 @@
 #include <sstream>
 
 #include "model/architecture/flops.h"
+#include "model/architecture/pointmap_normalization.h"
 #include "model/architecture/weight_schema.h"
-#include "model/pointmap_normalization.h"
 #include "pipeline/geometry/affinity.h"
 #include "pipeline/geometry/focal.h"
 #include "pipeline/geometry/point_cloud.h"

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <map>
 
-#include "model/pointmap_normalization.h"
+#include "model/architecture/pointmap_normalization.h"
 #include "pipeline/geometry/affinity.h"
 #include "pipeline/geometry/similarity_alignment.h"
 #include "pipeline/image/image_io.h"

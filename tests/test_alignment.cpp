@@ -10,7 +10,7 @@
 #include <Eigen/Eigenvalues>
 
 #include "core/error.h"
-#include "model/pointmap_normalization.h"
+#include "model/architecture/pointmap_normalization.h"
 #include "pipeline/geometry/similarity_alignment.h"
 
 namespace r3 {

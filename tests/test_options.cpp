@@ -16,12 +16,14 @@
 #include "model/random_weights.h"
 #include "pipeline/reconstruction.h"
 #include "pipeline/reconstruction_output.h"
+#include "tests/support/errors.h"
 #include "tests/support/golden.h"
 #include "tests/support/vulkan_env.h"
 #include "tools/flag_set.h"
 
 namespace fs = std::filesystem;
 using namespace r3;
+using r3::test::error_of;
 
 namespace {
 
@@ -163,16 +165,6 @@ const tools::FlagSet<DemoSettings>& demo_flags() {
           Flag{"verbose", "", "", "say more", [](DemoSettings& s, const std::string&) { s.verbose = true; }},
       });
   return flags;
-}
-
-// The message of the r3::Error `f` throws ("" when none).
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
 }
 
 TEST(FlagSet, UsageListsEveryDeclaredFlagWithValueAndDefault) {

@@ -17,10 +17,10 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "model/architecture/pointmap_normalization.h"
 #include "model/checkpoint/safetensors.h"
 #include "model/network_from_checkpoint.h"
 #include "model/networks.h"
-#include "model/pointmap_normalization.h"
 #include "pipeline/image/preprocess.h"
 #include "tests/support/golden.h"
 #include "tests/support/vulkan_env.h"

@@ -11,22 +11,15 @@
 #include "runtime/ops/op_util.h"
 #include "runtime/ops/shader_contracts.h"
 #include "runtime/runtime.h"
+#include "tests/support/errors.h"
 #include "tests/support/vulkan_env.h"
 
 using namespace r3;
+using r3::test::error_of;
 
 namespace {
 
 class RuntimeTest : public r3::test::VulkanTest {};
-
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
-}
 
 TEST_F(RuntimeTest, ReflectsGemmInterface) {
   auto iface = reflect_spirv(embedded_shader("gemm"), "gemm");

@@ -10,21 +10,14 @@
 #include "runtime/ops/kernel_tuner.h"
 #include "runtime/ops/linear.h"
 #include "runtime/tuning.h"
+#include "tests/support/errors.h"
 #include "tests/support/golden.h"
 #include "tests/support/vulkan_env.h"
 
 using namespace r3;
+using r3::test::error_of;
 
 namespace {
-
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "";
-}
 
 std::filesystem::path temp_file(const std::string& name) {
   auto dir = std::filesystem::temp_directory_path() / ("regist3r_test_tuning_" + std::to_string(::getpid()));

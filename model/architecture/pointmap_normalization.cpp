@@ -1,4 +1,4 @@
-#include "model/pointmap_normalization.h"
+#include "model/architecture/pointmap_normalization.h"
 
 #include <algorithm>
 #include <cmath>

@@ -128,8 +128,9 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
     bootstrap_root(dust3r, encoded, rec.tree, flops, maps, rec.flops_saved, progress);
     if (regist3r) {
       dust3r.release_device_memory();  // Regist3R's stages need the heap
-      register_with_regist3r(*regist3r, rec.images, encoded, rec.tree, opt, rec.batch, flops, maps, rec.flops_saved,
-                             progress);
+      rec.shared_target_encoder = opt.shared_target_encoder;
+      rec.regist3r_target_encodings = register_with_regist3r(*regist3r, rec.images, encoded, rec.tree, opt, rec.batch,
+                                                             flops, maps, rec.flops_saved, progress);
     } else {
       register_with_dust3r_dagger(dust3r, encoded, rec.tree, rec.batch, maps, progress);
     }

@@ -63,6 +63,7 @@ struct Reconstruction {
   bool focal_estimated = true;
   std::vector<PnpResult> poses;
   bool shared_target_encoder = false;     // Regist3R's target encoder == DUSt3R's (features reused)
+  int regist3r_target_encodings = 0;      // images Regist3R's own target encoder encoded (0 when reused)
   double flops_saved = 0;                 // by encoding once and reusing reference sides
   int batch = 0;                          // the batch size used
 };

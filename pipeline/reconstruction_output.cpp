@@ -97,6 +97,10 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
     meta["pnp_failed"] = failed.dump();
     meta["world_frame"] = "camera frame of the root image (OpenCV axes: x right, y down, z forward)";
     meta["focal_estimated"] = rec.focal_estimated ? "true" : "false";
+    // Whether registration reused the DUSt3R encoder features (real checkpoints
+    // share the target encoder), and how many images Regist3R encoded itself.
+    meta["target_encoder_shared"] = rec.shared_target_encoder ? "true" : "false";
+    meta["regist3r_target_encodings"] = std::to_string(rec.regist3r_target_encodings);
     write_safetensors((tmp / "scene.safetensors").string(),
                       {{"pts3d", HostTensor::from_floats({n, H, W, 3}, pts)},
                        {"conf", HostTensor::from_floats({n, H, W}, conf)},

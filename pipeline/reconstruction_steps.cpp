@@ -127,7 +127,7 @@ void bootstrap_root(Dust3rNetwork& dust3r, const EncodedImages& encoded, const R
   progress.end();
 }
 
-void register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedImage>& images,
+int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedImage>& images,
                             const EncodedImages& encoded, const RegistrationTree& tree,
                             const ReconstructionOptions& opt, int batch, const StageFlops& flops,
                             RegisteredPointmaps& maps, double& flops_saved, Progress& progress) {
@@ -138,10 +138,13 @@ void register_with_regist3r(Regist3RNetwork& net, const std::vector<Preprocessed
   std::map<int, ReferenceSide> sides;      // parent -> its reference side
   std::map<int, int> children_left;        // parent -> children not yet registered
   std::vector<DeviceTensor> reg_features(static_cast<size_t>(n));
+  int target_encodings = 0;
   auto target_features = [&](int i) -> const DeviceTensor& {
     if (opt.shared_target_encoder) return encoded.features[size_t(i)];
-    if (!reg_features[size_t(i)].valid())
+    if (!reg_features[size_t(i)].valid()) {
       reg_features[size_t(i)] = net.encode(net.upload_image(image_tensor(images[size_t(i)]), "image"));
+      ++target_encodings;
+    }
     return reg_features[size_t(i)];
   };
   if (opt.shared_target_encoder) flops_saved += double(to_register) * flops.target_encoder;
@@ -185,6 +188,7 @@ void register_with_regist3r(Regist3RNetwork& net, const std::vector<Preprocessed
     }
   }
   progress.end();
+  return target_encodings;
 }
 
 void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& encoded, const RegistrationTree& tree,
@@ -212,11 +216,9 @@ void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& enc
       auto out = dust3r.forward_encoded(gather(parents), gather(children), g);
       for (size_t k = 0; k < children.size(); ++k) {
         const int v = children[k], p = parents[k];
-        auto parent_local = sample_values(out.at("pts3d_1"), int64_t(k));
-        auto weights = sample_values(out.at("conf_1"), int64_t(k));
-        auto sim = umeyama_weighted(parent_local, maps.pts3d[size_t(p)], weights);
         auto child = sample_values(out.at("pts3d_2"), int64_t(k));
-        apply_similarity(sim, child);
+        align_pair_to_world(sample_values(out.at("pts3d_1"), int64_t(k)), sample_values(out.at("conf_1"), int64_t(k)),
+                            maps.pts3d[size_t(p)], child);
         maps.pts3d[size_t(v)] = std::move(child);
         maps.conf[size_t(v)] = sample_values(out.at("conf_2"), int64_t(k));
       }

@@ -67,7 +67,9 @@ void bootstrap_root(Dust3rNetwork& dust3r, const EncodedImages& encoded, const R
 // Regist3R registration, breadth-first by depth in batches of `batch`: each
 // parent's reference side is computed once for all its children; with
 // options.shared_target_encoder the DUSt3R features are the targets'.
-void register_with_regist3r(Regist3RNetwork& regist3r, const std::vector<PreprocessedImage>& images,
+// Returns how many images Regist3R's own target encoder encoded (0 when the
+// DUSt3R features were reused).
+int register_with_regist3r(Regist3RNetwork& regist3r, const std::vector<PreprocessedImage>& images,
                             const EncodedImages& encoded, const RegistrationTree& tree,
                             const ReconstructionOptions& options, int batch, const StageFlops& flops,
                             RegisteredPointmaps& maps, double& flops_saved, Progress& progress);

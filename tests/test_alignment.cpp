@@ -11,7 +11,9 @@
 
 #include "core/error.h"
 #include "model/architecture/pointmap_normalization.h"
+#include "model/checkpoint/safetensors.h"
 #include "pipeline/geometry/similarity_alignment.h"
+#include "tests/support/golden.h"
 
 namespace r3 {
 namespace {
@@ -340,6 +342,36 @@ TEST(PointmapNormalization, ConfidenceFeedbackAndErrors) {
   EXPECT_THROW(compute_pointmap_normalization(bad), Error);
   EXPECT_THROW(compute_pointmap_normalization(std::vector<float>{1, 2}), Error);
   EXPECT_THROW(compute_pointmap_normalization(std::vector<float>{}), Error);
+}
+
+// One DUSt3R-dagger step computed correctly (golden dust3r_dagger, from the
+// official DUSt3R outputs, the similarity in float64): our step fits s, R, t
+// to 1e-6 and puts the child in world coordinates to 1e-4. The official
+// infer_then_align applies R transposed; the golden rotation is far from
+// symmetric, so that mistake cannot pass here.
+TEST(DaggerGolden, MatchesTheCorrectInferThenAlignStep) {
+  R3_REQUIRE_GOLDEN(dir, "dust3r_dagger");
+  auto g = SafetensorsFile::open(dir + "/expected.safetensors");
+  const auto parent_pair = g.at("dust3r_pts3d_1").to_float(), parent_conf = g.at("dust3r_conf_1").to_float();
+  const auto parent_world = g.at("parent_world_pts3d").to_float();
+  auto child = g.at("dust3r_pts3d_2").to_float();
+  const Similarity3d sim = align_pair_to_world(parent_pair, parent_conf, parent_world, child);
+
+  const auto s = g.at("similarity_s").view<double>();
+  const auto R = g.at("similarity_R").view<double>();
+  const auto t = g.at("similarity_t").view<double>();
+  Eigen::Matrix3d R_gt;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) R_gt(r, c) = R[size_t(3 * r + c)];
+  const Eigen::Vector3d t_gt(t[0], t[1], t[2]);
+  ASSERT_GT((R_gt - R_gt.transpose()).cwiseAbs().maxCoeff(), 1e-3) << "the case cannot tell R from R^T";
+  EXPECT_NEAR(sim.scale, s[0], 1e-6 * std::abs(s[0]));
+  EXPECT_LE((sim.rotation - R_gt).cwiseAbs().maxCoeff(), 1e-6) << sim.rotation << "\nvs\n" << R_gt;
+  EXPECT_LE((sim.translation - t_gt).norm(), 1e-6 * std::max(1.0, t_gt.norm())) << sim.translation.transpose();
+
+  const auto expected = g.at("child_world_pts3d").to_float();
+  const auto cmp = r3::test::compare(child, expected);
+  EXPECT_TRUE(cmp.within(1e-4)) << cmp.str();
 }
 
 }  // namespace

@@ -119,4 +119,11 @@ void apply_similarity(const Similarity3d& sim, std::span<float> xyz) {
   }
 }
 
+Similarity3d align_pair_to_world(std::span<const float> parent_pair_xyz, std::span<const float> parent_pair_conf,
+                                 std::span<const float> parent_world_xyz, std::span<float> child_pair_xyz) {
+  const Similarity3d sim = umeyama_weighted(parent_pair_xyz, parent_world_xyz, parent_pair_conf);
+  apply_similarity(sim, child_pair_xyz);
+  return sim;
+}
+
 }  // namespace r3

@@ -47,4 +47,12 @@ Similarity3d umeyama_weighted(std::span<const float> src_xyz, std::span<const fl
 // Applies s R x + t to a flat xyz array in place.
 void apply_similarity(const Similarity3d& sim, std::span<float> xyz);
 
+// One infer-then-align step (the DUSt3R-dagger baseline): DUSt3R on (parent,
+// child) gives both pointmaps in the pair's frame; the similarity fitted from
+// the parent's pair-frame pointmap to its world pointmap, weighted by the
+// pair's parent confidence, is applied to the child's pair-frame pointmap,
+// which is then in world coordinates. Returns the similarity.
+Similarity3d align_pair_to_world(std::span<const float> parent_pair_xyz, std::span<const float> parent_pair_conf,
+                                 std::span<const float> parent_world_xyz, std::span<float> child_pair_xyz);
+
 }  // namespace r3

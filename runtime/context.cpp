@@ -336,7 +336,9 @@ std::vector<DeviceInfo> Context::list_devices() {
 }
 
 Context::Context(const ContextOptions& options) {
-  const bool validation = options.validation || env_true("REGIST3R_VALIDATION");
+  const char* validation_env = std::getenv("REGIST3R_VALIDATION");
+  validation_fatal_ = options.validation_fatal || (validation_env && std::string(validation_env) == "fatal");
+  const bool validation = options.validation || validation_fatal_ || env_true("REGIST3R_VALIDATION");
   bool debug_utils = false;
   instance_ = create_instance(validation, &debug_utils);
   try {
@@ -533,6 +535,11 @@ VKAPI_ATTR VkBool32 VKAPI_CALL Context::debug_callback(VkDebugUtilsMessageSeveri
     self->messages_.push_back(msg);
   }
   std::fprintf(stderr, "[vulkan validation] %s\n", msg.c_str());
+  if (self->validation_fatal_) {
+    std::fprintf(stderr, "regist3r: ending on a Vulkan validation message (REGIST3R_VALIDATION=fatal)\n");
+    std::fflush(stderr);
+    std::_Exit(kValidationExitCode);
+  }
   return VK_FALSE;
 }
 

@@ -69,12 +69,21 @@ struct DeviceInfo {
   std::string summary() const;  // multi-line capability report
 };
 
+// The exit code of a process ended by a validation message under
+// ContextOptions::validation_fatal.
+inline constexpr int kValidationExitCode = 70;
+
 struct ContextOptions {
   // Device index ("0") or case-insensitive name substring ("llvmpipe"); empty:
   // $REGIST3R_DEVICE, else the first discrete GPU, then integrated, virtual, CPU.
   std::string device;
   // Khronos validation layer (also enabled by REGIST3R_VALIDATION=1).
   bool validation = false;
+  // Validation on, and any message ends the process at once with the message
+  // on stderr and exit code kValidationExitCode (REGIST3R_VALIDATION=fatal):
+  // for test runs of the command line, where a message would otherwise only
+  // be printed.
+  bool validation_fatal = false;
   // On-disk VkPipelineCache; empty: $REGIST3R_PIPELINE_CACHE, else
   // $XDG_CACHE_HOME/regist3r (or ~/.cache/regist3r); "off" disables it.
   std::string pipeline_cache_path;
@@ -160,6 +169,7 @@ class Context {
 
   VkInstance instance_ = VK_NULL_HANDLE;
   VkDebugUtilsMessengerEXT messenger_ = VK_NULL_HANDLE;
+  bool validation_fatal_ = false;
   VkPhysicalDevice physical_ = VK_NULL_HANDLE;
   VkDevice device_ = VK_NULL_HANDLE;
   VkQueue queue_ = VK_NULL_HANDLE;

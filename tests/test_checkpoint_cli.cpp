@@ -10,6 +10,7 @@
 
 #include "model/checkpoint/checkpoint.h"
 #include "tests/checkpoint_fixtures.h"
+#include "tests/support/golden.h"
 
 using namespace r3;
 
@@ -21,7 +22,7 @@ struct CommandResult {
 };
 
 CommandResult run(const std::string& args) {
-  const std::string cmd = std::string(REGIST3R_BINARY) + " " + args + " 2>&1";
+  const std::string cmd = r3::test::regist3r_command() + " " + args + " 2>&1";
   FILE* p = popen(cmd.c_str(), "r");
   CommandResult r{-1, ""};
   if (!p) return r;

@@ -18,7 +18,7 @@ namespace {
 TEST(ForwardCli, WritesGoldenNamedOutputs) {
   R3_REQUIRE_GOLDEN(dir, "dust3r_tiny");
   auto out = fs::temp_directory_path() / ("r3_forward_" + std::to_string(::getpid()) + ".safetensors");
-  std::string cmd = std::string(REGIST3R_BINARY) + " forward --intermediates --model '" + dir + "/model.pth' --inputs '" +
+  std::string cmd = r3::test::regist3r_command() + " forward --intermediates --model '" + dir + "/model.pth' --inputs '" +
                     dir + "/inputs.safetensors' --output '" + out.string() + "' 2>/dev/null";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
   auto got = SafetensorsFile::open(out.string());
@@ -36,7 +36,7 @@ TEST(ForwardCli, MissingInputIsNamed) {
   auto out = log.string() + ".safetensors";
   // Regist3R inputs for a DUSt3R model: img1 is missing.
   R3_REQUIRE_GOLDEN(rin, "regist3r_tiny/inputs.safetensors");
-  std::string cmd = std::string(REGIST3R_BINARY) + " forward --model '" + dir + "/model.pth' --inputs '" + rin +
+  std::string cmd = r3::test::regist3r_command() + " forward --model '" + dir + "/model.pth' --inputs '" + rin +
                     "' --output '" + out + "' > '" + log.string() + "' 2>&1";
   EXPECT_NE(std::system(cmd.c_str()), 0);
   std::ifstream in(log);

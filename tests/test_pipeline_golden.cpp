@@ -76,7 +76,7 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
                                           std::to_string(::getpid()));
   fs::remove_all(out);
   auto info = nlohmann::json::parse(std::ifstream(dir + "/case.json"));
-  std::string cmd = std::string(REGIST3R_BINARY) + " reconstruct --quiet --size 224 --tree " + c.tree +
+  std::string cmd = r3::test::regist3r_command() + " reconstruct --quiet --size 224 --tree " + c.tree +
                      " --compress " + std::to_string(c.compress) + " --weights " + c.weights + " --dust3r " + quote(dust3r) + " --regist3r " +
                     quote(regist3r) + " --output " + quote(out.string()) +
                     (c.batch ? " --batch " + std::to_string(c.batch) : std::string()) + " --images";

@@ -32,7 +32,7 @@ struct RunResult {
 // `env`: variable assignments put before the command ("A=1 B=2 ").
 RunResult run(const std::string& args, const std::string& env = "") {
   auto log = fs::temp_directory_path() / ("r3_cli_" + std::to_string(::getpid()) + ".log");
-  std::string cmd = env + std::string(REGIST3R_BINARY) + " reconstruct " + args + " > '" + log.string() + "' 2>&1";
+  std::string cmd = env + r3::test::regist3r_command() + " reconstruct " + args + " > '" + log.string() + "' 2>&1";
   RunResult r;
   r.status = std::system(cmd.c_str());
   std::ifstream in(log);

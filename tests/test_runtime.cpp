@@ -253,4 +253,29 @@ TEST(PipelineCache, WrittenAndReused) {
   std::filesystem::remove_all(dir);
 }
 
+// REGIST3R_VALIDATION=fatal (ContextOptions::validation_fatal), which the
+// command-line tests run under: a message, here one submitted through
+// VK_EXT_debug_utils as the validation layer would send it, ends the process
+// with the message and kValidationExitCode.
+TEST(ValidationFatal, AnyMessageEndsTheProcessWithTheMessage) {
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  EXPECT_EXIT(
+      {
+        ContextOptions o;
+        o.validation_fatal = true;
+        o.pipeline_cache_path = "off";
+        o.tuning_path = "off";
+        Context ctx(o);
+        auto submit = reinterpret_cast<PFN_vkSubmitDebugUtilsMessageEXT>(
+            vkGetInstanceProcAddr(ctx.instance(), "vkSubmitDebugUtilsMessageEXT"));
+        if (!ctx.validation_enabled() || !submit) std::_Exit(1);
+        VkDebugUtilsMessengerCallbackDataEXT data{VK_STRUCTURE_TYPE_DEBUG_UTILS_MESSENGER_CALLBACK_DATA_EXT};
+        data.pMessage = "a message submitted by the test";
+        submit(ctx.instance(), VK_DEBUG_UTILS_MESSAGE_SEVERITY_ERROR_BIT_EXT,
+               VK_DEBUG_UTILS_MESSAGE_TYPE_VALIDATION_BIT_EXT, &data);
+        std::_Exit(0);  // not reached when the message ends the process
+      },
+      ::testing::ExitedWithCode(kValidationExitCode), "a message submitted by the test");
+}
+
 }  // namespace

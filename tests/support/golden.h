@@ -15,6 +15,11 @@ bool in_ci();
 // Path of a file or folder under the golden dir; empty if it does not exist.
 std::string golden_path(const std::string& rel);
 
+// The `regist3r` binary as the command-line tests start it: under
+// REGIST3R_VALIDATION=fatal, so any Vulkan validation message fails the run
+// (a non-zero exit with the message) instead of only being printed.
+inline std::string regist3r_command() { return std::string("REGIST3R_VALIDATION=fatal ") + REGIST3R_BINARY; }
+
 struct Comparison {
   double rel = 0;           // ||out - exp|| / ||exp||
   double rel_centered = 0;  // ||out - exp|| / ||exp - mean(exp)||

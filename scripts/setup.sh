@@ -19,7 +19,6 @@ PACKAGES=(
   libstb-dev                       # stb_image_write for small image outputs
   nlohmann-json3-dev               # JSON (safetensors headers, configs, cameras.json)
   libgtest-dev googletest          # unit tests
-  zlib1g-dev                       # deflate-compressed zip entries in checkpoints
   colmap                           # tests read our COLMAP export back with `colmap model_analyzer`
 )
 

@@ -284,54 +284,6 @@ TEST_F(AttentionTest, ComposedCrossAttentionMatchesCroco) {
   EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
 }
 
-// Real-model shape: encoder self-attention, 16 heads x 768 x 768 x 64
-// (2.42 GFLOP). Run with --gtest_also_run_disabled_tests and
-// REGIST3R_TEST_VALIDATION=0. R3_ATTN_CFGS="16x4,8x4" (queries per invocation
-// x key block) times several tilings in alternating rounds (robust to load);
-// R3_ATTN_N changes the token count.
-TEST_F(AttentionTest, DISABLED_TimingModelShape) {
-  const int64_t H = 16, D = 64, C = H * D;
-  const int64_t N = std::getenv("R3_ATTN_N") ? std::atoi(std::getenv("R3_ATTN_N")) : 768;
-  ops::AttentionParams a = ops::self_attention_params(1, N, H, D);
-  std::vector
-<std::pair<int, int>> cfgs;
-  if (const char* e = std::getenv("R3_ATTN_CFGS")) {
-    std::string str = e;
-    for (size_t pos = 0; pos < str.size();) {
-      size_t comma = str.find(',', pos);
-      std::string item = str.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
-      size_t x = item.find('x');
-      if (x != std::string::npos) cfgs.push_back({std::atoi(item.substr(0, x).c_str()), std::atoi(item.substr(x + 1).c_str())});
-      if (comma == std::string::npos) break;
-      pos = comma + 1;
-    }
-  }
-  if (cfgs.empty()) cfgs.push_back({a.queries_per_invocation, a.key_block});
-  auto qkv = r3::test::upload({N, 3 * C}, r3::test::random_floats(size_t(N * 3 * C), 1));
-  auto out = r3::test::poisoned({N, C});
-  CommandStream cs(ctx(), true);
-  std::vector<std::vector<double>> ms(cfgs.size());
-  std::vector<double> first_ms(cfgs.size());
-  for (int rep = 0; rep < 6; ++rep)
-    for (size_t c = 0; c < cfgs.size(); ++c) {
-      a.queries_per_invocation = cfgs[c].first;
-      a.key_block = cfgs[c].second;
-      auto t0 = std::chrono::steady_clock::now();
-      ops::record_attention(cs, qkv, qkv, qkv, out, a);
-      cs.submit_and_wait();
-      if (rep == 0) first_ms[c] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-      else ms[c].push_back(cs.timings().at(0).ms);
-    }
-  const double gflop = ops::attention_flops(a) * 1e-9;
-  for (size_t c = 0; c < cfgs.size(); ++c) {
-    std::sort(ms[c].begin(), ms[c].end());
-    std::printf("attention %lldx%lldx%lldx%lld (TQ=%d KB=%d): median %.2f ms, min %.2f ms (%.1f GFLOP/s at min); "
-                "first run incl. pipeline build and JIT %.0f ms\n",
-                (long long)H, (long long)N, (long long)N, (long long)D, cfgs[c].first, cfgs[c].second,
-                ms[c][ms[c].size() / 2], ms[c][0], gflop / (ms[c][0] * 1e-3), first_ms[c]);
-  }
-}
-
 }  // namespace
 
 // Every tiling the tuner may choose (runtime/ops/kernel_tuner.h) is correct:

@@ -221,60 +221,6 @@ TEST_F(Conv2dTest, RejectsBadShapes) {
   EXPECT_EQ(cs.pending(), 0u);
 }
 
-}  // namespace
-
-// Timings of the real DPT head convolutions at 512x384 (h=24, w=32). Run with
-// REGIST3R_TEST_VALIDATION=0 ./test_conv2d --gtest_also_run_disabled_tests --gtest_filter='*Timing*'
-namespace {
-
-double median_ms(Context& ctx, const std::function<void(CommandStream&)>& record, int reps = 3) {
-  std::vector<double> ms;
-  for (int r = 0; r <= reps; ++r) {
-    CommandStream cs(ctx, true);
-    record(cs);
-    cs.submit_and_wait();
-    if (r > 0) ms.push_back(cs.last_submit_gpu_ms());  // the first run warms caches and the pipeline
-  }
-  std::sort(ms.begin(), ms.end());
-  return ms[ms.size() / 2];
-}
-
-TEST_F(Conv2dTest, DISABLED_RealShapeTimings) {
-  struct Shape {
-    const char* what;
-    int64_t Cin, H, W, Cout, k;
-    int stride, pad;
-    bool relu;
-  };
-  const Shape shapes[] = {
-      {"refinenet2 RCU conv 256->256 3x3 @96x128", 256, 96, 128, 256, 3, 1, 1, true},
-      {"head.0 conv 256->128 3x3 @192x256", 256, 192, 256, 128, 3, 1, 1, false},
-      {"head.2 conv 128->128 3x3 @384x512", 128, 384, 512, 128, 3, 1, 1, false},
-      {"refinenet1 out_conv 256->256 1x1 @192x256", 256, 192, 256, 256, 1, 1, 0, false},
-      {"act_postprocess.3 conv 768->768 3x3 s2 @24x32", 768, 24, 32, 768, 3, 2, 1, false},
-      {"layer4_rn conv 768->256 3x3 @12x16", 768, 12, 16, 256, 3, 1, 1, false},
-      {"head.4 conv 128->4 1x1 relu @384x512", 128, 384, 512, 4, 1, 1, 0, true},
-  };
-  for (const auto& s : shapes) {
-    const int64_t Ho = ops::conv2d_output_size(s.H, s.k, s.stride, s.pad), Wo = ops::conv2d_output_size(s.W, s.k, s.stride, s.pad);
-    auto dx = r3::test::upload({1, s.Cin, s.H, s.W}, r3::test::random_floats(size_t(s.Cin * s.H * s.W), 1));
-    auto dw = r3::test::upload({s.Cout, s.Cin, s.k, s.k}, r3::test::random_floats(size_t(s.Cout * s.Cin * s.k * s.k), 2, -0.05f, 0.05f));
-    auto db = r3::test::upload({s.Cout}, r3::test::random_floats(size_t(s.Cout), 3));
-    auto dy = DeviceTensor::create(ctx(), {1, s.Cout, Ho, Wo}, DType::F32, "y");
-    ops::Conv2dParams prm{s.stride, s.pad, s.relu, nullptr};
-    CommandStream pack(ctx());
-    const auto pw = ops::record_pack_conv2d_weight(pack, dw);
-    pack.submit_and_wait();
-    const double ms = median_ms(ctx(), [&](CommandStream& cs) { ops::record_conv2d(cs, dx, pw, &db, dy, prm); });
-    const double gflop = 2.0 * double(s.Cout * Ho * Wo) * double(s.Cin * s.k * s.k) * 1e-9;
-    std::printf("%-50s %9.2f ms  %6.2f GFLOP  %6.1f GFLOP/s\n", s.what, ms, gflop, gflop / (ms * 1e-3));
-  }
-}
-
-}  // namespace
-
-namespace {
-
 TEST_F(Conv2dTest, SplitsBatchesLargerThanOneBinding) {
   // Batches whose tensors pass the binding limit (maxStorageBufferRange, 128 MiB
   // on lavapipe; lowered here to keep the test small) run as one dispatch per

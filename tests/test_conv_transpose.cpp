@@ -77,29 +77,3 @@ TEST_F(ConvTransposeTest, RejectsBadShapes) {
 }
 
 }  // namespace
-
-// Timings of the DPT head's transposed convs at 512x384 (h=24, w=32). Run with
-// REGIST3R_TEST_VALIDATION=0 ./test_conv_transpose --gtest_also_run_disabled_tests --gtest_filter='*Timing*'
-namespace {
-TEST_F(ConvTransposeTest, DISABLED_RealShapeTimings) {
-  struct Shape { int64_t C; int s; };
-  for (const Shape sh : {Shape{96, 4}, Shape{192, 2}}) {
-    const int64_t H = 24, W = 32;
-    auto dx = r3::test::upload({1, sh.C, H, W}, r3::test::random_floats(size_t(sh.C * H * W), 1));
-    auto dw = r3::test::upload({sh.C, sh.C, sh.s, sh.s}, r3::test::random_floats(size_t(sh.C * sh.C * sh.s * sh.s), 2));
-    auto db = r3::test::upload({sh.C}, r3::test::random_floats(size_t(sh.C), 3));
-    auto dy = DeviceTensor::create(ctx(), {1, sh.C, H * sh.s, W * sh.s}, DType::F32, "y");
-    std::vector<double> ms;
-    for (int r = 0; r < 4; ++r) {
-      CommandStream cs(ctx(), true);
-      ops::record_conv_transpose(cs, dx, dw, &db, dy, sh.s);
-      cs.submit_and_wait();
-      if (r > 0) ms.push_back(cs.timings().at(0).ms);
-    }
-    std::sort(ms.begin(), ms.end());
-    const double gflop = 2.0 * double(sh.C * sh.C * sh.s * sh.s * H * W) * 1e-9;
-    std::printf("conv_transpose %lld->%lld s%d @24x32: %8.2f ms  %5.2f GFLOP  %6.1f GFLOP/s\n", (long long)sh.C,
-                (long long)sh.C, sh.s, ms[1], gflop, gflop / (ms[1] * 1e-3));
-  }
-}
-}  // namespace

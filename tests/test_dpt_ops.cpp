@@ -198,36 +198,3 @@ TEST_F(DptOpsTest, Relu) {
 
 }  // namespace
 
-// Timings of the layout ops at the real 512x384 shapes (h=24, w=32). Run with
-// REGIST3R_TEST_VALIDATION=0 ./test_dpt_ops --gtest_also_run_disabled_tests --gtest_filter='*Timing*'
-namespace {
-double median_ms(Context& ctx, const std::function<void(CommandStream&)>& record) {
-  std::vector<double> ms;
-  for (int r = 0; r < 4; ++r) {
-    CommandStream cs(ctx, true);
-    record(cs);
-    cs.submit_and_wait();
-    if (r > 0) ms.push_back(cs.timings().at(0).ms);
-  }
-  std::sort(ms.begin(), ms.end());
-  return ms[1];
-}
-
-TEST_F(DptOpsTest, DISABLED_RealShapeTimings) {
-  struct Up { int64_t C, H, W; };
-  for (const Up u : {Up{256, 96, 128}, Up{128, 192, 256}}) {
-    auto dx = DeviceTensor::create(ctx(), {1, u.C, u.H, u.W}, DType::F32, "x");
-    auto dy = DeviceTensor::create(ctx(), {1, u.C, 2 * u.H, 2 * u.W}, DType::F32, "y");
-    const double ms = median_ms(ctx(), [&](CommandStream& cs) { ops::record_upsample_bilinear2x(cs, dx, dy); });
-    std::printf("upsample_bilinear2x %lldx%lldx%lld: %8.2f ms  %6.1f MB/s written\n", (long long)u.C, (long long)u.H,
-                (long long)u.W, ms, double(dy.bytes()) / (ms * 1e3));
-  }
-  auto tok = DeviceTensor::create(ctx(), {1, 768, 1024}, DType::F32, "tokens");
-  auto nchw = DeviceTensor::create(ctx(), {1, 1024, 24, 32}, DType::F32, "nchw");
-  std::printf("tokens_to_nchw 768x1024: %8.2f ms\n",
-              median_ms(ctx(), [&](CommandStream& cs) { ops::record_tokens_to_nchw(cs, tok, nchw); }));
-  auto img = DeviceTensor::create(ctx(), {1, 4, 384, 512}, DType::F32, "img");
-  std::printf("pixel_shuffle 768x1024 -> 4x384x512: %8.2f ms\n",
-              median_ms(ctx(), [&](CommandStream& cs) { ops::record_pixel_shuffle(cs, tok, img, 16); }));
-}
-}  // namespace

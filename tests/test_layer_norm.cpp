@@ -158,23 +158,4 @@ TEST_F(LayerNormTest, RejectsMismatchedShapes) {
   EXPECT_THROW(ops::record_layer_norm(cs, dx, dg8, db, dy_bad, 1e-6f), Error);
 }
 
-// Real-model shape (encoder LayerNorm, 768 tokens x 1024). Run with
-// --gtest_also_run_disabled_tests and REGIST3R_TEST_VALIDATION=0.
-TEST_F(LayerNormTest, DISABLED_TimingModelShape) {
-  const int64_t M = 768, C = 1024;
-  auto dx = r3::test::upload({M, C}, r3::test::random_floats(size_t(M * C), 1));
-  auto dg = r3::test::upload({C}, r3::test::random_floats(size_t(C), 2));
-  auto db = r3::test::upload({C}, r3::test::random_floats(size_t(C), 3));
-  auto dy = r3::test::poisoned({M, C});
-  CommandStream cs(ctx(), true);
-  std::vector<double> ms;
-  for (int rep = 0; rep < 7; ++rep) {
-    ops::record_layer_norm(cs, dx, dg, db, dy, 1e-6f);
-    cs.submit_and_wait();
-    if (rep > 0) ms.push_back(cs.timings().at(0).ms);
-  }
-  std::sort(ms.begin(), ms.end());
-  std::printf("layer_norm %lldx%lld: median %.3f ms (min %.3f)\n", (long long)M, (long long)C, ms[ms.size() / 2], ms[0]);
-}
-
 }  // namespace

@@ -394,59 +394,6 @@ TEST_F(GemmVariantTest, SharedMemoryRefusesTilesOverTheDeviceLimit) {
 
 namespace {
 
-// Timing of tiled-kernel variants (run with --gtest_also_run_disabled_tests).
-TEST_F(PackedLinearTest, DISABLED_TimeVariants) {
-  for (auto [M, K, N] : {std::tuple<int64_t, int64_t, int64_t>{768, 1024, 1024}, {196, 1024, 1024}}) {
-    auto x = r3::test::random_floats(size_t(M * K), 1);
-    auto w = r3::test::random_floats(size_t(N * K), 2, -0.1f, 0.1f);
-    auto dx = r3::test::upload({M, K}, x), dw = r3::test::upload({N, K}, w);
-    auto pw = ops::upload_packed_linear_weight(ctx(), w, N, K);
-    auto dy = r3::test::poisoned({M, N});
-    {  // The kernel before the tiled one: gemm.comp, 4x4 tiles, RGBA loads of W [N, K].
-      using S = ops::GemmSpec;
-      SpecConstants sc;
-      sc.set(S::LocalSize, 64).set(S::TileM, 4).set(S::TileN, 4).set(S::Vec4, 1).set(S::HasBias, 0)
-          .set(S::Activation, 0).set(S::HasResidual, 0);
-      const Kernel& k = ctx().kernels().get("gemm", sc);
-      const ops::GemmPush push{int32_t(M), int32_t(N), int32_t(K), int32_t(N / 4)};
-      std::vector<double> ms;
-      for (int rep = 0; rep < 4; ++rep) {
-        CommandStream cs(ctx());
-        cs.dispatch(k,
-                    {bind(dx, VK_FORMAT_R32G32B32A32_SFLOAT), bind(dw, VK_FORMAT_R32G32B32A32_SFLOAT),
-                     ops::bind_optional(ctx(), nullptr), ops::bind_optional(ctx(), nullptr), bind(dy)},
-                    push, ops::linear_groups(ctx(), M / 4 * (N / 4), 64), "legacy gemm");
-        auto t0 = std::chrono::steady_clock::now();
-        cs.submit_and_wait();
-        ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-      }
-      std::sort(ms.begin() + 1, ms.end());
-      std::printf("%4ldx%4ldx%4ld %-18s %8.2f ms %6.1f GFLOP/s\n", long(M), long(K), long(N), "legacy 4x4", ms[2],
-                  2.0 * M * N * K / ms[2] * 1e-6);
-    }
-    struct V { const char* name; bool packed; int tm, tn, il; };
-    for (V v : {V{"raw", false, 0, 16, 0}, V{"raw-il", false, 0, 16, 1}, V{"packed", true, 0, 16, 0},
-                V{"packed-il", true, 0, 16, 1}, V{"packed 8x8 il (GPU)", true, 8, 8, 1},
-                V{"packed 14x16 il", true, 14, 16, 1}, V{"packed 16x16 il", true, 16, 16, 1},
-                V{"packed 24x16 il", true, 24, 16, 1}, V{"packed 28x16 il", true, 28, 16, 1}}) {
-      ops::LinearOptions o;
-      o.tile_m = v.tm, o.tile_n = v.tn, o.interleave = v.il;
-      std::vector<double> ms;
-      for (int rep = 0; rep < 4; ++rep) {
-        CommandStream cs(ctx());
-        if (v.packed) ops::record_linear(cs, dx, pw, dy, o);
-        else ops::record_linear(cs, dx, dw, dy, o);
-        auto t0 = std::chrono::steady_clock::now();
-        cs.submit_and_wait();
-        ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-      }
-      std::sort(ms.begin() + 1, ms.end());
-      std::printf("%4ldx%4ldx%4ld %-18s %8.2f ms %6.1f GFLOP/s\n", long(M), long(K), long(N), v.name, ms[2],
-                  2.0 * M * N * K / ms[2] * 1e-6);
-    }
-  }
-}
-
 }  // namespace
 
 namespace {

@@ -79,28 +79,3 @@ TEST_F(PatchEmbedTest, RejectsBadShapes) {
 }
 
 }  // namespace
-
-// Timing of the real encoder patch embedding at 512x384. Run with
-// REGIST3R_TEST_VALIDATION=0 ./test_patch_embed --gtest_also_run_disabled_tests --gtest_filter='*Timing*'
-namespace {
-TEST_F(PatchEmbedTest, DISABLED_RealShapeTiming) {
-  for (int64_t Cin : {3, 7}) {
-    const int64_t H = 384, W = 512, C = 1024, N = (H / 16) * (W / 16);
-    auto dx = r3::test::upload({1, Cin, H, W}, r3::test::random_floats(size_t(Cin * H * W), 1));
-    auto dw = r3::test::upload({C, Cin, 16, 16}, r3::test::random_floats(size_t(C * Cin * 256), 2, -0.05f, 0.05f));
-    auto db = r3::test::upload({C}, r3::test::random_floats(size_t(C), 3));
-    auto dy = DeviceTensor::create(ctx(), {1, N, C}, DType::F32, "tokens");
-    std::vector<double> ms;
-    for (int r = 0; r < 4; ++r) {
-      CommandStream cs(ctx(), true);
-      ops::record_patch_embed(cs, dx, dw, db, dy);
-      cs.submit_and_wait();
-      if (r > 0) ms.push_back(cs.timings().at(0).ms);
-    }
-    std::sort(ms.begin(), ms.end());
-    const double gflop = 2.0 * double(N * C) * double(Cin * 256) * 1e-9;
-    std::printf("patch_embed %lld->1024 @384x512: %8.2f ms  %5.2f GFLOP  %6.1f GFLOP/s\n", (long long)Cin, ms[1], gflop,
-                gflop / (ms[1] * 1e-3));
-  }
-}
-}  // namespace

@@ -105,18 +105,3 @@ TEST_F(PostprocessTest, RejectsBadShapes) {
 }
 
 }  // namespace
-
-// REGIST3R_TEST_VALIDATION=0 ./test_postprocess --gtest_also_run_disabled_tests --gtest_filter='*Timing*'
-namespace {
-TEST_F(PostprocessTest, DISABLED_RealShapeTiming) {
-  auto dx = r3::test::upload({1, 4, 384, 512}, r3::test::random_floats(size_t(4 * 384 * 512), 1));
-  auto dp = DeviceTensor::create(ctx(), {1, 384, 512, 3}, DType::F32, "pts");
-  auto dc = DeviceTensor::create(ctx(), {1, 384, 512}, DType::F32, "conf");
-  for (int r = 0; r < 3; ++r) {
-    CommandStream cs(ctx(), true);
-    ops::record_postprocess(cs, dx, dp, dc);
-    cs.submit_and_wait();
-    if (r == 2) std::printf("postprocess 384x512: %8.2f ms\n", cs.timings().at(0).ms);
-  }
-}
-}  // namespace

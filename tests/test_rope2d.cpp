@@ -161,32 +161,4 @@ TEST_F(Rope2dTest, RejectsBadParams) {
   EXPECT_THROW(ops::record_rope2d(cs, dt, bad), Error);
 }
 
-// Real-model shape: q and k of a fused qkv [768, 3072] (16 heads x 64, 24x32
-// grid), as one dispatch over the 32 q and k heads and as two dispatches.
-TEST_F(Rope2dTest, DISABLED_TimingModelShape) {
-  RopeCase c{1, 24, 32, 32, 64, 3072, 0};
-  auto p = params_of(c);
-  auto dt = r3::test::upload({768, 3072}, r3::test::random_floats(768 * 3072, 1));
-  auto table = ops::make_rope2d_table(ctx(), 32, 64, 100.f);
-  p.table = &table;
-  auto pq = p, pk = p;
-  pq.num_heads = pk.num_heads = 16;
-  pk.col_offset = 1024;
-  CommandStream cs(ctx(), true);
-  std::vector<double> one, two;
-  for (int rep = 0; rep < 9; ++rep) {
-    ops::record_rope2d(cs, dt, p);
-    cs.submit_and_wait();
-    if (rep > 0) one.push_back(cs.timings().at(0).ms);
-    ops::record_rope2d(cs, dt, pq);
-    ops::record_rope2d(cs, dt, pk);
-    cs.submit_and_wait();
-    if (rep > 0) two.push_back(cs.timings().at(0).ms + cs.timings().at(1).ms);
-  }
-  std::sort(one.begin(), one.end());
-  std::sort(two.begin(), two.end());
-  std::printf("rope2d q+k on 768x3072: one dispatch median %.3f ms (min %.3f); q and k apart median %.3f ms (min %.3f)\n",
-              one[one.size() / 2], one[0], two[two.size() / 2], two[0]);
-}
-
 }  // namespace

@@ -148,6 +148,7 @@ int kernel_bench(const std::vector<std::string>& argv) {
       const std::string& label = cs.timings().back().label;
       if (auto open = label.rfind('['); open != std::string::npos && label.back() == ']')
         config = label.substr(open + 1, label.size() - open - 2);
+      if (config.find('=') == std::string::npos) config.clear();  // a shape in brackets, not "k=v" settings
     }
     std::printf("%-20s %-10s %-18s %10.2f %10s %10s  %s\n", c.name.c_str(), c.variant.c_str(), c.shape.c_str(), med,
                 gf, gb, config.c_str());

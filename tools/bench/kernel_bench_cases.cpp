@@ -3,10 +3,15 @@
 
 #include "runtime/ops/attention.h"
 #include "runtime/ops/conv2d.h"
+#include "runtime/ops/conv_transpose.h"
 #include "runtime/ops/layer_norm.h"
 #include "runtime/ops/linear.h"
 #include "runtime/ops/patch_embed.h"
+#include "runtime/ops/pixel_shuffle.h"
+#include "runtime/ops/postprocess.h"
 #include "runtime/ops/rope2d.h"
+#include "runtime/ops/tokens_to_nchw.h"
+#include "runtime/ops/upsample_bilinear.h"
 #include "tools/bench/kernel_bench.h"
 
 namespace r3::bench {
@@ -157,6 +162,81 @@ KernelBenchCase patch_embed_case(int64_t cin, int64_t H, int64_t W) {
   return c;
 }
 
+// The DPT head's transposed convs (act_postprocess.0 / .1 at 512x384: 24x32 tokens).
+KernelBenchCase conv_transpose_case(int64_t C, int stride, int64_t H, int64_t W) {
+  KernelBenchCase c;
+  c.name = "conv_transpose" + std::to_string(stride) + "x" + std::to_string(stride);
+  c.shape = std::to_string(C) + "->" + std::to_string(C) + "@" + std::to_string(H) + "x" + std::to_string(W);
+  c.flops = 2.0 * double(C * C * stride * stride * H * W);
+  c.setup = [=](Context& ctx) {
+    auto x = keep(filled(ctx, {1, C, H, W}, 1.f, "x"));
+    auto w = keep(filled(ctx, {C, C, stride, stride}, 0.05f, "w"));
+    auto b = keep(filled(ctx, {C}, 1.f, "b"));
+    auto y = keep(DeviceTensor::create(ctx, {1, C, H * stride, W * stride}, DType::F32, "y"));
+    return std::function<void(CommandStream&)>(
+        [x, w, b, y, stride](CommandStream& cs) { ops::record_conv_transpose(cs, *x, *w, b.get(), *y, stride); });
+  };
+  return c;
+}
+
+// Memory-bound reshapes and resamplings of the DPT head and the output.
+KernelBenchCase upsample_case(int64_t C, int64_t H, int64_t W) {
+  KernelBenchCase c;
+  c.name = "upsample_bilinear2x";
+  c.shape = std::to_string(C) + "x" + std::to_string(H) + "x" + std::to_string(W);
+  c.bytes = 4.0 * double(C * H * W) * (1 + 4);  // read once, write four times as many
+  c.setup = [=](Context& ctx) {
+    auto x = keep(filled(ctx, {1, C, H, W}, 1.f, "x"));
+    auto y = keep(DeviceTensor::create(ctx, {1, C, 2 * H, 2 * W}, DType::F32, "y"));
+    return std::function<void(CommandStream&)>([x, y](CommandStream& cs) { ops::record_upsample_bilinear2x(cs, *x, *y); });
+  };
+  return c;
+}
+
+KernelBenchCase tokens_to_nchw_case(int64_t h, int64_t w, int64_t C) {
+  KernelBenchCase c;
+  c.name = "tokens_to_nchw";
+  c.shape = std::to_string(h * w) + "x" + std::to_string(C);
+  c.bytes = 2 * 4.0 * double(h * w * C);
+  c.setup = [=](Context& ctx) {
+    auto t = keep(filled(ctx, {1, h * w, C}, 1.f, "tokens"));
+    auto y = keep(DeviceTensor::create(ctx, {1, C, h, w}, DType::F32, "nchw"));
+    return std::function<void(CommandStream&)>([t, y](CommandStream& cs) { ops::record_tokens_to_nchw(cs, *t, *y); });
+  };
+  return c;
+}
+
+KernelBenchCase pixel_shuffle_case(int64_t h, int64_t w, int64_t channels, int patch) {
+  KernelBenchCase c;
+  c.name = "pixel_shuffle";
+  const int64_t C = channels * patch * patch;
+  c.shape = std::to_string(h * w) + "x" + std::to_string(C) + "->" + std::to_string(channels) + "x" +
+            std::to_string(h * patch) + "x" + std::to_string(w * patch);
+  c.bytes = 2 * 4.0 * double(h * w * C);
+  c.setup = [=](Context& ctx) {
+    auto t = keep(filled(ctx, {1, h * w, C}, 1.f, "tokens"));
+    auto y = keep(DeviceTensor::create(ctx, {1, channels, h * patch, w * patch}, DType::F32, "img"));
+    return std::function<void(CommandStream&)>(
+        [t, y, patch](CommandStream& cs) { ops::record_pixel_shuffle(cs, *t, *y, patch); });
+  };
+  return c;
+}
+
+KernelBenchCase postprocess_case(int64_t H, int64_t W) {
+  KernelBenchCase c;
+  c.name = "postprocess";
+  c.shape = "4x" + std::to_string(H) + "x" + std::to_string(W);
+  c.bytes = 4.0 * double(H * W) * (4 + 4);  // head_raw in, pts3d and conf out
+  c.setup = [=](Context& ctx) {
+    auto x = keep(filled(ctx, {1, 4, H, W}, 1.f, "head_raw"));
+    auto pts = keep(DeviceTensor::create(ctx, {1, H, W, 3}, DType::F32, "pts3d"));
+    auto conf = keep(DeviceTensor::create(ctx, {1, H, W}, DType::F32, "conf"));
+    return std::function<void(CommandStream&)>(
+        [x, pts, conf](CommandStream& cs) { ops::record_postprocess(cs, *x, *pts, *conf); });
+  };
+  return c;
+}
+
 const ops::GemmVariant kGemmVariants[] = {ops::GemmVariant::Auto, ops::GemmVariant::CpuTiled,
                                           ops::GemmVariant::SharedMemory, ops::GemmVariant::CoopMatrix};
 const ops::LayerNormVariant kLayerNormVariants[] = {ops::LayerNormVariant::Auto, ops::LayerNormVariant::PerRow,
@@ -225,6 +305,13 @@ std::vector<KernelBenchCase> kernel_bench_cases(const std::vector<std::string>& 
   cases.push_back(conv_case(768, 768, 3, 24, 32, 2)); // act_postprocess.3
   cases.push_back(patch_embed_case(3, 384, 512));
   cases.push_back(patch_embed_case(7, 384, 512));
+  cases.push_back(conv_transpose_case(96, 4, 24, 32));   // act_postprocess.0
+  cases.push_back(conv_transpose_case(192, 2, 24, 32));  // act_postprocess.1
+  cases.push_back(upsample_case(256, 96, 128));          // refinenet1 output
+  cases.push_back(upsample_case(128, 192, 256));         // head.0 output
+  cases.push_back(tokens_to_nchw_case(24, 32, 1024));
+  cases.push_back(pixel_shuffle_case(24, 32, 4, 16));    // linear head
+  cases.push_back(postprocess_case(384, 512));
   return cases;
 }
 

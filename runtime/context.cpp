@@ -615,7 +615,6 @@ void Context::submit_and_wait(VkCommandBuffer cb, VkFence fence) {
 }
 
 void Context::load_pipeline_cache() {
-
   std::vector<char> data;
   if (!pipeline_cache_file_.empty()) {
     std::ifstream in(pipeline_cache_file_, std::ios::binary);
@@ -636,9 +635,11 @@ void Context::load_pipeline_cache() {
   VkPipelineCacheCreateInfo ci{VK_STRUCTURE_TYPE_PIPELINE_CACHE_CREATE_INFO};
   ci.initialDataSize = data.size();
   ci.pInitialData = data.empty() ? nullptr : data.data();
+  pipeline_cache_loaded_bytes_ = data.size();
   if (vkCreatePipelineCache(device_, &ci, nullptr, &pipeline_cache_) != VK_SUCCESS) {
     ci.initialDataSize = 0;
     ci.pInitialData = nullptr;
+    pipeline_cache_loaded_bytes_ = 0;
     R3_VK(vkCreatePipelineCache(device_, &ci, nullptr, &pipeline_cache_));
   }
 }

@@ -135,6 +135,9 @@ class Context {
   void note_alloc(VkDeviceSize bytes);
   void note_free(VkDeviceSize bytes);
   VkDeviceSize allocated_bytes() const { return allocated_; }
+  // Bytes of the on-disk pipeline cache handed to the driver at start (0: none,
+  // or a file written for another device or driver, which is ignored).
+  size_t pipeline_cache_loaded_bytes() const { return pipeline_cache_loaded_bytes_; }
   VkDeviceSize peak_allocated_bytes() const { return peak_; }
   void reset_peak() { peak_ = allocated_.load(); }
   VkDeviceSize heap_budget() const;  // size of the heap new buffers come from (or the limit below)
@@ -177,6 +180,7 @@ class Context {
   VkCommandPool one_shot_pool_ = VK_NULL_HANDLE;
   VkPipelineCache pipeline_cache_ = VK_NULL_HANDLE;
   std::string pipeline_cache_file_;
+  size_t pipeline_cache_loaded_bytes_ = 0;
   DeviceInfo info_;
   uint32_t device_memory_type_ = 0, staging_memory_type_ = 0;
   bool device_memory_host_visible_ = false;

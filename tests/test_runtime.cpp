@@ -240,14 +240,22 @@ TEST(PipelineCache, WrittenAndReused) {
   o.pipeline_cache_path = (dir / "cache.bin").string();
   {
     Context c(o);
+    EXPECT_EQ(c.pipeline_cache_loaded_bytes(), 0u);  // no file yet
     c.kernels().get("gemm", SpecConstants().set(0, 64));
   }
   ASSERT_TRUE(std::filesystem::exists(dir / "cache.bin"));
-  EXPECT_GE(std::filesystem::file_size(dir / "cache.bin"), 32u);  // at least the header (lavapipe stores no pipelines)
+  const auto written = std::filesystem::file_size(dir / "cache.bin");
+  EXPECT_GE(written, 32u);  // at least the header (lavapipe stores no pipelines)
+  // The next context hands the whole file to the driver.
+  {
+    Context c(o);
+    EXPECT_EQ(c.pipeline_cache_loaded_bytes(), written);
+  }
   // A corrupt cache file is ignored, not fatal.
   { std::ofstream(dir / "cache.bin", std::ios::trunc) << "garbage"; }
   {
     Context c(o);
+    EXPECT_EQ(c.pipeline_cache_loaded_bytes(), 0u);
     EXPECT_NO_THROW(c.kernels().get("gemm", SpecConstants().set(0, 64)));
   }
   std::filesystem::remove_all(dir);

@@ -34,9 +34,15 @@ HostTensor stacked(const std::vector<std::vector<float>>& per_image, const std::
   return HostTensor::from_floats(std::move(item_shape), std::move(v));
 }
 
+// Sample `b` of a batched network output [B, ...]; only that sample is read
+// (the outputs are float32, so no conversion of the whole batch per sample).
 std::vector<float> sample_values(const HostTensor& t, int64_t b) {
-  auto v = t.to_float();
   const int64_t per = t.numel() / t.shape[0];
+  if (t.dtype == DType::F32) {
+    const auto v = t.view<float>().subspan(size_t(b * per), size_t(per));
+    return std::vector<float>(v.begin(), v.end());
+  }
+  auto v = t.to_float();
   return std::vector<float>(v.begin() + b * per, v.begin() + (b + 1) * per);
 }
 

@@ -19,7 +19,6 @@
 #include "runtime/ops/conv2d_weight_layout.h"
 #include "runtime/ops/linear_weight_layout.h"
 
-
 namespace r3 {
 namespace {
 

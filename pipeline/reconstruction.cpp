@@ -5,13 +5,9 @@
 #include <sstream>
 
 #include "model/architecture/flops.h"
-#include "model/architecture/pointmap_normalization.h"
 #include "model/architecture/weight_schema.h"
-#include "pipeline/geometry/affinity.h"
 #include "pipeline/geometry/focal.h"
 #include "pipeline/geometry/point_cloud.h"
-#include "pipeline/geometry/similarity_alignment.h"
-#include "pipeline/image/image_io.h"
 #include "pipeline/reconstruction_steps.h"
 #include "runtime/context.h"
 

@@ -10,6 +10,7 @@
 #include "model/random_weights.h"
 #include "model/workspace.h"
 #include "runtime/ops/linear.h"
+#include "tests/support/tiny_networks.h"
 #include "tests/support/vulkan_env.h"
 
 using namespace r3;
@@ -171,10 +172,7 @@ namespace {
 // A whole network under a memory limit that holds its weights but not its
 // activations: the error names the stage and the tensor and suggests options.
 TEST_F(DeviceWeightsTest, NetworkOutOfMemoryNamesTheStage) {
-  ModelDescription cfg = ModelDescription::official(ModelDescription::Kind::Regist3R);
-  cfg.enc_embed_dim = 32, cfg.enc_depth = 2, cfg.enc_num_heads = 2, cfg.enc_mlp_dim = 64;
-  cfg.dec_embed_dim = 32, cfg.dec_depth = 2, cfg.dec_num_heads = 2, cfg.dec_mlp_dim = 64;
-  cfg.head_type = ModelDescription::HeadType::Linear;
+  const ModelDescription cfg = r3::test::tiny_description(ModelDescription::Kind::Regist3R);
   RandomWeights random(cfg);
   Regist3RNetwork net(ctx(), cfg, random.lookup());
   auto inputs = [](int64_t H, int64_t W) {

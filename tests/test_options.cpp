@@ -18,6 +18,7 @@
 #include "pipeline/reconstruction_output.h"
 #include "tests/support/errors.h"
 #include "tests/support/golden.h"
+#include "tests/support/tiny_networks.h"
 #include "tests/support/vulkan_env.h"
 #include "tools/flag_set.h"
 
@@ -113,10 +114,7 @@ class ReconstructionMemory : public r3::test::VulkanTest {};
 
 TEST_F(ReconstructionMemory, OutOfMemoryCarriesTheBatchAndSize) {
   R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
-  ModelDescription cfg = ModelDescription::official(ModelDescription::Kind::DUSt3R);
-  cfg.enc_embed_dim = 32, cfg.enc_depth = 2, cfg.enc_num_heads = 2, cfg.enc_mlp_dim = 64;
-  cfg.dec_embed_dim = 32, cfg.dec_depth = 2, cfg.dec_num_heads = 2, cfg.dec_mlp_dim = 64;
-  cfg.head_type = ModelDescription::HeadType::Linear;
+  const ModelDescription cfg = r3::test::tiny_description(ModelDescription::Kind::DUSt3R);
   RandomWeights random(cfg);
   Dust3rNetwork net(ctx(), cfg, random.lookup());
   ReconstructionOptions opt;

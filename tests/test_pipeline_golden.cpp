@@ -44,6 +44,10 @@ struct PipelineCase {
   bool shared_encoder() const { return std::string(golden) == "pipeline_shared_encoder"; }
 };
 
+PipelineCase shared_encoder_case(const char* tree, int compress, int batch = 0) {
+  return {tree, compress, "f32", batch, "pipeline_shared_encoder", "pipeline_shared_encoder/regist3r.pth"};
+}
+
 class PipelineGolden : public ::testing::TestWithParam<PipelineCase> {};
 
 std::string quote(const std::string& s) { return "'" + s + "'"; }
@@ -199,10 +203,7 @@ TEST_P(PipelineSteps, EveryStepFedTheOfficialParentMatches) {
 
 INSTANTIATE_TEST_SUITE_P(Trees, PipelineSteps,
                          ::testing::Values(PipelineCase{"MST", 0}, PipelineCase{"MST", 1}, PipelineCase{"SPT", 0},
-                                           PipelineCase{"MST", 0, "f32", 0, "pipeline_shared_encoder",
-                                                        "pipeline_shared_encoder/regist3r.pth"},
-                                           PipelineCase{"MST", 1, "f32", 0, "pipeline_shared_encoder",
-                                                        "pipeline_shared_encoder/regist3r.pth"}),
+                                           shared_encoder_case("MST", 0), shared_encoder_case("MST", 1)),
                          [](const auto& info) {
                            return std::string(info.param.shared_encoder() ? "SharedEncoder_" : "") + info.param.tree +
                                   "_k" + std::to_string(info.param.compress);
@@ -214,10 +215,7 @@ INSTANTIATE_TEST_SUITE_P(Trees, PipelineGolden,
                                            // Encoder passes, reference sides and registrations split into batches.
                                            PipelineCase{"MST", 0, "f32", 1}, PipelineCase{"SPT", 0, "f32", 3},
                                            // The target encoder shared with DUSt3R, as in real checkpoints.
-                                           PipelineCase{"MST", 0, "f32", 0, "pipeline_shared_encoder",
-                                                        "pipeline_shared_encoder/regist3r.pth"},
-                                           PipelineCase{"MST", 1, "f32", 2, "pipeline_shared_encoder",
-                                                        "pipeline_shared_encoder/regist3r.pth"}),
+                                           shared_encoder_case("MST", 0), shared_encoder_case("MST", 1, 2)),
                          [](const auto& info) {
                            return std::string(info.param.shared_encoder() ? "SharedEncoder_" : "") + info.param.tree +
                                   "_k" + std::to_string(info.param.compress) + "_" + info.param.weights +
@@ -230,9 +228,10 @@ INSTANTIATE_TEST_SUITE_P(Trees, PipelineGolden,
 class SharedEncoderReuse : public r3::test::VulkanTest {};
 
 TEST_F(SharedEncoderReuse, IsBitIdenticalToEncodingAgain) {
-  R3_REQUIRE_GOLDEN(dir, "pipeline_shared_encoder");
+  const PipelineCase c = shared_encoder_case("MST", 0);
+  R3_REQUIRE_GOLDEN(dir, c.golden);
   R3_REQUIRE_GOLDEN(dust3r_path, "dust3r_tiny/model.pth");
-  R3_REQUIRE_GOLDEN(regist3r_path, "pipeline_shared_encoder/regist3r.pth");
+  R3_REQUIRE_GOLDEN(regist3r_path, c.regist3r);
   auto info = nlohmann::json::parse(std::ifstream(dir + "/case.json"));
   std::vector<std::string> paths;
   for (auto& name : info["images"]) paths.push_back(dir + "/" + name.get<std::string>());

@@ -32,8 +32,7 @@ const r3::tools::FlagSet<ForwardSettings>& forward_flags() {
                [](ForwardSettings& s, const std::string& v) { s.output = v; }, "", true},
           Flag{"intermediates", "", "", "also write enc, dec_i, head_raw, ...",
                [](ForwardSettings& s, const std::string&) { s.intermediates = true; }},
-          Flag{"device", "D", "", "Vulkan device index or name (`regist3r devices` lists them)",
-               [](ForwardSettings& s, const std::string& v) { s.device = v; }},
+          r3::tools::device_flag(&ForwardSettings::device),
           Flag{"weights", "f32|f16|auto", "f32: the reference computation",
                "device storage of the weight matrices: f16 halves the memory, accumulation stays fp32; auto: f16 "
                "where the device reads it",

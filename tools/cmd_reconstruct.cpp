@@ -87,8 +87,7 @@ const FlagSet<ReconstructSettings>& reconstruct_flags() {
                "overwrite", false, false, false, "pass --overwrite to replace it"},
           Flag{"quiet", "", "", "no progress and no summary (warnings are still printed)",
                [](ReconstructSettings& s, const std::string&) { s.quiet = true; }},
-          Flag{"device", "D", "", "Vulkan device index or name (`regist3r devices` lists them)",
-               [](ReconstructSettings& s, const std::string& v) { s.device = v; }},
+          device_flag(&ReconstructSettings::device),
           Flag{"weights", "auto|f32|f16", "auto: f16 where the device reads float16 texel buffers",
                "device storage of the weight matrices: f32 (the reference computation) or f16 (half the memory); "
                "accumulation is fp32",

@@ -41,6 +41,13 @@ struct FlagSpec {
   std::string hint = {};
 };
 
+// --device, declared alike by every command that opens a Vulkan device.
+template <class Settings>
+FlagSpec<Settings> device_flag(std::string Settings::*device) {
+  return {"device", "D", "", "Vulkan device index or name (`regist3r devices` lists them)",
+          [device](Settings& s, const std::string& v) { s.*device = v; }};
+}
+
 // Values of flags: the messages say what is wrong with the value; the flag
 // set adds which flag it was.
 inline int parse_int(const std::string& v) {

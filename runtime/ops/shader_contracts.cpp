@@ -36,7 +36,6 @@ std::string id_list(const std::set<uint32_t>& ids) {
     s += std::to_string(id);
   }
   return "{" + s + "}";
-
 }
 
 }  // namespace

@@ -44,8 +44,7 @@ const tools::FlagSet<KernelBenchSettings>& kernel_bench_flags() {
                  }
                  s.filter = v;
                }},
-          Flag{"device", "D", "", "Vulkan device index or name (`regist3r devices` lists them)",
-               [](S& s, const std::string& v) { s.device = v; }},
+          tools::device_flag(&S::device),
           Flag{"reps", "N", "5", "timed runs per case (the median is printed)",
                [](S& s, const std::string& v) { s.reps = std::max(1, tools::parse_int(v)); }},
           Flag{"variant", "LIST", "auto",

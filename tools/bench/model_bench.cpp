@@ -82,8 +82,7 @@ const tools::FlagSet<ModelBenchSettings>& model_bench_flags() {
                "the official full-size architecture (ViT-L/16 encoder 24x1024x16 heads, ViT-B decoder 12x768x12 "
                "heads, DPT head 256/128/[96,192,384,768]) with random weights",
                [](S& s, const std::string&) { s.random = true; }},
-          Flag{"device", "D", "", "Vulkan device index or name (`regist3r devices` lists them)",
-               [](S& s, const std::string& v) { s.device = v; }},
+          tools::device_flag(&S::device),
           Flag{"reps", "N", "1", "forwards timed (the first is cold, the others warm)",
                [](S& s, const std::string& v) { s.reps = std::max(1, tools::parse_int(v)); }},
           Flag{"weights", "auto|f32|f16", "auto: f16 where the device reads float16 texel buffers, as `reconstruct`",

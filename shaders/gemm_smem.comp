@@ -10,7 +10,7 @@
 //
 // Same bindings, push constants and W layouts as gemm_tiled.comp, so the
 // model's packed weights (float32 or float16 texels) serve both kernels:
-// - W_PACKED=1: packed [K4][NP][4] read as RGBA texels k4*NP + n.
+// - W_PACKED=1: packed [K4][NP][4] read as RGBA texels k4*NP + r3_linear_pack_slot(n).
 // - W_PACKED=0: PyTorch layout [N, K] float32 read as R32F texels n*K + k.
 // X: VEC_X=1 reads RGBA texels (K % 4 == 0, 16-byte aligned), else R32F.
 // Lavapipe runs this correctly but slowly (barriers and shared memory are
@@ -82,7 +82,7 @@ void main() {
       vec4 v = vec4(0.0);
       if (k4 < K4) {
         if (W_PACKED == 1) {
-          v = texelFetch(W, k4 * p.wn + min(n0 + c0, p.wn - 1));
+          v = texelFetch(W, k4 * p.wn + r3_linear_pack_slot(min(n0 + c0, p.wn - 1)));
         } else {
           const int n = min(n0 + c0, p.N - 1), k = 4 * k4;
           ivec4 kk = min(ivec4(k, k + 1, k + 2, k + 3), ivec4(p.K - 1));

@@ -158,6 +158,44 @@ INSTANTIATE_TEST_SUITE_P(
                       PackedCase{61, 127, 64, true, true, true, 8, 8}, PackedCase{17, 33, 20, true, false, true, 4, 4},
                       PackedCase{63, 61, 36, true, false, false, 7, 16}));
 
+// Every column order of the tiled kernel (0 adjacent, 1 interleaved, 2
+// interleaved groups of 4) with both epilogues: N % 4 == 0 takes the vec4
+// epilogue (il 0 and 2), N % 4 != 0 and il 1 the scalar one; partial column
+// blocks (N not a multiple of 8 * TN) and partial row tiles included.
+TEST_F(PackedLinearTest, EveryColumnOrderMatchesReference) {
+  struct Shape { int64_t M, N, K; };
+  for (Shape sh : {Shape{29, 136, 36}, Shape{5, 130, 12}, Shape{3, 36, 8}})
+    for (int tn : {8, 16})
+      for (int il : {0, 1, 2})
+        for (int fusion = 1; fusion < 3; ++fusion) {  // residual only; bias + GELU + residual
+          ops::LinearOptions tiles;
+          tiles.tile_m = 7, tiles.tile_n = tn, tiles.interleave = il;
+          const bool bias = fusion == 2, gelu = fusion == 2, residual = true;
+          check_linear_case(ctx(), {ops::GemmVariant::Auto, sh.M, sh.N, sh.K, bias, gelu, residual, true},
+                            ops::GemmVariant::Auto, &tiles, 5 + uint32_t(fusion));
+        }
+}
+
+// The vec4 epilogue reads a float16 bias as RGBA16F texels.
+TEST_F(PackedLinearTest, Float16BiasInTheVec4Epilogue) {
+  const int64_t M = 9, N = 136, K = 20;
+  auto x = r3::test::random_floats(size_t(M * K), 3);
+  auto w = r3::test::random_floats(size_t(N * K), 4, -0.1f, 0.1f);
+  auto b = r3::test::random_floats(size_t(N), 5);
+  std::vector<float> b16 = b;
+  auto db = r3::test::upload_f16({N}, b16);
+  auto dx = r3::test::upload({M, K}, x);
+  auto pw = ops::upload_packed_linear_weight(ctx(), w, N, K);
+  auto dy = r3::test::poisoned({M, N});
+  ops::LinearOptions opt;
+  opt.bias = db;
+  CommandStream cs(ctx());
+  ops::record_linear(cs, dx, pw, dy, opt);
+  cs.submit_and_wait();
+  auto cmp = compare(dy.download(), linear_ref(x, w, &b16, false, nullptr, M, N, K));
+  EXPECT_TRUE(cmp.within(1e-5)) << cmp.str();
+}
+
 TEST_F(PackedLinearTest, DevicePackMatchesHostPack) {
   for (auto [N, K] : {std::pair<int64_t, int64_t>{17, 61}, {64, 128}, {1, 3}}) {
     auto w = r3::test::random_floats(size_t(N * K), 31);
@@ -180,11 +218,17 @@ TEST(LinearWeightPack, LayoutAndRoundTrip) {
   ASSERT_EQ(ops::linear_packed_columns(N), 32);
   ASSERT_EQ(int64_t(p.size()), ops::linear_packed_size(N, K));
   ASSERT_EQ(int64_t(p.size()), 3 * 32 * 4);
-  // Texel (k/4)*NP + n holds W[n, 4(k/4) .. 4(k/4)+3]; everything else is zero.
+  // Texel (k/4)*NP + s holds W[n, 4(k/4) .. 4(k/4)+3] for the column n of slot
+  // s: slot 8c + l holds column 4l + c (so slots 0..7 hold columns 0, 4, .., 28
+  // and slot 9 column 5); everything else is zero.
+  EXPECT_EQ(ops::linear_pack_slot(5), 9);
+  EXPECT_EQ(ops::linear_pack_slot(28), 7);
+  EXPECT_EQ(ops::linear_pack_slot(32 + 5), 32 + 9);
+  for (int64_t n = 0; n < 96; ++n) EXPECT_EQ(ops::linear_pack_column(ops::linear_pack_slot(n)), n);
   size_t nonzero = 0;
   for (int64_t t = 0; t < 3 * 32; ++t)
     for (int c = 0; c < 4; ++c) {
-      const int64_t n = t % 32, k = (t / 32) * 4 + c;
+      const int64_t s = t % 32, n = 4 * (s % 8) + s / 8, k = (t / 32) * 4 + c;
       const float expect = n < N && k < K ? w[size_t(n * K + k)] : 0.f;
       EXPECT_EQ(p[size_t(t * 4 + c)], expect) << "texel " << t << " lane " << c;
       nonzero += p[size_t(t * 4 + c)] != 0.f;

@@ -185,7 +185,15 @@ void record_tiled(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& 
   const bool vec_x = K % 4 == 0 && x.offset % 16 == 0;
   // Measured on lavapipe: interleaved columns ~1.7-2.2x faster with the packed
   // layout, slower with the PyTorch layout (whose rows are K floats apart anyway).
-  const bool interleave = opt.interleave >= 0 ? opt.interleave == 1 : w_packed && N >= 8 * tn;
+  // Groups of 4 columns per lane (2) run the main loop as fast as single
+  // columns (1) and let the epilogue store RGBA texels.
+  const int interleave = opt.interleave >= 0 ? opt.interleave : w_packed && N >= 8 * tn ? (tn % 4 == 0 ? 2 : 1) : 0;
+  require(interleave >= 0 && interleave <= 2 && (interleave != 2 || tn % 4 == 0), "linear",
+          "column order il=" + std::to_string(interleave) + " with " + std::to_string(tn) +
+              " columns per invocation (il is 0, 1 or 2; 2 needs a multiple of 4 columns)");
+  const auto aligned = [](const std::optional<DeviceTensor>& t) { return !t || t->offset % 16 == 0; };
+  const bool vec_y = interleave != 1 && tn % 4 == 0 && N % 4 == 0 && y.offset % 16 == 0 && aligned(opt.bias) &&
+                     aligned(opt.residual);
   const int64_t tiles_n = interleave ? ceil_div(N, 8 * tn) : ceil_div(N, tn);
   const int64_t tiles = int64_t(ceil_div(M, tm)) * tiles_n * (interleave ? 8 : 1);
   require_int32_indexing("linear", {tiles}, "tile count");
@@ -195,18 +203,19 @@ void record_tiled(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& 
   SpecConstants sc;
   using S = GemmTiledSpec;
   sc.set(S::LocalSize, local).set(S::TileM, tm).set(S::TileN, tn).set(S::Vec4Input, vec_x ? 1 : 0)
-      .set(S::PackedWeight, w_packed ? 1 : 0).set(S::Interleave, interleave ? 1 : 0)
-      .set(S::Activation, opt.activation == Activation::Gelu ? 1 : 0);
+      .set(S::PackedWeight, w_packed ? 1 : 0).set(S::Interleave, interleave)
+      .set(S::Activation, opt.activation == Activation::Gelu ? 1 : 0).set(S::Vec4Output, vec_y ? 1 : 0);
   const Kernel& k = ctx.kernels().get("gemm_tiled", sc);
   const GemmTiledPush push{int32_t(M),     int32_t(N),  int32_t(K),       int32_t(tiles_n),
                            int32_t(tiles), int32_t(wn), opt.bias ? 1 : 0, opt.residual ? 1 : 0};
   cs.dispatch(k,
               {bind(x, vec_x ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(wt, param_texel_format(wt, true)),
-               bind_optional(ctx, opt.bias, param_texel_format(pointer_or_null(opt.bias))), bind_optional(ctx, opt.residual), bind(y)},
+               bind_optional(ctx, opt.bias, opt.bias ? param_texel_format(*opt.bias, vec_y) : VK_FORMAT_R32_SFLOAT),
+               bind_optional(ctx, opt.residual, vec_y ? VK_FORMAT_R32G32B32A32_SFLOAT : VK_FORMAT_R32_SFLOAT), bind(y)},
               push, linear_groups(ctx, tiles, uint32_t(local)),
               std::string(w_packed ? "linear(packed) " : "linear ") + std::to_string(M) + "x" + std::to_string(N) + "x" +
                   std::to_string(K) + " [tm=" + std::to_string(tm) + " tn=" + std::to_string(tn) +
-                  " il=" + (interleave ? "1" : "0") + "]");
+                  " il=" + std::to_string(interleave) + "]");
 }
 
 // The shared-memory kernel; w_packed selects the W layout (wn: its texel columns).
@@ -348,16 +357,21 @@ std::vector<KernelConfig> linear_candidates(const DeviceInfo& info, int64_t M, i
   if (resolve_gemm_variant(info, {}) == GemmVariant::CpuTiled) {
     // The default first (tuning never picks a slower one than noise allows),
     // then other register tiles and the column orders.
+    // Column order by shape, as record_tiled picks it: interleaved groups of 4
+    // where a subgroup's block fits, else adjacent columns.
     const int tm = pick_tile_m(M), tn = N <= 4 ? 4 : N <= 8 ? 8 : 16;
-    add(tiled(tm, tn, N >= 8 * tn ? 1 : 0));
-    for (int m : {16, 8, 12, 32}) add(tiled(m, tn, N >= 8 * tn ? 1 : 0));
+    const auto il = [N](int cols) { return N >= 8 * cols ? 2 : 0; };
+    add(tiled(tm, tn, il(tn)));
+    for (int m : {16, 8, 12, 32}) add(tiled(m, tn, il(tn)));
     if (tn == 16) {
       // Narrower column tiles: Mesa 25's lavapipe runs 8 columns ~25% faster
       // than 16 (4 columns measured slower again).
-      add(tiled(tm, 8, N >= 64 ? 1 : 0));
-      add(tiled(32, 8, N >= 64 ? 1 : 0));
+      add(tiled(tm, 8, il(8)));
+      add(tiled(32, 8, il(8)));
     }
-    add(tiled(tm, tn, N >= 8 * tn ? 0 : 1));
+    // The other column orders: single interleaved columns (scalar epilogue) and adjacent ones.
+    if (N >= 8 * tn) add(tiled(tm, tn, 1));
+    add(tiled(tm, tn, N >= 8 * tn ? 0 : 2));
   } else {
     const SmemTile d = resolve_smem_tile(info, M, {});
     add(smem(d.bm, d.bn, d.bk, d.tm, d.tn));

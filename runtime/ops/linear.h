@@ -51,7 +51,9 @@ struct LinearOptions {
   // e.g. 28 for 196 tokens, 24 for 768; other devices 8 x 8). Rows: 1..32,
   // columns: 4, 8 or 16.
   int tile_m = 0, tile_n = 0;
-  int interleave = -1;  // tiled kernel column order (see gemm_tiled.comp): -1 by shape, 0 / 1 forced
+  // Tiled kernel column order (see gemm_tiled.comp): -1 by shape; 0 adjacent,
+  // 1 interleaved across a subgroup, 2 interleaved in groups of 4 columns.
+  int interleave = -1;
   // Kernel variant. tile_m / tile_n / interleave are CpuTiled options: with
   // any of them set, Auto means CpuTiled.
   GemmVariant variant = GemmVariant::Auto;

@@ -41,8 +41,9 @@ enum class GemmTiledSpec : uint32_t {
   TileN = 2,
   Vec4Input = 3,   // VEC_X
   PackedWeight = 4,
-  Interleave = 5,  // subgroup-interleaved column order
-  Activation = 6,  // 0 none, 1 exact GELU
+  Interleave = 5,    // column order: 0 adjacent, 1 lane-interleaved, 2 lane-interleaved groups of 4
+  Activation = 6,    // 0 none, 1 exact GELU
+  Vec4Output = 7,    // VEC_Y: RGBA epilogue
 };
 
 // gemm_smem.comp: shared-memory blocks (GPUs).

@@ -9,10 +9,16 @@
 namespace r3::ops {
 
 // Packed Linear weight layout, [K4][NP][4] with K4 = ceil(K/4) and NP = N
-// rounded up to kLinearPackAlign, zero padded: float index (k4*NP + n)*4 + c
-// holds W[n, 4*k4 + c], i.e. RGBA texel k4*NP + n holds W[n, 4k4 .. 4k4+3], so
-// invocations computing adjacent columns read adjacent texels.
-constexpr int64_t kLinearPackAlign = 16;
+// rounded up to kLinearPackAlign, zero padded: RGBA texel k4*NP + slot(n) holds
+// W[n, 4k4 .. 4k4+3]. Within each block of 32 columns, column 4l + c sits in
+// slot 8c + l: the 8 lanes of a subgroup that take column groups 4l..4l+3
+// (gemm_tiled.comp's column order 2) then read 8 adjacent texels per fetch,
+// and each lane still owns 4 adjacent output columns to store as one vec4.
+constexpr int64_t kLinearPackAlign = 32;
+constexpr int64_t linear_pack_slot(int64_t n) { return (n & ~int64_t(31)) | ((n & 3) << 3) | ((n >> 2) & 7); }
+constexpr int64_t linear_pack_column(int64_t slot) {
+  return (slot & ~int64_t(31)) | ((slot & 7) << 2) | ((slot >> 3) & 3);
+}
 int64_t linear_packed_columns(int64_t N);                  // NP
 int64_t linear_packed_size(int64_t N, int64_t K);          // K4 * NP * 4 floats
 

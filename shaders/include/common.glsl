@@ -40,6 +40,10 @@ float r3_one_plus_erf(float x) {
 }
 
 // Exact-erf GELU as torch.nn.GELU(): 0.5 x (1 + erf(x / sqrt 2)).
+// Slot of column n in the packed Linear weight layout (linear_weight_layout.h):
+// within each block of 32 columns, column 4l + c sits in slot 8c + l.
+int r3_linear_pack_slot(int n) { return (n & ~31) | ((n & 3) << 3) | ((n >> 2) & 7); }
+
 float r3_gelu(float x) { return 0.5 * x * r3_one_plus_erf(x * 0.70710678118654752); }
 
 #endif

@@ -10,7 +10,10 @@
 #include "model/checkpoint/safetensors.h"
 #include "pipeline/export/export_cameras_json.h"
 #include "pipeline/export/export_colmap.h"
+#include "pipeline/export/export_glb.h"
 #include "pipeline/export/export_ply.h"
+#include "pipeline/export/export_transforms_json.h"
+#include "pipeline/export/scene_cameras.h"
 #include "pipeline/geometry/point_cloud.h"
 
 namespace fs = std::filesystem;
@@ -47,10 +50,61 @@ std::vector<std::string> output_names(const Reconstruction& rec) {
   return names;
 }
 
+const std::pair<OutputFormat, const char*> kOutputFormatNames[] = {
+    {OutputFormat::Ply, "ply"},   {OutputFormat::Colmap, "colmap"},         {OutputFormat::Json, "json"},
+    {OutputFormat::Glb, "glb"},   {OutputFormat::Transforms, "transforms"}, {OutputFormat::Viewer, "viewer"}};
+
 }  // namespace
+
+const char* output_format_name(OutputFormat format) {
+  for (const auto& [f, name] : kOutputFormatNames)
+    if (f == format) return name;
+  return "?";
+}
+
+std::set<OutputFormat> all_output_formats() {
+  std::set<OutputFormat> all;
+  for (const auto& [f, name] : kOutputFormatNames) all.insert(f);
+  return all;
+}
+
+std::set<OutputFormat> parse_output_formats(const std::string& list) {
+  if (list == "all") return all_output_formats();
+  std::set<OutputFormat> formats;
+  std::string known;
+  for (const auto& [f, name] : kOutputFormatNames) known += std::string(known.empty() ? "" : ", ") + name;
+  size_t start = 0;
+  while (start <= list.size()) {
+    const size_t end = std::min(list.find(',', start), list.size());
+    const std::string item = list.substr(start, end - start);
+    bool found = false;
+    for (const auto& [f, name] : kOutputFormatNames)
+      if (item == name) {
+        formats.insert(f);
+        found = true;
+      }
+    if (!found)
+      throw InvalidSetting("exports", "'" + item + "' in the export list '" + list + "' is not an output (" + known +
+                                          " or all)");
+    start = end + 1;
+  }
+  return formats;
+}
 
 void OutputOptions::check() const {
   if (std::isnan(min_conf)) throw InvalidSetting("min_conf", "the exported points' confidence threshold is not a number");
+  if (exports.count(OutputFormat::Viewer))
+    if (const std::string missing = missing_three_js_file(three_js_dir); !missing.empty())
+      throw InvalidSetting("exports", "the viewer needs " + missing +
+                                          " (Debian package libjs-three): install it, or leave viewer out of the exports");
+}
+
+std::string OutputOptions::skip_viewer_without_three_js() {
+  if (!exports.count(OutputFormat::Viewer)) return "";
+  const std::string missing = missing_three_js_file(three_js_dir);
+  if (missing.empty()) return "";
+  exports.erase(OutputFormat::Viewer);
+  return "no viewer.html: it needs " + missing + " (Debian package libjs-three)";
 }
 
 void check_output_dir(const std::string& dir, bool overwrite) {
@@ -112,16 +166,33 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
                       meta);
 
     // Views with colours, the point cloud.
+    auto wants = [&](OutputFormat f) { return opt.exports.count(f) > 0; };
+    const bool write_images = wants(OutputFormat::Colmap) || wants(OutputFormat::Transforms) || wants(OutputFormat::Viewer);
     std::vector<PointmapView> views, registered_views;
     std::vector<RegisteredImage> registered;
+    std::vector<SceneCamera> scene_cameras;
     for (int i = 0; i < n; ++i) {
       const PointmapView v = pointmap_view(rec, size_t(i), /*with_colours=*/true);
       views.push_back(v);
-      if (!rec.poses[size_t(i)].ok) continue;
+      const auto& pose = rec.poses[size_t(i)];
+      SceneCamera sc;
+      sc.name = rec.images[size_t(i)].name;
+      sc.parent = rec.tree.parent[size_t(i)];
+      sc.depth = rec.tree.depth[size_t(i)];
+      sc.registered = pose.ok;
+      sc.status = pose.ok ? "ok" : pose.reason;
+      sc.camera = PinholeCamera::from_focal(W, H, rec.focal_px);
+      if (!pose.ok) {
+        scene_cameras.push_back(sc);
+        continue;
+      }
+      sc.cam_from_world = pose.cam_from_world;
+      if (write_images) sc.image_file = "images/" + names[size_t(i)];
+      scene_cameras.push_back(sc);
       RegisteredImage ri;
       ri.name = names[size_t(i)];
-      ri.camera = PinholeCamera::from_focal(W, H, rec.focal_px);
-      ri.cam_from_world = rec.poses[size_t(i)].cam_from_world;
+      ri.camera = sc.camera;
+      ri.cam_from_world = pose.cam_from_world;
       ri.to_original = to_original_map(rec.images[size_t(i)].to_original);
       registered.push_back(ri);
       registered_views.push_back(v);
@@ -129,15 +200,35 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
     PointCloudOptions po;
     po.min_conf = opt.min_conf;
     po.max_points = opt.max_points;
-    write_ply((tmp / "points.ply").string(), gather_point_cloud(views, po), /*with_confidence=*/true);
-    write_cameras_json((tmp / "cameras.json").string(), registered);
-    if (!registered.empty()) {
+    PointCloud cloud;
+    if (wants(OutputFormat::Ply) || wants(OutputFormat::Glb) || wants(OutputFormat::Viewer))
+      cloud = gather_point_cloud(views, po);
+    if (wants(OutputFormat::Ply)) write_ply((tmp / "points.ply").string(), cloud, /*with_confidence=*/true);
+    if (wants(OutputFormat::Json)) write_cameras_json((tmp / "cameras.json").string(), registered);
+    if (wants(OutputFormat::Colmap) && !registered.empty()) {
       auto model = build_colmap_model(registered, gather_point_cloud(registered_views, po));
       fs::create_directories(tmp / "sparse" / "0");
       write_colmap_text(model, (tmp / "sparse" / "0").string());
       write_colmap_binary(model, (tmp / "sparse" / "0").string());
     }
-    write_image_folder((tmp / "images").string(), registered, registered_views);
+    if (write_images) write_image_folder((tmp / "images").string(), registered, registered_views);
+    const double frustum = frustum_depth(scene_cameras, cloud);
+    if (wants(OutputFormat::Glb)) write_glb((tmp / "scene.glb").string(), cloud, scene_cameras, frustum);
+    if (wants(OutputFormat::Transforms))
+      write_transforms_json((tmp / "transforms.json").string(), registered, "images",
+                            wants(OutputFormat::Ply) ? "points.ply" : "");
+    if (wants(OutputFormat::Viewer)) {
+      // A uniform subset when the cloud is larger than a browser draws smoothly.
+      PointCloud shown;
+      if (cloud.size() > opt.viewer_max_points) {
+        for (size_t k : random_subset_sorted(cloud.size(), opt.viewer_max_points, /*seed=*/0)) {
+          shown.xyz.push_back(cloud.xyz[k]);
+          shown.rgb.push_back(cloud.rgb[k]);
+        }
+      }
+      write_viewer_html((tmp / "viewer.html").string(), cloud.size() > opt.viewer_max_points ? shown : cloud,
+                        cloud.size(), scene_cameras, frustum, opt.three_js_dir);
+    }
 
     // Swap into place.
     fs::path old;

@@ -8,25 +8,50 @@
 //   cameras.json       intrinsics, world_from_cam and the processed->original pixel map
 //                      (images whose PnP failed are left out and listed in scene metadata)
 //   sparse/0/          COLMAP model, text and binary, of the registered images
-//   images/            the processed images the COLMAP model refers to
+//   images/            the processed images the COLMAP model, transforms.json and
+//                      viewer.html refer to (written with any of those three)
+//   scene.glb          binary glTF: the point cloud and the cameras' frusta (export_glb.h)
+//   transforms.json    nerfstudio / instant-ngp cameras (export_transforms_json.h)
+//   viewer.html        the self-contained browser viewer (export_viewer.h)
+// OutputOptions::exports says which of these are written; scene.safetensors
+// always is (it is the reconstruction itself; the others derive from it).
 // Everything is written to DIR.partial and renamed to DIR at the end, so an
 // interrupted run never leaves a folder that looks complete. An existing DIR
 // is refused unless `overwrite`.
 #include <map>
+#include <set>
 #include <string>
 
+#include "pipeline/export/export_viewer.h"
 #include "pipeline/reconstruction.h"
 
 namespace r3 {
+
+// The outputs besides scene.safetensors, by their names in an export list.
+enum class OutputFormat { Ply, Colmap, Json, Glb, Transforms, Viewer };
+const char* output_format_name(OutputFormat format);  // "ply", "colmap", "json", "glb", "transforms", "viewer"
+std::set<OutputFormat> all_output_formats();
+// "ply,glb" (comma-separated names, any order) or "all". Throws InvalidSetting of
+// "exports" naming the value that is not an output, or an empty list.
+std::set<OutputFormat> parse_output_formats(const std::string& list);
 
 struct OutputOptions {
   double min_conf = 6.0;
   size_t max_points = 0;  // 0: all
   bool overwrite = false;
   std::map<std::string, std::string> settings;  // recorded in scene.safetensors metadata
+  std::set<OutputFormat> exports = all_output_formats();
+  // Where the viewer's three.js is read from (export_viewer.h), and how many
+  // points the viewer draws at most (a uniform subset of the exported cloud).
+  std::string three_js_dir = default_three_js_dir();
+  size_t viewer_max_points = kViewerMaxPoints;
 
-  // Throws InvalidSetting naming a setting whose value cannot work.
+  // Throws InvalidSetting naming a setting whose value cannot work (a viewer
+  // without three.js is one: "exports").
   void check() const;
+  // For a default export list: leaves the viewer out when three.js is not
+  // installed and says so (the warning to print); "" when nothing changed.
+  std::string skip_viewer_without_three_js();
 };
 
 void write_reconstruction(const Reconstruction& rec, const std::string& dir, const OutputOptions& options);

@@ -58,12 +58,22 @@ r3_test(test_alignment LIBS regist3r_geometry regist3r_architecture regist3r_che
 r3_test(test_pnp LIBS regist3r_geometry regist3r_evaluation regist3r_checkpoint)
 r3_test(test_export LIBS regist3r_export regist3r_evaluation)
 r3_test(test_metrics LIBS regist3r_evaluation)
+r3_test(test_scene_exports LIBS regist3r_export regist3r_evaluation)
 
 # pipeline/: the reconstruction end to end.
 r3_test(test_pipeline_golden CLI LIBS regist3r_pipeline regist3r_test_vulkan)
 r3_test(test_pipeline_oracle LIBS regist3r_pipeline regist3r_evaluation)
 r3_test(test_reconstruct_cli CLI LIBS regist3r_pipeline)
 r3_test(test_options LIBS regist3r_pipeline regist3r_test_vulkan)
+r3_test(test_export_cli CLI LIBS regist3r_pipeline)
+r3_test(test_viewer_browser CLI LIBS regist3r_pipeline)
+
+# The scene exports' read-back checks (tests/support/scene_files.h) run the Khronos
+# glTF validator that scripts/setup.sh installs with npm into the build folder.
+foreach(t test_scene_exports test_export_cli)
+  target_compile_definitions(${t} PRIVATE REGIST3R_GLTF_VALIDATOR_MODULES="${CMAKE_BINARY_DIR}/node/node_modules"
+                             REGIST3R_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+endforeach()
 
 # Every tests/test_*.cpp must be listed above (a new file otherwise never runs).
 file(GLOB TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)

@@ -35,7 +35,7 @@ bool ends_with(const std::string& s, const std::string& t) {
 struct RandomCheckpointSettings {
   std::string arch = "dust3r", head = "dpt";
   std::optional<std::string> out, pth;
-  bool fp16 = false;
+  bool fp16 = false, tiny = false;
   int seed = 1, enc_depth = 24, dec_depth = 12;
 
   void check() const {
@@ -66,6 +66,11 @@ const FlagSet<RandomCheckpointSettings>& random_checkpoint_flags() {
                [](S& s, const std::string& v) { s.enc_depth = parse_int(v); }},
           Flag{"dec-depth", "N", "12", "decoder blocks (fewer for quick tests)",
                [](S& s, const std::string& v) { s.dec_depth = parse_int(v); }},
+          Flag{"tiny", "", "",
+               "a tiny architecture instead of the official one (encoder 4x96, 4 heads; decoder 4x64, 4 heads; "
+               "linear head; --enc-depth/--dec-depth ignored): a few MB that reconstruct a handful of small images "
+               "in seconds on a CPU, to try the pipeline (random weights: the geometry means nothing)",
+               [](S& s, const std::string&) { s.tiny = true; }},
       });
   return flags;
 }
@@ -79,11 +84,17 @@ int make_random_command(const std::vector<std::string>& argv) {
   }
   s.check();
   const std::string& arch = s.arch;
-  const std::string& head = s.head;
+  const std::string head = s.tiny ? "linear" : s.head;
   const int enc_depth = s.enc_depth, dec_depth = s.dec_depth;
-  const std::string ctor = official_constructor(
-      arch == "dust3r" ? ModelDescription::Kind::DUSt3R : ModelDescription::Kind::Regist3R,
-      head == "dpt" ? ModelDescription::HeadType::Dpt : ModelDescription::HeadType::Linear, enc_depth, dec_depth);
+  const ModelDescription::Kind kind = arch == "dust3r" ? ModelDescription::Kind::DUSt3R : ModelDescription::Kind::Regist3R;
+  // The tiny architecture: the official constructor with small widths and a linear head.
+  const std::string ctor =
+      s.tiny ? std::string(kind == ModelDescription::Kind::DUSt3R ? "AsymmetricCroCo3DStereo" : "Regist3R") +
+                   "(pos_embed='RoPE100', patch_embed_cls='ManyAR_PatchEmbed', img_size=(512, 512), "
+                   "head_type='linear', output_mode='pts3d', depth_mode=('exp', -inf, inf), conf_mode=('exp', 1, inf), "
+                   "enc_embed_dim=96, enc_depth=4, enc_num_heads=4, dec_embed_dim=64, dec_depth=4, dec_num_heads=4)"
+             : official_constructor(kind, head == "dpt" ? ModelDescription::HeadType::Dpt : ModelDescription::HeadType::Linear,
+                                    enc_depth, dec_depth);
   const ModelConfig cfg = parse_constructor(ctor);
   const ModelDescription d = describe_config(cfg);
   const bool fp16 = s.fp16;

@@ -24,6 +24,7 @@ struct ReconstructSettings {
   std::string weights = "auto";
   std::string min_conf_text = "6";  // recorded in the scene metadata as given
   bool overwrite = false, quiet = false;
+  bool exports_given = false;  // --export given; else all, the viewer left out without three.js
   ReconstructionOptions reconstruction;
   OutputOptions export_options;
 };
@@ -78,6 +79,14 @@ const FlagSet<ReconstructSettings>& reconstruct_flags() {
                "min_conf"},
           Flag{"max-points", "N", "all", "subsample the exported point cloud to N points",
                [](ReconstructSettings& s, const std::string& v) { s.export_options.max_points = parse_count(v); }},
+          Flag{"export", "LIST", "all",
+               "the outputs to write, comma-separated: ply, colmap, json, glb, transforms, viewer "
+               "(scene.safetensors is always written; images/ comes with colmap, transforms or viewer)",
+               [](ReconstructSettings& s, const std::string& v) {
+                 s.export_options.exports = parse_output_formats(v);
+                 s.exports_given = true;
+               },
+               "exports"},
           Flag{"no-consistent-shape", "", "",
                "preprocess each image on its own (fails unless all come out the same size)",
                [](ReconstructSettings& s, const std::string&) { s.reconstruction.consistent_shape = false; },
@@ -125,12 +134,14 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   // Checked here as well as by the library, so a bad setting fails before the
   // checkpoints (gigabytes) are read.
   opt.check();
+  const std::string viewer_skipped = s.exports_given ? "" : s.export_options.skip_viewer_without_three_js();
   s.export_options.check();
   check_output_dir(s.output, s.overwrite);
   const std::string& output = s.output;
 
   const auto paths = resolve_image_inputs(s.images);
   Progress progress(s.quiet);
+  if (!viewer_skipped.empty()) progress.note(viewer_skipped);
   progress.begin("checkpoints");
   auto dust3r_model = load_model(s.dust3r);
   if (dust3r_model.config.kind != ModelDescription::Kind::DUSt3R)
@@ -210,6 +221,9 @@ int reconstruct_command(const std::vector<std::string>& argv) {
       std::fprintf(stderr, "work saved against the official pipeline: %.1f GFLOP (encoding once, reusing reference sides)\n",
                    rec.flops_saved * 1e-9);
     std::fprintf(stderr, "wrote %s\n", output.c_str());
+    if (oo.exports.count(OutputFormat::Viewer))
+      std::fprintf(stderr, "viewer: %s (opens from disk in a browser)\n",
+                   (std::filesystem::absolute(output) / "viewer.html").string().c_str());
   }
   return 0;
 }

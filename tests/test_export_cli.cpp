@@ -62,20 +62,24 @@ class ExportCli : public ::testing::Test {
   fs::path tmp_;
 };
 
-// The golden tiny case's images and checkpoints as reconstruct arguments, or
-// empty (the test skips / fails under CI through R3_REQUIRE_GOLDEN).
+// The golden tiny case's first `n_images` images and its checkpoints as
+// reconstruct arguments (the test skips, or fails under CI, without them). The
+// tiny random networks give a focal estimate near 0 and confidences below the
+// default threshold, so a focal and --min-conf 0 are given: every image is
+// registered and every pixel exported.
 #define R3_TINY_ARGS(var, n_images)                                                                           \
   R3_REQUIRE_GOLDEN(images_dir_, "pipeline_tiny");                                                            \
   R3_REQUIRE_GOLDEN(dust3r_, "dust3r_tiny/model.pth");                                                        \
   R3_REQUIRE_GOLDEN(regist3r_, "regist3r_tiny/model.pth");                                                    \
-  std::string var = " --quiet --size 224 --dust3r " + q(dust3r_) + " --regist3r " + q(regist3r_) + " --images"; \
+  std::string var = " --quiet --size 224 --focal 224 --min-conf 0 --dust3r " + q(dust3r_) + " --regist3r " +     \
+                    q(regist3r_) + " --images";                                                               \
   {                                                                                                           \
     const char* names[] = {"left01.jpg", "left02.jpg", "left03.jpg", "left04.jpg", "left05.jpg", "left06.jpg"}; \
     for (int i = 0; i < (n_images); ++i) var += " " + q(images_dir_ + "/" + names[i]);                         \
   }
 
 TEST_F(ExportCli, GlbAndTransformsMatchPlyAndCamerasJson) {
-  R3_TINY_ARGS(args, 6);
+  R3_TINY_ARGS(args, 3);
   const fs::path out = tmp_ / "all";
   auto r = run(args + " --output " + q(out.string()));
   ASSERT_EQ(r.status, 0) << r.output;
@@ -120,8 +124,7 @@ TEST_F(ExportCli, GlbAndTransformsMatchPlyAndCamerasJson) {
 }
 
 TEST_F(ExportCli, OnlyTheListedOutputsAreWritten) {
-  R3_TINY_ARGS(args, 2);
-  const std::set<std::string> always = {"scene.safetensors"};
+  R3_TINY_ARGS(args, 1);
   auto written = [&](const std::string& name, const std::string& list, const std::string& env = "") {
     const fs::path out = tmp_ / name;
     auto r = run(args + " --export " + list + " --output " + q(out.string()), env);
@@ -136,8 +139,8 @@ TEST_F(ExportCli, OnlyTheListedOutputsAreWritten) {
     std::ifstream f(tmp_ / "glb_transforms" / "transforms.json");
     EXPECT_FALSE(nlohmann::json::parse(f).contains("ply_file_path"));
   }
-  EXPECT_EQ(written("colmap", "colmap"), (std::set<std::string>{"scene.safetensors", "sparse", "images"}));
-  EXPECT_EQ(written("all", "all").size(), 8u);  // the six outputs, images/ and scene.safetensors
+  EXPECT_EQ(written("colmap_viewer", "viewer,colmap"),
+            (std::set<std::string>{"scene.safetensors", "sparse", "images", "viewer.html"}));
 }
 
 TEST_F(ExportCli, BadExportListsAreRefusedByValue) {

@@ -88,7 +88,8 @@ TEST(OpenGlCamera, FlipsTheCameraAxesAndKeepsTheCentre) {
   EXPECT_LT((gl.col(1) + cv.col(1)).norm(), 1e-15);
   EXPECT_LT((gl.col(2) + cv.col(2)).norm(), 1e-15);
   EXPECT_LT((gl.col(3) - cv.col(3)).norm(), 1e-15);
-  EXPECT_NEAR(gl.topLeftCorner<3, 3>().determinant(), 1.0, 1e-12);  // still a rotation
+  const double det = gl.topLeftCorner<3, 3>().determinant();
+  EXPECT_NEAR(det, 1.0, 1e-12);  // still a rotation
   // A point the OpenCV camera sees ahead (z > 0) and below the centre (y > 0)
   // lies ahead of the OpenGL camera (z < 0) and below it (y < 0).
   const Eigen::Vector3d p_cv(0.1, 0.2, 2.0);

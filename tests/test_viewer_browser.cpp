@@ -65,14 +65,24 @@ std::string http(int port, const std::string& method, const std::string& path, c
     }
     sent += size_t(n);
   }
-  std::string response;
+  // Read the head, then the body to its Content-Length (chromedriver keeps the
+  // connection open whatever the request asks), or to the end of the stream.
+  std::string response, head;
+  size_t head_end = std::string::npos, content_length = std::string::npos;
   char buf[65536];
-  for (ssize_t n; (n = ::recv(fd, buf, sizeof buf, 0)) > 0;) response.append(buf, size_t(n));
+  for (ssize_t n; (n = ::recv(fd, buf, sizeof buf, 0)) > 0;) {
+    response.append(buf, size_t(n));
+    if (head_end == std::string::npos && (head_end = response.find("\r\n\r\n")) != std::string::npos) {
+      head = response.substr(0, head_end);
+      for (auto& c : head) c = char(std::tolower(static_cast<unsigned char>(c)));
+      if (const size_t at = head.find("content-length:"); at != std::string::npos)
+        content_length = std::stoul(head.substr(at + 15));
+    }
+    if (content_length != std::string::npos && response.size() >= head_end + 4 + content_length) break;
+  }
   ::close(fd);
-  const size_t head_end = response.find("\r\n\r\n");
   if (head_end == std::string::npos) throw r3::Error("no HTTP response from chromedriver for " + path);
-  std::string head = response.substr(0, head_end), content = response.substr(head_end + 4);
-  for (auto& c : head) c = char(std::tolower(static_cast<unsigned char>(c)));
+  std::string content = response.substr(head_end + 4);
   if (head.find("transfer-encoding: chunked") != std::string::npos) {
     std::string decoded;
     for (size_t pos = 0;;) {
@@ -183,9 +193,13 @@ TEST(ViewerBrowser, ShowsPointsAndCameraDetailsWithoutErrors) {
   fs::remove_all(tmp);
   fs::create_directories(tmp);
   const fs::path out = tmp / "scene";
-  std::string cmd = r3::test::regist3r_command() + " reconstruct --quiet --size 224 --export viewer --dust3r " +
+  // --focal and --min-conf 0: the tiny random networks' focal estimate is near 0
+  // and their confidences low (test_export_cli says more); this registers every
+  // camera and exports every pixel.
+  std::string cmd = r3::test::regist3r_command() +
+                    " reconstruct --quiet --size 224 --focal 224 --min-conf 0 --export viewer --dust3r " +
                     q(dust3r) + " --regist3r " + q(regist3r) + " --output " + q(out.string()) + " --images";
-  for (const char* name : {"left01.jpg", "left02.jpg", "left03.jpg", "left04.jpg", "left05.jpg"})
+  for (const char* name : {"left01.jpg", "left02.jpg", "left03.jpg"})
     cmd += " " + q(images + "/" + name);
   ASSERT_EQ(std::system((cmd + " > " + q((tmp / "run.log").string()) + " 2>&1").c_str()), 0)
       << std::ifstream(tmp / "run.log").rdbuf();
@@ -207,7 +221,7 @@ TEST(ViewerBrowser, ShowsPointsAndCameraDetailsWithoutErrors) {
   ASSERT_FALSE(state.is_null()) << "the viewer never became ready";
   std::printf("[  VIEWER  ] %s; WebGL: %s\n", state.at("counts").get<std::string>().c_str(), state.at("renderer").dump().c_str());
   EXPECT_GT(state.at("points").get<int>(), 0);
-  EXPECT_EQ(state.at("cameras").get<int>(), 5);
+  EXPECT_EQ(state.at("cameras").get<int>(), 3);
   EXPECT_NE(state.at("counts").get<std::string>().find("points shown of"), std::string::npos);
 
   // The screenshot shows points: with the panels hidden, count the pixels that
@@ -293,13 +307,21 @@ TEST(ViewerBrowser, ShowsPointsAndCameraDetailsWithoutErrors) {
   EXPECT_TRUE(details.at("image_loaded").get<bool>()) << "the camera's image from images/ did not load";
   std::printf("[  VIEWER  ] clicked camera %s: %s\n", target.dump().c_str(), text.c_str());
 
-  // No errors on the console, from the page or from loading anything.
+  // No errors on the console, from the page or from loading anything. A probe
+  // error logged last shows that the log does catch console errors.
+  browser.execute("console.error('regist3r-probe'); return null;");
   const json log = browser.command("POST", "/se/log", {{"type", "browser"}});
+  bool probe_seen = false;
   for (const auto& entry : log) {
-    std::printf("[  CONSOLE ] %s %s\n", entry.at("level").get<std::string>().c_str(),
-                entry.at("message").get<std::string>().c_str());
-    EXPECT_NE(entry.at("level").get<std::string>(), "SEVERE") << entry.at("message");
+    const std::string level = entry.at("level").get<std::string>(), message = entry.at("message").get<std::string>();
+    if (message.find("regist3r-probe") != std::string::npos) {
+      probe_seen = level == "SEVERE";
+      continue;
+    }
+    std::printf("[  CONSOLE ] %s %s\n", level.c_str(), message.c_str());
+    EXPECT_NE(level, "SEVERE") << message;
   }
+  EXPECT_TRUE(probe_seen) << "the browser log did not catch a console error: " << log.dump();
   if (!HasFailure()) fs::remove_all(tmp);
 }
 

@@ -179,6 +179,9 @@ void write_glb(const std::string& path, const PointCloud& cloud, std::span<const
     camera.perspective.aspectRatio = double(c.camera.width) / c.camera.height;
     camera.perspective.yfov = 2.0 * std::atan(0.5 * c.camera.height / c.camera.fy);
     camera.perspective.znear = 0.01 * frustum_depth;
+    // tinygltf 2.7 always writes zfar (and 0 is invalid), so no infinite
+    // projection: far enough for the scene, 100x the median camera spacing.
+    camera.perspective.zfar = 1000.0 * frustum_depth;
     model.cameras.push_back(camera);
 
     tinygltf::Node node;

@@ -78,7 +78,10 @@ if [[ "${SKIP_EXAMPLE:-0}" != 1 ]]; then
     [[ -f "$EXAMPLE/models/$arch-tiny.safetensors" ]] ||
       build/regist3r make-random-checkpoint --tiny --arch "$arch" --out "$EXAMPLE/models/$arch-tiny.safetensors" > /dev/null
   done
-  build/regist3r reconstruct --images examples/room --size 224 --overwrite \
+  # --focal 233: the renders' focal (200 px at 256x192) at the processed 224
+  # crops; --min-conf 0: a random network's focal estimate and confidences mean
+  # nothing, so without these PnP would fail and the cloud be empty.
+  build/regist3r reconstruct --images examples/room --size 224 --focal 233 --min-conf 0 --overwrite \
     --dust3r "$EXAMPLE/models/dust3r-tiny.safetensors" --regist3r "$EXAMPLE/models/regist3r-tiny.safetensors" \
     --output "$EXAMPLE/room" 2> "$EXAMPLE/room.log" || { cat "$EXAMPLE/room.log" >&2; exit 1; }
   grep -E "^(warning|[0-9]+ images)" "$EXAMPLE/room.log" || true

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <set>
 
 #include <nlohmann/json.hpp>
@@ -17,6 +18,7 @@
 #include "model/checkpoint/safetensors.h"
 #include "pipeline/export/export_cameras_json.h"
 #include "pipeline/export/export_ply.h"
+#include "pipeline/reconstruction_output.h"
 #include "tests/support/golden.h"
 #include "tests/support/scene_files.h"
 
@@ -173,6 +175,37 @@ TEST_F(ExportCli, DefaultExportsWithoutThreeJsSkipTheViewer) {
   EXPECT_FALSE(fs::exists(out / "viewer.html"));
   EXPECT_TRUE(fs::exists(out / "scene.glb"));
   EXPECT_TRUE(fs::exists(out / "transforms.json"));
+}
+
+// The library's side: the export list parses by name and its errors name the
+// setting and the value, never a flag.
+TEST(OutputFormats, ParseAndCheckNameTheSetting) {
+  EXPECT_EQ(parse_output_formats("all"), all_output_formats());
+  EXPECT_EQ(parse_output_formats("viewer,ply"), (std::set<OutputFormat>{OutputFormat::Ply, OutputFormat::Viewer}));
+  EXPECT_EQ(all_output_formats().size(), 6u);
+  for (OutputFormat f : all_output_formats()) EXPECT_EQ(parse_output_formats(output_format_name(f)), std::set{f});
+  auto expect_invalid = [](const std::function<void()>& f, const std::string& needle) {
+    try {
+      f();
+      ADD_FAILURE() << "no error; expected " << needle;
+    } catch (const InvalidSetting& e) {
+      EXPECT_EQ(e.setting(), "exports");
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+      EXPECT_EQ(std::string(e.what()).find("--"), std::string::npos) << "the library names no flags: " << e.what();
+    }
+  };
+  expect_invalid([] { parse_output_formats("ply,PLY"); }, "'PLY'");
+  expect_invalid([] { parse_output_formats(""); }, "''");
+  OutputOptions o;
+  o.three_js_dir = "/nonexistent";
+  expect_invalid([&] { o.check(); }, "/nonexistent/three.min.js");
+  // A default list drops the viewer instead, saying why; then the check passes.
+  EXPECT_NE(o.skip_viewer_without_three_js().find("/nonexistent/three.min.js"), std::string::npos);
+  EXPECT_EQ(o.exports.count(OutputFormat::Viewer), 0u);
+  EXPECT_NO_THROW(o.check());
+  EXPECT_EQ(o.skip_viewer_without_three_js(), "");
+  o.exports = {OutputFormat::Ply};
+  EXPECT_NO_THROW(o.check());
 }
 
 TEST_F(ExportCli, UsageNamesTheOutputs) {

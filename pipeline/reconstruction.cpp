@@ -1,5 +1,6 @@
 #include "pipeline/reconstruction.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <sstream>
@@ -101,9 +102,56 @@ void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& opt, Pro
   rec.poses = solve_pnp_all(views, rec.focal_px, po);
   progress.advance(size_t(n));
   progress.end();
-  for (int i = 0; i < n; ++i)
-    if (!rec.poses[size_t(i)].ok)
-      progress.note("PnP failed for " + rec.images[size_t(i)].name + ": " + rec.poses[size_t(i)].reason);
+  for (const auto& note : pnp_failure_notes(rec, opt)) progress.note(note.message, note.setting);
+}
+
+std::vector<ReconstructionNote> pnp_failure_notes(const Reconstruction& rec, const ReconstructionOptions& opt) {
+  constexpr size_t kPerImageNotes = 3, kNamed = 5;
+  std::vector<size_t> failed;
+  for (size_t i = 0; i < rec.poses.size(); ++i)
+    if (!rec.poses[i].ok) failed.push_back(i);
+  const size_t n = rec.poses.size(), f = failed.size();
+  const bool most = 2 * f > n;
+  std::vector<ReconstructionNote> notes;
+  if (f == 0) return notes;
+  if (f <= kPerImageNotes && !most) {
+    for (size_t i : failed) notes.push_back({"PnP failed for " + rec.images[i].name + ": " + rec.poses[i].reason, ""});
+    return notes;
+  }
+  std::string names;
+  for (size_t k = 0; k < f && k < kNamed; ++k) names += (k ? ", " : "") + rec.images[failed[k]].name;
+  if (f > kNamed) names += " and " + std::to_string(f - kNamed) + " more";
+  std::string message = (f == n ? "PnP failed for all " + std::to_string(n) + " images"
+                                : "PnP failed for " + std::to_string(f) + " of " + std::to_string(n) + " images") +
+                        " (" + names + "; each reason is in the scene metadata, pnp_failed)";
+  const PnpResult& first = rec.poses[failed[0]];
+  if (!most) {
+    notes.push_back({message + "; the first: " + first.reason, ""});
+    return notes;
+  }
+  // The likely cause: the focal, else too few confident pixels, else the first reason.
+  if (!std::isfinite(rec.focal_px) || rec.focal_px <= 0) {
+    notes.push_back({message + "; likely cause: the focal length " +
+                         (rec.focal_estimated ? "estimated from the root pointmap" : "given") + " is " +
+                         number_text(rec.focal_px) + " px, give a focal length",
+                     "focal_px"});
+    return notes;
+  }
+  const int min_points = PnpOptions{}.min_points;
+  std::vector<int> few;
+  for (size_t i : failed)
+    if (rec.poses[i].num_points < min_points) few.push_back(rec.poses[i].num_points);
+  if (2 * few.size() >= f) {
+    std::nth_element(few.begin(), few.begin() + std::ptrdiff_t(few.size() / 2), few.end());
+    notes.push_back({message + "; likely cause: the confidence threshold min_conf " + number_text(opt.min_conf) +
+                         " leaves fewer than " + std::to_string(min_points) + " pixels above it in " +
+                         std::to_string(few.size()) + " of them (median " + std::to_string(few[few.size() / 2]) +
+                         "), lower the threshold",
+                     "min_conf"});
+    return notes;
+  }
+  notes.push_back({message + "; the first: " + first.reason, ""});
+  return notes;
 }
 
 Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNetwork& dust3r,
@@ -111,7 +159,7 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
   opt.check();
   if (regist3r) check_compatible_networks(dust3r.config(), regist3r->config());
   Reconstruction rec;
-  rec.images = load_reconstruction_images(image_paths, opt, progress);
+  rec.images = load_reconstruction_images(image_paths, opt, progress, &rec.skipped_images);
   const int n = int(rec.images.size());
   const int H = rec.images[0].height, W = rec.images[0].width;
   rec.batch = choose_batch(opt, dust3r.context(), W, H);

@@ -47,6 +47,10 @@ struct ReconstructionOptions {
   // Regist3R's target encoder is bit-identical to DUSt3R's (see
   // same_target_encoder): the features computed for the affinity are reused.
   bool shared_target_encoder = false;
+  // Images that cannot be used (truncated, corrupt, not images, too large) are
+  // left out and listed (Reconstruction::skipped_images); otherwise they fail
+  // the run, all named in one InvalidSetting of skip_bad_images.
+  bool skip_bad_images = false;
 
   // Throws InvalidSetting naming the first setting whose value cannot work
   // (the root's range needs the image count and is checked when it is known).
@@ -55,6 +59,7 @@ struct ReconstructionOptions {
 
 struct Reconstruction {
   std::vector<PreprocessedImage> images;
+  std::vector<SkippedImage> skipped_images;  // left out (options.skip_bad_images), in input order
   Eigen::MatrixXd affinity;
   RegistrationTree tree;
   std::vector<std::vector<float>> pts3d;  // per image [H*W*3], world = root camera frame
@@ -92,6 +97,18 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
 // the focal (estimated from the root pointmap unless options.focal_px) and a
 // PnP pose per image; failures are reported through `progress` and pnp_ok.
 void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& options, Progress& progress);
+
+// What estimate_cameras says about PnP failures: nothing when none failed;
+// one note per image when a few (at most 3, and not most) failed; otherwise
+// one note with the count, some names and, when most failed, the likely cause
+// and the setting to change (a focal that came out non-finite or <= 0:
+// focal_px; too few pixels above the confidence threshold: min_conf).
+// The per-image reasons stay in Reconstruction::poses (and the scene metadata).
+struct ReconstructionNote {
+  std::string message;
+  std::string setting;  // the setting the note points at; empty: none
+};
+std::vector<ReconstructionNote> pnp_failure_notes(const Reconstruction& rec, const ReconstructionOptions& options);
 
 // Throws unless the two networks' encoders have the same depth, width and patch
 // size (Regist3R registers targets against DUSt3R's pointmaps and features).

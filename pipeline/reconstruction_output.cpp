@@ -95,6 +95,9 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
     std::map<std::string, std::string> meta = opt.settings;
     meta["images"] = image_names.dump();
     meta["pnp_failed"] = failed.dump();
+    nlohmann::json skipped = nlohmann::json::array();
+    for (const auto& sk : rec.skipped_images) skipped.push_back({{"name", sk.name}, {"reason", sk.reason}});
+    meta["skipped_images"] = skipped.dump();
     meta["world_frame"] = "camera frame of the root image (OpenCV axes: x right, y down, z forward)";
     meta["focal_estimated"] = rec.focal_estimated ? "true" : "false";
     // Whether registration reused the DUSt3R encoder features (real checkpoints

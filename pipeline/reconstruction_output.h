@@ -3,7 +3,8 @@
 //   scene.safetensors  pts3d [N,H,W,3] (world = root camera frame), conf [N,H,W],
 //                      parent [N] int32 (-1 root), depth [N] int32,
 //                      world_from_cam [N,4,4] f32 (NaN where PnP failed), focal [1],
-//                      pnp_ok [N] uint8; metadata: image names, settings, failures
+//                      pnp_ok [N] uint8; metadata: image names, settings, PnP failures,
+//                      skipped_images (left out by skip_bad_images: name, reason)
 //   points.ply         coloured points with raw conf > min_conf (optionally subsampled)
 //   cameras.json       intrinsics, world_from_cam and the processed->original pixel map
 //                      (images whose PnP failed are left out and listed in scene metadata)

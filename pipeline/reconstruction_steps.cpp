@@ -49,13 +49,33 @@ std::vector<float> sample_values(const HostTensor& t, int64_t b) {
 }  // namespace
 
 std::vector<PreprocessedImage> load_reconstruction_images(const std::vector<std::string>& image_paths,
-                                                          const ReconstructionOptions& opt, Progress& progress) {
+                                                          const ReconstructionOptions& opt, Progress& progress,
+                                                          std::vector<SkippedImage>* skipped) {
   progress.begin("load", image_paths.size());
-  std::vector<std::string> warnings;
-  auto images = load_images(image_paths, opt.size, opt.consistent_shape, &warnings);
-  progress.advance(images.size());
+  LoadImagesOptions lo;
+  lo.size = opt.size;
+  lo.consistent_shape = opt.consistent_shape;
+  // Every file is tried, so that one error lists all the bad ones.
+  lo.skip_bad_images = true;
+  lo.on_image = [&] { progress.advance(); };
+  LoadedImages loaded;
+  try {
+    loaded = load_images(image_paths, lo);
+  } catch (...) {
+    progress.end();
+    throw;
+  }
   progress.end();
-  for (auto& w : warnings) progress.note(w);
+  for (auto& w : loaded.warnings) progress.note(w);
+  if (!loaded.skipped.empty()) {
+    const std::string count =
+        std::to_string(loaded.skipped.size()) + " of " + std::to_string(image_paths.size()) + " images";
+    const std::string list = skipped_images_text(loaded.skipped);
+    if (!opt.skip_bad_images) throw InvalidSetting("skip_bad_images", count + " cannot be used: " + list);
+    progress.note("left out " + count + " that cannot be used (listed as skipped_images in the scene metadata): " + list);
+  }
+  if (skipped) *skipped = loaded.skipped;
+  auto& images = loaded.images;
   if (images.empty()) throw Error("no images");
   const int H = images[0].height, W = images[0].width;
   for (auto& im : images)

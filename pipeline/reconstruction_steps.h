@@ -21,8 +21,12 @@ namespace r3 {
 
 // The images, preprocessed at options.size; all must come out the same size
 // (the consistent shape guarantees it). Throws on none or on mixed sizes.
+// Files that cannot be used (BadImage) are all named in one InvalidSetting of
+// skip_bad_images, or with options.skip_bad_images left out with a note and
+// listed in `skipped`.
 std::vector<PreprocessedImage> load_reconstruction_images(const std::vector<std::string>& image_paths,
-                                                          const ReconstructionOptions& options, Progress& progress);
+                                                          const ReconstructionOptions& options, Progress& progress,
+                                                          std::vector<SkippedImage>* skipped = nullptr);
 
 // Images per network call for WxH images: options.batch, else the batch
 // `regist3r tune` measured on this device, else 8.

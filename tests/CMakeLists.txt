@@ -51,6 +51,7 @@ r3_test(test_forward_cli CLI LIBS regist3r_checkpoint)
 
 # pipeline/image, pipeline/geometry, pipeline/export, pipeline/evaluation: CPU only.
 r3_test(test_preprocess LIBS regist3r_image regist3r_checkpoint)
+r3_test(test_image_decoding LIBS regist3r_image PNG::PNG)
 r3_test(test_affinity LIBS regist3r_geometry regist3r_checkpoint)
 r3_test(test_tree LIBS regist3r_geometry regist3r_checkpoint)
 r3_test(test_focal LIBS regist3r_geometry regist3r_checkpoint)
@@ -64,6 +65,7 @@ r3_test(test_pipeline_golden CLI LIBS regist3r_pipeline regist3r_test_vulkan)
 r3_test(test_pipeline_oracle LIBS regist3r_pipeline regist3r_evaluation)
 r3_test(test_reconstruct_cli CLI LIBS regist3r_pipeline)
 r3_test(test_options LIBS regist3r_pipeline regist3r_test_vulkan)
+r3_test(test_progress LIBS regist3r_pipeline)
 
 # Every tests/test_*.cpp must be listed above (a new file otherwise never runs).
 file(GLOB TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)

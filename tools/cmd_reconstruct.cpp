@@ -85,6 +85,11 @@ const FlagSet<ReconstructSettings>& reconstruct_flags() {
           Flag{"overwrite", "", "", "replace an existing output folder",
                [](ReconstructSettings& s, const std::string&) { s.overwrite = s.export_options.overwrite = true; },
                "overwrite", false, false, false, "pass --overwrite to replace it"},
+          Flag{"skip-bad-images", "", "",
+               "leave out images that cannot be used (truncated, corrupt, not images, over 200 megapixels) with a "
+               "warning and list them in the scene metadata (skipped_images); without it they fail the run",
+               [](ReconstructSettings& s, const std::string&) { s.reconstruction.skip_bad_images = true; },
+               "skip_bad_images", false, false, false, "pass --skip-bad-images to leave them out"},
           Flag{"quiet", "", "", "no progress and no summary (warnings are still printed)",
                [](ReconstructSettings& s, const std::string&) { s.quiet = true; }},
           device_flag(&ReconstructSettings::device),
@@ -129,8 +134,16 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   check_output_dir(s.output, s.overwrite);
   const std::string& output = s.output;
 
-  const auto paths = resolve_image_inputs(s.images);
-  Progress progress(s.quiet);
+  ProgressOptions progress_options;
+  progress_options.quiet = s.quiet;
+  progress_options.setting_name = [&flags](const std::string& setting) {
+    const std::string flag = flags.flag_for(setting);
+    return flag.empty() ? "setting " + setting : flag;
+  };
+  Progress progress(progress_options);
+  std::vector<std::string> input_notes;
+  const auto paths = resolve_image_inputs(s.images, &input_notes);
+  for (const auto& note : input_notes) progress.note(note);
   progress.begin("checkpoints");
   auto dust3r_model = load_model(s.dust3r);
   if (dust3r_model.config.kind != ModelDescription::Kind::DUSt3R)
@@ -179,6 +192,7 @@ int reconstruct_command(const std::vector<std::string>& argv) {
                  {"batch", std::to_string(rec.batch)},
                  {"conf_feedback", conf_feedback_name(opt.conf_feedback)},
                  {"min_conf", s.min_conf_text},
+                 {"skip_bad_images", opt.skip_bad_images ? "true" : "false"},
                  {"weights", weight_storage_name(storage)},
                  {"device", ctx.info().name}};
   write_reconstruction(rec, output, oo);

@@ -205,6 +205,13 @@ class FlagSet {
     return e.what();
   }
 
+  // How the command line spells `setting` ("--focal"); empty when no flag fills it.
+  std::string flag_for(const std::string& setting) const {
+    for (const auto& f : flags_)
+      if (!f.setting.empty() && f.setting == setting) return "--" + f.name;
+    return "";
+  }
+
   // Runs a command's body; an InvalidSetting escaping it is rethrown with the
   // flag that fills the setting named.
   template <class Body>

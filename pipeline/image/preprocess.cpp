@@ -119,25 +119,41 @@ PreprocessedImage preprocess_image(const cv::Mat& rgb, int size, bool square_ok,
   return out;
 }
 
-std::vector<PreprocessedImage> load_images(const std::vector<std::string>& paths, int size,
-                                           bool consistent_shape, std::vector<std::string>* warnings,
-                                           bool square_ok) {
+std::string skipped_images_text(const std::vector<SkippedImage>& skipped, size_t named) {
+  std::string out;
+  for (size_t i = 0; i < skipped.size() && i < named; ++i)
+    out += (i ? "; " : "") + skipped[i].path + ": " + skipped[i].reason;
+  if (skipped.size() > named) out += "; and " + std::to_string(skipped.size() - named) + " more";
+  return out;
+}
+
+LoadedImages load_images(const std::vector<std::string>& paths, const LoadImagesOptions& options) {
   if (paths.empty()) throw Error("load_images: no images given");
-  std::vector<PreprocessedImage> out;
-  out.reserve(paths.size());
+  LoadedImages out;
+  out.images.reserve(paths.size());
   for (const auto& path : paths) {
-    const cv::Mat rgb = read_image_rgb(path);
-    const int cw = consistent_shape && !out.empty() ? out.front().width : 0;
-    const int ch = consistent_shape && !out.empty() ? out.front().height : 0;
+    const std::string name = std::filesystem::path(path).filename().string();
+    const int cw = options.consistent_shape && !out.images.empty() ? out.images.front().width : 0;
+    const int ch = options.consistent_shape && !out.images.empty() ? out.images.front().height : 0;
     PreprocessedImage img;
     try {
-      img = preprocess_image(rgb, size, square_ok, cw, ch);
-    } catch (const Error& e) {
-      throw Error(path + ": " + e.what());
+      std::vector<std::string> decoder_warnings;
+      const cv::Mat rgb = read_image_rgb(path, &decoder_warnings);
+      try {
+        img = preprocess_image(rgb, options.size, options.square_ok, cw, ch);
+      } catch (const Error& e) {
+        throw BadImage(path, e.what());
+      }
+      out.warnings.insert(out.warnings.end(), decoder_warnings.begin(), decoder_warnings.end());
+    } catch (const BadImage& e) {
+      if (!options.skip_bad_images) throw;
+      out.skipped.push_back({path, name, e.reason()});
+      if (options.on_image) options.on_image();
+      continue;
     }
     img.path = path;
-    img.name = std::filesystem::path(path).filename().string();
-    if (cw > 0 && warnings) {
+    img.name = name;
+    if (cw > 0) {
       const PixelMapping& m = img.to_original;
       const double own = static_cast<double>(m.crop_w) / m.crop_h;
       const double first = static_cast<double>(cw) / ch;
@@ -146,12 +162,27 @@ std::vector<PreprocessedImage> load_images(const std::vector<std::string>& paths
         std::snprintf(buf, sizeof buf, "%s: aspect ratio %.3f (%dx%d) differs from the first image's %.3f (%dx%d); "
                       "it is squashed to %dx%d (consistent_shape)",
                       img.name.c_str(), own, m.crop_w, m.crop_h, first, cw, ch, cw, ch);
-        warnings->push_back(buf);
+        out.warnings.push_back(buf);
       }
     }
-    out.push_back(std::move(img));
+    out.images.push_back(std::move(img));
+    if (options.on_image) options.on_image();
   }
+  if (out.images.empty())
+    throw Error("no usable images: all " + std::to_string(paths.size()) + " cannot be used: " +
+                skipped_images_text(out.skipped));
   return out;
+}
+
+std::vector<PreprocessedImage> load_images(const std::vector<std::string>& paths, int size, bool consistent_shape,
+                                           std::vector<std::string>* warnings, bool square_ok) {
+  LoadImagesOptions options;
+  options.size = size;
+  options.consistent_shape = consistent_shape;
+  options.square_ok = square_ok;
+  LoadedImages loaded = load_images(paths, options);
+  if (warnings) warnings->insert(warnings->end(), loaded.warnings.begin(), loaded.warnings.end());
+  return std::move(loaded.images);
 }
 
 }  // namespace r3

@@ -4,6 +4,7 @@
 // (224 mode) with PIL's exact Lanczos/bicubic, centre-crop to multiples of 16
 // (512 mode, square -> 4:3) or to 224x224, optionally squash every later image
 // to the first one's size (consistent_shape), and convert to the network input.
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -54,13 +55,43 @@ ResizeCropPlan plan_resize_crop(int orig_w, int orig_h, int size, bool square_ok
 PreprocessedImage preprocess_image(const cv::Mat& rgb, int size, bool square_ok = false,
                                    int consistent_w = 0, int consistent_h = 0);
 
+// How load_images reads a set of images.
+struct LoadImagesOptions {
+  int size = 512;                 // 224 (square crops) or anything else (long side = size, multiples of 16)
+  bool consistent_shape = true;   // every image after the first resized to the first one's processed size
+  bool square_ok = false;
+  // A file that cannot be used (BadImage: unreadable, not an image, truncated,
+  // corrupt, too large, too small to crop) is left out and listed in
+  // LoadedImages::skipped instead of failing the load.
+  bool skip_bad_images = false;
+  std::function<void()> on_image;  // called after each file (progress)
+};
+
+struct SkippedImage {
+  std::string path, name;  // as given; file name
+  std::string reason;      // why it cannot be used
+};
+
+struct LoadedImages {
+  std::vector<PreprocessedImage> images;  // in input order, the skipped ones left out
+  std::vector<std::string> warnings;      // aspect-ratio squashes, decoder warnings; each names its image
+  std::vector<SkippedImage> skipped;      // only with skip_bad_images
+};
+
+// "a.jpg: image file is truncated (...); b.png: ..." naming at most `named` of
+// them, then "and N more".
+std::string skipped_images_text(const std::vector<SkippedImage>& skipped, size_t named = 5);
+
 // load_images(paths, size, consistent_shape): decodes each path (read_image_rgb)
 // and preprocesses it in order. With consistent_shape every image after the
 // first is resized (PIL bicubic) to the first one's processed size; a warning
-// naming the image is appended when its aspect ratio differs from the first's.
-// `size` is 224 (square crops) or anything else (long side = size, multiples of 16).
-// Throws r3::Error naming the file on a decode failure or an image too small or
-// too elongated to give a non-empty crop.
+// naming the image is given when its aspect ratio differs from the first's.
+// Throws BadImage naming the file on a decode failure or an image too small or
+// too elongated to give a non-empty crop (unless skip_bad_images), and
+// r3::Error when no image is left.
+LoadedImages load_images(const std::vector<std::string>& paths, const LoadImagesOptions& options);
+
+// The same with the warnings appended to `warnings` and no skipping.
 std::vector<PreprocessedImage> load_images(const std::vector<std::string>& paths, int size,
                                            bool consistent_shape = true,
                                            std::vector<std::string>* warnings = nullptr,

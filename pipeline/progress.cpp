@@ -153,7 +153,7 @@ void Progress::end() {
   add_time_locked(stage_, el);
   if (options_.quiet) return;
   if (terminal_) {
-    draw(bar_line(el));
+    draw(total_ ? bar_line(el) : "[" + stage_ + "] done in " + format("%.2f s", el));
     std::fputc('\n', options_.stream);
     drawn_length_ = 0;
   } else if (total_) {

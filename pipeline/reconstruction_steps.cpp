@@ -143,7 +143,7 @@ void bootstrap_root(Dust3rNetwork& dust3r, const EncodedImages& encoded, const R
   const int root = tree.root;
   // The official demo pairs a single image with itself.
   const int partner = tree.children[size_t(root)].empty() ? root : tree.children[size_t(root)][0];
-  progress.begin("DUSt3R", 1);
+  progress.begin("DUSt3R", 1, "pair");
   flops_saved += 2 * flops.target_encoder;  // the official bootstrap re-encodes both images
   auto out = dust3r.forward_encoded(encoded.features[size_t(root)], encoded.features[size_t(partner)], encoded.grid);
   maps.pts3d[size_t(root)] = out.at("pts3d_1").to_float();

@@ -146,7 +146,7 @@ TEST(Progress, TerminalLineIsRedrawnAndEndsWithANewline) {
   }
   EXPECT_TRUE(saw_eta) << out;
   const std::string tree = lines[2].substr(lines[2].rfind('\r') + 1);
-  EXPECT_EQ(tree, "[tree] 1.0 s");
+  EXPECT_EQ(tree, "[tree] done in 1.00 s");
   EXPECT_EQ(out.back(), '\n');
 }
 

@@ -2,8 +2,12 @@
 // mode, and bad input (one-line errors, non-zero exit, nothing half-written).
 #include <gtest/gtest.h>
 
+#include <pty.h>
 #include <sys/wait.h>
+#include <termios.h>
 #include <unistd.h>
+
+#include <cerrno>
 
 #include <cmath>
 #include <cstdio>
@@ -13,6 +17,7 @@
 #include <sstream>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "model/checkpoint/safetensors.h"
 #include "pipeline/reconstruction.h"
@@ -53,6 +58,59 @@ class ReconstructCli : public ::testing::Test {
 };
 
 std::string q(const std::string& s) { return "'" + s + "'"; }
+
+// The command run with stdout and stderr on a pseudo-terminal of `columns`
+// (raw: no newline translation), as a person at a terminal would see it.
+RunResult run_on_terminal(const std::string& args, int columns = 120) {
+  const std::string cmd = r3::test::regist3r_command() + " reconstruct " + args;
+  winsize ws{};
+  ws.ws_col = static_cast<unsigned short>(columns);
+  ws.ws_row = 40;
+  termios raw{};
+  cfmakeraw(&raw);
+  int master = -1;
+  RunResult r;
+  const pid_t pid = forkpty(&master, nullptr, &raw, &ws);
+  if (pid < 0) {
+    ADD_FAILURE() << "forkpty: " << std::strerror(errno);
+    return r;
+  }
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  char buf[4096];
+  for (;;) {
+    const ssize_t n = ::read(master, buf, sizeof buf);
+    if (n > 0) {
+      r.output.append(buf, size_t(n));
+    } else if (n < 0 && errno == EINTR) {
+      continue;
+    } else {
+      break;  // EIO once the command has exited and closed the terminal
+    }
+  }
+  ::close(master);
+  ::waitpid(pid, &r.status, 0);
+  return r;
+}
+
+std::vector<std::string> lines_of(const std::string& text) {
+  std::vector<std::string> lines;
+  std::istringstream in(text);
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  return lines;
+}
+
+size_t count_of(const std::string& text, const std::string& needle) {
+  size_t n = 0;
+  for (size_t at = text.find(needle); at != std::string::npos; at = text.find(needle, at + needle.size())) ++n;
+  return n;
+}
+
+// The stages of a Regist3R run, in order.
+const std::vector<std::string> kStages = {"checkpoints", "load", "encode", "affinity", "tree",
+                                          "DUSt3R", "Regist3R", "PnP", "export"};
 
 TEST_F(ReconstructCli, OneAndTwoImagesAndBaseline) {
   R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
@@ -214,7 +272,8 @@ TEST_F(ReconstructCli, UsageListsEveryFlag) {
   for (auto& [flag, takes_value] : entries) listed.insert(flag);
   for (const char* documented : {"--images", "--dust3r", "--regist3r", "--output", "--size", "--tree", "--compress",
                                  "--root", "--batch", "--conf-feedback", "--focal", "--min-conf", "--max-points",
-                                 "--no-consistent-shape", "--overwrite", "--quiet", "--device", "--weights", "--help"})
+                                 "--no-consistent-shape", "--overwrite", "--skip-bad-images", "--quiet", "--device",
+                                 "--weights", "--help"})
     EXPECT_TRUE(listed.count(documented)) << documented << " not in:\n" << help.output;
   for (auto& [flag, takes_value] : entries) {
     if (flag != "--help") {
@@ -225,6 +284,193 @@ TEST_F(ReconstructCli, UsageListsEveryFlag) {
     EXPECT_EQ(r.status, 0) << flag << ": " << r.output;
   }
   EXPECT_NE(run(" --no-such-flag --help").output.find("unknown option --no-such-flag"), std::string::npos);
+}
+
+}  // namespace
+
+namespace {
+
+// Not a terminal (a log): per stage a "started" line, count lines at most one
+// per second of the stage (and 5% apart), and the final line. Every image
+// failing PnP (no pixel above the confidence threshold) is said once, with the
+// likely cause and the flag to change, not once per image; the per-image
+// reasons stay in the metadata.
+TEST_F(ReconstructCli, ProgressInALogIsPlainAndRateLimited) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const auto out = tmp_ / "out";
+  auto r = run(" --size 224 --batch 1 --min-conf 1e9 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r) +
+               " --output " + q(out.string()) + " --images " + q(images));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(r.output.find('\r'), std::string::npos);
+  const auto lines = lines_of(r.output);
+  for (const std::string& stage : kStages) {
+    SCOPED_TRACE(stage);
+    const std::string head = "[" + stage + "] ";
+    std::vector<std::string> mine;
+    for (const auto& l : lines)
+      if (l.rfind(head, 0) == 0) mine.push_back(l.substr(head.size()));
+    ASSERT_GE(mine.size(), 2u) << r.output;
+    EXPECT_EQ(mine.front().rfind("started", 0), 0u) << mine.front();
+    const std::string& last = mine.back();
+    ASSERT_EQ(last.rfind("done", 0), 0u) << last;
+    // "done in 0.12 s" or "done: 8 images in 1.5 s (5.33 images/s)"
+    const size_t in = last.find(" in ");
+    ASSERT_NE(in, std::string::npos) << last;
+    const double seconds = std::stod(last.substr(in + 4));
+    const size_t counts = mine.size() - 2;
+    EXPECT_LE(double(counts), std::floor(seconds)) << "count lines closer than a second apart:\n" << r.output;
+    if (stage == "load" || stage == "encode" || stage == "PnP") {
+      EXPECT_EQ(last.rfind("done: 8 images", 0), 0u) << last;
+    }
+  }
+
+  EXPECT_EQ(count_of(r.output, "PnP failed"), 1u) << r.output;
+  EXPECT_NE(r.output.find("warning: PnP failed for all 8 images"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("likely cause: the confidence threshold min_conf 1e+09"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("(--min-conf)"), std::string::npos) << r.output;
+  auto scene = SafetensorsFile::open((out / "scene.safetensors").string());
+  const auto failed = nlohmann::json::parse(scene.metadata.at("pnp_failed"));
+  ASSERT_EQ(failed.size(), 8u);
+  EXPECT_NE(failed[0].at("reason").get<std::string>().find("only 0 points"), std::string::npos) << failed[0];
+}
+
+// On a terminal: one line per stage, redrawn with carriage returns, ended by a
+// newline; the final frame of a counted stage shows the full count.
+TEST_F(ReconstructCli, ProgressOnATerminalIsOneLinePerStage) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  auto r = run_on_terminal(" --size 224 --batch 1 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r) +
+                               " --output " + q((tmp_ / "out").string()) + " --images " + q(images),
+                           100);
+  ASSERT_TRUE(WIFEXITED(r.status) && WEXITSTATUS(r.status) == 0) << r.output;
+  EXPECT_EQ(r.output.find("started"), std::string::npos) << r.output;
+  const auto lines = lines_of(r.output);
+  size_t at = 0;
+  for (const std::string& stage : kStages) {
+    SCOPED_TRACE(stage);
+    // The stage's line: every frame starts with '\r' and names the stage.
+    while (at < lines.size() && lines[at].find("\r[" + stage + "] ") != 0) ++at;
+    ASSERT_LT(at, lines.size()) << "no line for the stage in:\n" << r.output;
+    const std::string& line = lines[at];
+    std::vector<std::string> frames;
+    std::istringstream in(line.substr(1));
+    for (std::string f; std::getline(in, f, '\r');) frames.push_back(f);
+    ASSERT_GE(frames.size(), 2u) << line;  // drawn when the stage starts, redrawn when it ends
+    for (const auto& f : frames) {
+      EXPECT_EQ(f.rfind("[" + stage + "] ", 0), 0u) << f;
+      EXPECT_LT(f.size(), 100u) << f;  // narrower than the terminal: no wrapped lines
+    }
+    if (stage == "load" || stage == "encode" || stage == "PnP") {
+      EXPECT_NE(frames.front().find("  0% ["), std::string::npos) << frames.front();
+      EXPECT_NE(frames.back().find("100% [####"), std::string::npos) << frames.back();
+      EXPECT_NE(frames.back().find(" 8/8  "), std::string::npos) << frames.back();
+      EXPECT_NE(frames.back().find("images/s"), std::string::npos) << frames.back();
+    }
+    ++at;
+  }
+  // The summary follows on its own lines.
+  EXPECT_NE(r.output.find("\n8 images, root"), std::string::npos) << r.output;
+}
+
+// PNG header fields rewritten to claim another size (the CRC fixed).
+std::vector<uint8_t> png_claiming(std::vector<uint8_t> png, uint32_t w, uint32_t h) {
+  auto put = [&](size_t at, uint32_t v) {
+    for (int k = 0; k < 4; ++k) png[at + size_t(k)] = uint8_t(v >> (24 - 8 * k));
+  };
+  put(16, w);
+  put(20, h);
+  uint32_t c = 0xFFFFFFFFu;
+  for (size_t i = 12; i < 29; ++i) {
+    c ^= png[i];
+    for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
+  }
+  put(29, ~c);
+  return png;
+}
+
+void write_bytes(const fs::path& p, const std::vector<uint8_t>& b) {
+  std::ofstream(p, std::ios::binary).write(reinterpret_cast<const char*>(b.data()), std::streamsize(b.size()));
+}
+
+// Bad images fail the run, all named in one error with the flag that skips
+// them, nothing written; --skip-bad-images leaves them out and lists them.
+// A file that is not an image is named once and not read.
+TEST_F(ReconstructCli, BadImagesFailByNameOrAreSkipped) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const fs::path folder = tmp_ / "photos";
+  fs::create_directories(folder);
+  for (const char* name : {"left01.jpg", "left02.jpg", "left03.jpg"}) fs::copy_file(images + "/" + name, folder / name);
+  std::ifstream jf(images + "/left04.jpg", std::ios::binary);
+  const std::vector<uint8_t> jpeg((std::istreambuf_iterator<char>(jf)), {});
+  write_bytes(folder / "truncated.jpg", {jpeg.begin(), jpeg.begin() + 5000});
+  std::vector<uint8_t> png;
+  ASSERT_TRUE(cv::imencode(".png", cv::imread(images + "/left05.jpg"), png));
+  write_bytes(folder / "truncated.png", {png.begin(), png.begin() + std::ptrdiff_t(png.size() / 2)});
+  std::vector<uint8_t> corrupt = png;
+  corrupt[corrupt.size() / 2] ^= 0x10;
+  write_bytes(folder / "corrupt.png", corrupt);
+  write_bytes(folder / "huge.png", png_claiming(png, 20000, 20000));
+  { std::ofstream(folder / "text.jpg") << "not a picture"; }
+  { std::ofstream(folder / "notes.txt") << "taken with a phone"; }
+  const std::vector<std::pair<std::string, std::string>> bad = {{"corrupt.png", "CRC error"},
+                                                                {"huge.png", "20000x20000 pixels"},
+                                                                {"text.jpg", "not a JPEG"},
+                                                                {"truncated.jpg", "image file is truncated"},
+                                                                {"truncated.png", "image file is truncated"}};
+  const std::string common = " --size 224 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r);
+  const auto out = tmp_ / "out";
+
+  auto r = run(" --quiet" + common + " --output " + q(out.string()) + " --images " + q(folder.string()));
+  EXPECT_EQ(WEXITSTATUS(r.status), 1) << r.output;
+  const auto lines = lines_of(r.output);
+  ASSERT_EQ(lines.size(), 2u) << r.output;  // the note about notes.txt, the error
+  EXPECT_NE(lines[0].find("notes.txt"), std::string::npos) << lines[0];
+  EXPECT_NE(lines[0].find("not an image"), std::string::npos) << lines[0];
+  EXPECT_NE(lines[1].find("5 of 8 images cannot be used"), std::string::npos) << lines[1];
+  for (const auto& [name, why] : bad) {
+    EXPECT_NE(lines[1].find((folder / name).string() + ": "), std::string::npos) << name << " in " << lines[1];
+    EXPECT_NE(lines[1].find(why), std::string::npos) << why << " in " << lines[1];
+  }
+  EXPECT_NE(lines[1].find("(pass --skip-bad-images to leave them out)"), std::string::npos) << lines[1];
+  EXPECT_EQ(lines[1].find("notes.txt"), std::string::npos) << lines[1];
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(out.string() + ".partial"));
+
+  // One bad file given by name fails the same way.
+  r = run(" --quiet" + common + " --output " + q(out.string()) + " --images " + q((folder / "left01.jpg").string()) +
+          " " + q((folder / "truncated.jpg").string()));
+  EXPECT_EQ(WEXITSTATUS(r.status), 1) << r.output;
+  EXPECT_NE(r.output.find("truncated.jpg: image file is truncated"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+
+  r = run(" --quiet --skip-bad-images" + common + " --output " + q(out.string()) + " --images " + q(folder.string()));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(count_of(r.output, "left out 5 of 8 images"), 1u) << r.output;
+  auto scene = SafetensorsFile::open((out / "scene.safetensors").string());
+  EXPECT_EQ(nlohmann::json::parse(scene.metadata.at("images")),
+            nlohmann::json::parse(R"(["left01.jpg", "left02.jpg", "left03.jpg"])"));
+  EXPECT_EQ(scene.at("pts3d").shape[0], 3);
+  EXPECT_EQ(scene.metadata.at("skip_bad_images"), "true");
+  const auto skipped = nlohmann::json::parse(scene.metadata.at("skipped_images"));
+  ASSERT_EQ(skipped.size(), bad.size()) << skipped;
+  for (size_t i = 0; i < bad.size(); ++i) {
+    EXPECT_EQ(skipped[i].at("name"), bad[i].first);
+    EXPECT_NE(skipped[i].at("reason").get<std::string>().find(bad[i].second), std::string::npos) << skipped[i];
+  }
+
+  // Nothing usable: an error even when skipping, and no output.
+  const auto out2 = tmp_ / "out2";
+  r = run(" --quiet --skip-bad-images" + common + " --output " + q(out2.string()) + " --images " +
+          q((folder / "truncated.jpg").string()) + " " + q((folder / "text.jpg").string()));
+  EXPECT_EQ(WEXITSTATUS(r.status), 1) << r.output;
+  EXPECT_NE(r.output.find("no usable images"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out2));
+  EXPECT_FALSE(fs::exists(out2.string() + ".partial"));
 }
 
 }  // namespace

@@ -89,9 +89,9 @@ std::vector<std::string> resolve_image_inputs(const std::vector<std::string>& in
       const auto listed = list_images(in, &others);
       paths.insert(paths.end(), listed.begin(), listed.end());
       if (notes && !others.empty())
-        notes->push_back("skipped " + std::to_string(others.size()) + (others.size() == 1 ? " file" : " files") +
-                         " in " + in + " that " + (others.size() == 1 ? "is" : "are") +
-                         " not an image (by extension): " + names_text(others));
+        notes->push_back("skipped " + std::to_string(others.size()) + " file" + (others.size() == 1 ? "" : "s") + " in " +
+                         in + (others.size() == 1 ? " that is not an image" : " that are not images") +
+                         " (by extension): " + names_text(others));
     } else if (fs::exists(in, ec)) {
       if (!is_supported_image_name(fs::path(in).filename().string()))
         throw Error("unsupported image type (expected .jpg .jpeg .png .webp .bmp .tif .tiff): " + in);

@@ -23,6 +23,6 @@ function(r3_fuzz_target name)
   target_link_libraries(${name} PRIVATE ${F_LIBS} Threads::Threads)
 endfunction()
 
-r3_fuzz_target(fuzz_checkpoint SOURCES ${FUZZ_CORE} ${FUZZ_READERS} LIBS nlohmann_json::nlohmann_json)
+r3_fuzz_target(fuzz_checkpoint SOURCES ${FUZZ_CORE} ${FUZZ_READERS} LIBS nlohmann_json::nlohmann_json Eigen3::Eigen)
 r3_fuzz_target(fuzz_image SOURCES ${FUZZ_CORE} ${FUZZ_IMAGE} LIBS Eigen3::Eigen ${OpenCV_LIBS} JPEG::JPEG PNG::PNG)
 target_include_directories(fuzz_image SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

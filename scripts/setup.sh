@@ -15,7 +15,9 @@ PACKAGES=(
   vulkan-validationlayers          # Khronos validation layer: the test suite fails on any message
   vulkan-tools                     # vulkaninfo, for diagnosing drivers
   libeigen3-dev                    # CPU linear algebra (poses, alignment)
-  libopencv-dev                    # image decoding (libjpeg-turbo, png, webp, tiff), PnP (SQPnP RANSAC)
+  libjpeg62-turbo-dev              # JPEG decoding with libjpeg-turbo's warnings heard (truncated/corrupt files fail)
+  libpng-dev                       # PNG decoding through libpng directly, likewise
+  libopencv-dev                    # WebP/TIFF/BMP decoding, image writing, PnP (SQPnP RANSAC)
   libstb-dev                       # stb_image_write for small image outputs
   nlohmann-json3-dev               # JSON (safetensors headers, configs, cameras.json)
   libgtest-dev googletest          # unit tests

@@ -60,9 +60,9 @@ bool identical(const cv::Mat& a, const cv::Mat& b) {
 
 // A TIFF-structured EXIF block holding only the orientation.
 Bytes exif_block(int orientation, bool little_endian) {
-  Bytes t = little_endian ? Bytes{'I', 'I', 42, 0, 8, 0, 0, 0, 1, 0, 0x12, 0x01, 3, 0, 1, 0, 0, 0, uint8_t(orientation), 0, 0, 0, 0, 0, 0, 0}
-                          : Bytes{'M', 'M', 0, 42, 0, 0, 0, 8, 0, 1, 0x01, 0x12, 0, 3, 0, 0, 0, 1, 0, uint8_t(orientation), 0, 0, 0, 0, 0, 0};
-  return t;
+  const uint8_t o = uint8_t(orientation);
+  if (little_endian) return {'I', 'I', 42, 0, 8, 0, 0, 0, 1, 0, 0x12, 0x01, 3, 0, 1, 0, 0, 0, o, 0, 0, 0, 0, 0, 0, 0};
+  return {'M', 'M', 0, 42, 0, 0, 0, 8, 0, 1, 0x01, 0x12, 0, 3, 0, 0, 0, 1, 0, o, 0, 0, 0, 0, 0, 0};
 }
 
 // `jpeg` with an EXIF APP1 segment after its APP0 (JFIF) segment.

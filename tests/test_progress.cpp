@@ -1,8 +1,11 @@
-// Progress lines on a simulated clock: the plain style's rate limit (1 s and
-// 5% between count lines, every stage's final line), the terminal style's
-// redrawn line and final newline, notes in between, quiet.
+// What a person reads while a reconstruction runs. Progress lines on a
+// simulated clock: the plain style's rate limit (1 s and 5% between count
+// lines, every stage's final line), the terminal style's redrawn line and
+// final newline, notes in between, quiet. And the PnP failure notes: one per
+// image when a few fail, one line with the likely cause when most do.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <sstream>
@@ -10,6 +13,7 @@
 #include <vector>
 
 #include "pipeline/progress.h"
+#include "pipeline/reconstruction.h"
 
 using namespace r3;
 
@@ -168,4 +172,72 @@ TEST(Progress, DurationsReadLikeAClock) {
   EXPECT_EQ(duration_text(83), "1:23");
   EXPECT_EQ(duration_text(7387), "2:03:07");
   EXPECT_EQ(duration_text(-1), "?");
+}
+
+namespace {
+
+// A reconstruction of `n` images whose first `failed` failed PnP with `points` confident pixels.
+Reconstruction with_pnp_failures(int n, int failed, int points, double focal = 200) {
+  Reconstruction rec;
+  rec.focal_px = focal;
+  for (int i = 0; i < n; ++i) {
+    PreprocessedImage im;
+    im.name = "img" + std::to_string(i) + ".jpg";
+    rec.images.push_back(im);
+    PnpResult p;
+    p.ok = i >= failed;
+    p.num_points = i < failed ? points : 5000;
+    if (!p.ok) p.reason = "reason " + std::to_string(i);
+    rec.poses.push_back(p);
+  }
+  return rec;
+}
+
+}  // namespace
+
+TEST(PnpFailureNotes, FewFailuresOneNoteEach) {
+  ReconstructionOptions opt;
+  EXPECT_TRUE(pnp_failure_notes(with_pnp_failures(10, 0, 0), opt).empty());
+  const auto notes = pnp_failure_notes(with_pnp_failures(10, 3, 100), opt);
+  ASSERT_EQ(notes.size(), 3u);
+  EXPECT_EQ(notes[0].message, "PnP failed for img0.jpg: reason 0");
+  EXPECT_EQ(notes[2].setting, "");
+}
+
+TEST(PnpFailureNotes, ManyFailuresOneLine) {
+  ReconstructionOptions opt;
+  // 4 of 10: not most, so no cause is guessed.
+  auto notes = pnp_failure_notes(with_pnp_failures(10, 4, 100), opt);
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_EQ(notes[0].message,
+            "PnP failed for 4 of 10 images (img0.jpg, img1.jpg, img2.jpg, img3.jpg; each reason is in the scene "
+            "metadata, pnp_failed); the first: reason 0");
+  // Most, with too few confident pixels: the threshold.
+  notes = pnp_failure_notes(with_pnp_failures(10, 8, 2), opt);
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_NE(notes[0].message.find("PnP failed for 8 of 10 images (img0.jpg, img1.jpg, img2.jpg, img3.jpg, img4.jpg "
+                                  "and 3 more;"),
+            std::string::npos)
+      << notes[0].message;
+  EXPECT_NE(notes[0].message.find("likely cause: the confidence threshold min_conf 6 leaves fewer than 4 pixels "
+                                  "above it in 8 of them (median 2)"),
+            std::string::npos)
+      << notes[0].message;
+  EXPECT_EQ(notes[0].setting, "min_conf");
+  // All, with a focal that came out as NaN or 0: the focal, whatever else.
+  for (double focal : {std::nan(""), 0.0}) {
+    notes = pnp_failure_notes(with_pnp_failures(3, 3, 0, focal), opt);
+    ASSERT_EQ(notes.size(), 1u);
+    EXPECT_EQ(notes[0].message.rfind("PnP failed for all 3 images", 0), 0u) << notes[0].message;
+    EXPECT_NE(notes[0].message.find("likely cause: the focal length estimated from the root pointmap is " +
+                                    std::string(std::isnan(focal) ? "nan" : "0") + " px"),
+              std::string::npos)
+        << notes[0].message;
+    EXPECT_EQ(notes[0].setting, "focal_px");
+  }
+  // Most, with enough points: no guess beyond the first reason.
+  notes = pnp_failure_notes(with_pnp_failures(4, 3, 900), opt);
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_NE(notes[0].message.find("; the first: reason 0"), std::string::npos) << notes[0].message;
+  EXPECT_EQ(notes[0].setting, "");
 }

@@ -214,8 +214,11 @@ int reconstruct_command(const std::vector<std::string>& argv) {
       std::fprintf(stderr, "%-28s %10.2f  (%zu uploads)\n", (net_name + " weight uploads").c_str(),
                    net->weights().upload_seconds(), net->weights().upload_count());
     }
-    std::fprintf(stderr, "\n%zu images, root %d (%s), focal %.2f px%s, %d PnP failure(s); %.1f views/min\n",
-                 rec.images.size(), rec.tree.root, rec.images[size_t(rec.tree.root)].name.c_str(), rec.focal_px,
+    const std::string left_out =
+        rec.skipped_images.empty() ? "" : " (" + std::to_string(rec.skipped_images.size()) + " bad ones left out)";
+    std::fprintf(stderr, "\n%zu images%s, root %d (%s), focal %.2f px%s, %d PnP failure(s); %.1f views/min\n",
+                 rec.images.size(), left_out.c_str(), rec.tree.root, rec.images[size_t(rec.tree.root)].name.c_str(),
+                 rec.focal_px,
                  rec.focal_estimated ? " (estimated)" : "", failed, 60.0 * double(rec.images.size()) / total);
     std::fprintf(stderr, "device %s, %s weights; peak device memory %.0f MiB of %.0f MiB, peak host RSS %.0f MiB\n",
                  ctx.info().name.c_str(), weight_storage_name(storage), double(ctx.peak_allocated_bytes()) / double(1 << 20),

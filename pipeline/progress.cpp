@@ -74,11 +74,17 @@ std::string Progress::bar_line(double elapsed) const {
   if (!total_) return head + duration_text(elapsed);
   const size_t done = std::min(done_, total_);
   const int percent = int(100 * done / total_);
-  std::string tail = " " + std::to_string(done) + "/" + std::to_string(total_);
+  // Built by appending: GCC 12 warns (-Wrestrict, a false positive) on "literal" + std::string here.
+  std::string tail = " ";
+  tail += std::to_string(done);
+  tail += '/';
+  tail += std::to_string(total_);
   const std::string rate = rate_text(done, elapsed, unit_);
   if (!rate.empty()) tail += "  " + rate;
-  tail += done < total_ ? "  ETA " + (done ? duration_text(elapsed / double(done) * double(total_ - done)) : "?")
-                        : "  " + duration_text(elapsed);
+  if (done < total_)
+    tail += "  ETA " + (done ? duration_text(elapsed / double(done) * double(total_ - done)) : std::string("?"));
+  else
+    tail += "  " + duration_text(elapsed);
   const std::string pct = format("%3.0f%% ", percent);
   // The bar gets a fixed width for the stage (the rest stays in place as the
   // numbers change): what is left of the terminal after the other fields,
@@ -88,7 +94,10 @@ std::string Progress::bar_line(double elapsed) const {
   std::string line = head + pct;
   if (bar >= 10) {
     const int filled = int(double(bar) * double(done) / double(total_));
-    line += "[" + std::string(size_t(filled), '#') + std::string(size_t(bar - filled), '.') + "]";
+    line += '[';
+    line.append(size_t(filled), '#');
+    line.append(size_t(bar - filled), '.');
+    line += ']';
   }
   line += tail;
   if (int(line.size()) > width_ - 1) line.resize(size_t(std::max(width_ - 1, 1)));

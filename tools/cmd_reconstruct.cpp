@@ -94,6 +94,11 @@ const FlagSet<ReconstructSettings>& reconstruct_flags() {
           Flag{"overwrite", "", "", "replace an existing output folder",
                [](ReconstructSettings& s, const std::string&) { s.overwrite = s.export_options.overwrite = true; },
                "overwrite", false, false, false, "pass --overwrite to replace it"},
+          Flag{"skip-bad-images", "", "",
+               "leave out images that cannot be used (truncated, corrupt, not images, over 200 megapixels) with a "
+               "warning and list them in the scene metadata (skipped_images); without it they fail the run",
+               [](ReconstructSettings& s, const std::string&) { s.reconstruction.skip_bad_images = true; },
+               "skip_bad_images", false, false, false, "pass --skip-bad-images to leave them out"},
           Flag{"quiet", "", "", "no progress and no summary (warnings are still printed)",
                [](ReconstructSettings& s, const std::string&) { s.quiet = true; }},
           device_flag(&ReconstructSettings::device),
@@ -139,8 +144,16 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   check_output_dir(s.output, s.overwrite);
   const std::string& output = s.output;
 
-  const auto paths = resolve_image_inputs(s.images);
-  Progress progress(s.quiet);
+  ProgressOptions progress_options;
+  progress_options.quiet = s.quiet;
+  progress_options.setting_name = [&flags](const std::string& setting) {
+    const std::string flag = flags.flag_for(setting);
+    return flag.empty() ? "setting " + setting : flag;
+  };
+  Progress progress(progress_options);
+  std::vector<std::string> input_notes;
+  const auto paths = resolve_image_inputs(s.images, &input_notes);
+  for (const auto& note : input_notes) progress.note(note);
   if (!viewer_skipped.empty()) progress.note(viewer_skipped);
   progress.begin("checkpoints");
   auto dust3r_model = load_model(s.dust3r);
@@ -190,6 +203,7 @@ int reconstruct_command(const std::vector<std::string>& argv) {
                  {"batch", std::to_string(rec.batch)},
                  {"conf_feedback", conf_feedback_name(opt.conf_feedback)},
                  {"min_conf", s.min_conf_text},
+                 {"skip_bad_images", opt.skip_bad_images ? "true" : "false"},
                  {"weights", weight_storage_name(storage)},
                  {"device", ctx.info().name}};
   write_reconstruction(rec, output, oo);
@@ -211,8 +225,11 @@ int reconstruct_command(const std::vector<std::string>& argv) {
       std::fprintf(stderr, "%-28s %10.2f  (%zu uploads)\n", (net_name + " weight uploads").c_str(),
                    net->weights().upload_seconds(), net->weights().upload_count());
     }
-    std::fprintf(stderr, "\n%zu images, root %d (%s), focal %.2f px%s, %d PnP failure(s); %.1f views/min\n",
-                 rec.images.size(), rec.tree.root, rec.images[size_t(rec.tree.root)].name.c_str(), rec.focal_px,
+    const std::string left_out =
+        rec.skipped_images.empty() ? "" : " (" + std::to_string(rec.skipped_images.size()) + " bad ones left out)";
+    std::fprintf(stderr, "\n%zu images%s, root %d (%s), focal %.2f px%s, %d PnP failure(s); %.1f views/min\n",
+                 rec.images.size(), left_out.c_str(), rec.tree.root, rec.images[size_t(rec.tree.root)].name.c_str(),
+                 rec.focal_px,
                  rec.focal_estimated ? " (estimated)" : "", failed, 60.0 * double(rec.images.size()) / total);
     std::fprintf(stderr, "device %s, %s weights; peak device memory %.0f MiB of %.0f MiB, peak host RSS %.0f MiB\n",
                  ctx.info().name.c_str(), weight_storage_name(storage), double(ctx.peak_allocated_bytes()) / double(1 << 20),

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
 #include <cstdlib>
 #include <cstdio>
 #include <cstring>
@@ -21,6 +22,20 @@ namespace {
 bool env_true(const char* name) {
   const char* v = std::getenv(name);
   return v && (std::string(v) == "1" || std::string(v) == "true" || std::string(v) == "on");
+}
+
+// REGIST3R_MEMORY_LIMIT_MIB=N: the device memory cap of set_memory_limit, in
+// MiB, from the environment (to run as a smaller device would, and to reach
+// the out-of-memory paths of whole commands); 0 bytes when unset.
+VkDeviceSize memory_limit_from_env() {
+  const char* v = std::getenv("REGIST3R_MEMORY_LIMIT_MIB");
+  if (!v || !*v) return 0;
+  char* end = nullptr;
+  errno = 0;
+  const unsigned long long mib = std::strtoull(v, &end, 10);
+  if (errno || *end || mib == 0 || v[0] == '-' || mib > (1ull << 40))
+    throw Error(std::string("REGIST3R_MEMORY_LIMIT_MIB='") + v + "' is not a positive number of MiB");
+  return VkDeviceSize(mib) << 20;
 }
 
 std::string lower(std::string s) {
@@ -336,6 +351,7 @@ std::vector<DeviceInfo> Context::list_devices() {
 }
 
 Context::Context(const ContextOptions& options) {
+  memory_limit_ = memory_limit_from_env();
   const char* validation_env = std::getenv("REGIST3R_VALIDATION");
   validation_fatal_ = options.validation_fatal || (validation_env && std::string(validation_env) == "fatal");
   const bool validation = options.validation || validation_fatal_ || env_true("REGIST3R_VALIDATION");

@@ -142,7 +142,8 @@ class Context {
   void reset_peak() { peak_ = allocated_.load(); }
   VkDeviceSize heap_budget() const;  // size of the heap new buffers come from (or the limit below)
   // Caps the device memory this context may allocate (0: the heap size): to
-  // run as a smaller device would, and to test out-of-memory paths.
+  // run as a smaller device would, and to test out-of-memory paths. Starts at
+  // $REGIST3R_MEMORY_LIMIT_MIB MiB when that is set.
   void set_memory_limit(VkDeviceSize bytes) { memory_limit_ = bytes; }
 
   // Validation messages (warnings and errors) seen since creation.

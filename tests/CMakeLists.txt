@@ -9,7 +9,9 @@ target_include_directories(regist3r_test_golden PUBLIC ${CMAKE_SOURCE_DIR})
 target_link_libraries(regist3r_test_golden PUBLIC GTest::gtest)
 target_compile_definitions(regist3r_test_golden PUBLIC
   REGIST3R_DEFAULT_GOLDEN_DIR="${REGIST3R_DEFAULT_GOLDEN_DIR}"
-  REGIST3R_BINARY="$<TARGET_FILE:regist3r>")
+  REGIST3R_BINARY="$<TARGET_FILE:regist3r>"
+  REGIST3R_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+  REGIST3R_PROJECT_VERSION="${PROJECT_VERSION}")
 add_library(regist3r_test_vulkan STATIC support/vulkan_env.cpp)
 target_link_libraries(regist3r_test_vulkan PUBLIC regist3r_test_golden regist3r_runtime)
 
@@ -27,6 +29,7 @@ function(r3_test name)
 endfunction()
 
 # core/, model/checkpoint, model/architecture: no Vulkan.
+r3_test(test_dtype LIBS regist3r_core)
 r3_test(test_pickle LIBS regist3r_checkpoint)
 r3_test(test_safetensors LIBS regist3r_checkpoint)
 r3_test(test_checkpoint LIBS regist3r_checkpoint)
@@ -48,6 +51,7 @@ r3_test(test_network_golden LIBS regist3r_model regist3r_test_vulkan)
 r3_test(test_network_reuse LIBS regist3r_model regist3r_test_vulkan)
 r3_test(test_weight_schema LIBS regist3r_model regist3r_test_vulkan)
 r3_test(test_forward_cli CLI LIBS regist3r_checkpoint)
+r3_test(test_device_cli CLI LIBS regist3r_checkpoint)
 
 # pipeline/image, pipeline/geometry, pipeline/export, pipeline/evaluation: CPU only.
 r3_test(test_preprocess LIBS regist3r_image regist3r_checkpoint)

@@ -1,5 +1,5 @@
 // normdist affinity on synthetic features against a naive reference, and the
-// golden pipeline_tiny affinity: structure, root, and the official trees.
+// root and trees built from the golden pipeline_tiny affinity.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -108,14 +108,15 @@ TEST(Affinity, ZeroFeaturesStayFinite) {
   EXPECT_TRUE(normdist_affinity({row}, 1, 6, 2).allFinite());
 }
 
-TEST(Affinity, GoldenPipelineAffinityAndTrees) {
+// The official root and trees from the official affinity. (Our affinity of
+// the same images, computed by our encoder, is compared with the official one
+// in test_pipeline_golden: PipelineAffinity.)
+TEST(Affinity, GoldenPipelineTrees) {
   R3_REQUIRE_GOLDEN(path, "pipeline_tiny/expected.safetensors");
   const auto gold = SafetensorsFile::open(path);
   const Eigen::MatrixXd a = golden_affinity(gold);
   const int n = int(a.rows());
   ASSERT_EQ(n, 8);
-  EXPECT_LT((a - a.transpose()).cwiseAbs().maxCoeff(), 1e-6);
-  for (int i = 0; i < n; ++i) EXPECT_NEAR(a(i, i), 1.0, 1e-3);
   struct Variant {
     const char* key;
     TreeType type;

@@ -6,9 +6,12 @@
 #include <algorithm>
 #include <array>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 
+#include "model/architecture/weight_schema.h"
 #include "model/checkpoint/checkpoint.h"
+#include "model/checkpoint/safetensors.h"
 #include "tests/checkpoint_fixtures.h"
 #include "tests/support/golden.h"
 
@@ -79,5 +82,73 @@ TEST(CheckpointCli, FailuresAreOneLine) {
     EXPECT_EQ(r.out.rfind("regist3r inspect: error: ", 0), 0u) << r.out;
     EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
   }
+  std::filesystem::remove_all(dir);
+}
+
+// inspect --read-all reads every weight byte: its checksum depends on the
+// weights alone (a .pth and its safetensors copy agree) and changes with one
+// byte of one weight.
+TEST(CheckpointCli, InspectReadAllChecksumsTheWeights) {
+  const std::string dir = test::scratch_dir("cli_read_all");
+  const std::string pth = test::write_tiny_pth(dir, false, "linear");
+  ASSERT_EQ(run("convert " + pth + " " + dir + "/same.safetensors").status, 0);
+  auto checksum = [&](const std::string& path) {
+    const CommandResult r = run("inspect --read-all " + path);
+    EXPECT_EQ(r.status, 0) << r.out;
+    EXPECT_NE(r.out.find("memory:       RssAnon:"), std::string::npos) << r.out;
+    const size_t at = r.out.find("checksum:     ");
+    return at == std::string::npos ? std::string() : r.out.substr(at + 14, 16);
+  };
+  const std::string a = checksum(pth), b = checksum(dir + "/same.safetensors");
+  ASSERT_EQ(a.size(), 16u);
+  EXPECT_EQ(a, b);
+  // One weight byte changed (the last byte of the file is weight data).
+  auto bytes = test::read_bytes(dir + "/same.safetensors");
+  bytes.back() ^= std::byte(0x01);
+  test::write_bytes(dir + "/changed.safetensors", bytes);
+  EXPECT_NE(checksum(dir + "/changed.safetensors"), a);
+  EXPECT_EQ(run("inspect " + pth).out.find("checksum"), std::string::npos);  // only with --read-all
+  std::filesystem::remove_all(dir);
+}
+
+// make-random-checkpoint: the official widths at the given depths, the .pth
+// loads back with the same weights as the safetensors, the seed decides the
+// weights, and DUSt3R and Regist3R of one seed share the target encoder (what
+// scripts/bench_reconstruct.sh relies on).
+TEST(CheckpointCli, MakeRandomCheckpointLoadsBack) {
+  const std::string dir = test::scratch_dir("cli_random");
+  const std::string small = " --head linear --enc-depth 1 --dec-depth 1 --fp16";
+  ASSERT_EQ(run("make-random-checkpoint --arch regist3r" + small + " --seed 3 --out " + dir + "/r.safetensors --pth " + dir +
+                "/r.pth").status, 0);
+  ASSERT_EQ(run("make-random-checkpoint --arch dust3r" + small + " --seed 3 --out " + dir + "/d.safetensors").status, 0);
+  ASSERT_EQ(run("make-random-checkpoint --arch dust3r" + small + " --seed 4 --out " + dir + "/d4.safetensors").status, 0);
+  const Checkpoint st = load_checkpoint(dir + "/r.safetensors"), pth = load_checkpoint(dir + "/r.pth");
+  EXPECT_EQ(pth.desc, st.desc);
+  EXPECT_EQ(st.desc.kind, ModelDescription::Kind::Regist3R);
+  EXPECT_EQ(st.desc.enc_embed_dim, 1024);
+  EXPECT_EQ(st.desc.dec_embed_dim, 768);
+  EXPECT_EQ(st.desc.enc_depth, 1);
+  EXPECT_EQ(st.desc.dec_depth, 1);
+  for (const WeightSpec& spec : weight_schema(st.desc)) {
+    const HostTensor &a = st.weight(spec.name), &b = pth.weight(spec.name);
+    ASSERT_EQ(a.dtype, DType::F16) << spec.name;
+    ASSERT_EQ(b.dtype, DType::F16) << spec.name;
+    ASSERT_EQ(a.shape, spec.shape) << spec.name;
+    ASSERT_EQ(b.shape, spec.shape) << spec.name;
+    ASSERT_EQ(0, std::memcmp(a.data, b.data, a.nbytes)) << spec.name << " differs between the .pth and the .safetensors";
+  }
+  const Checkpoint d = load_checkpoint(dir + "/d.safetensors"), d4 = load_checkpoint(dir + "/d4.safetensors");
+  EXPECT_EQ(d.desc.kind, ModelDescription::Kind::DUSt3R);
+  size_t target_tensors = 0;
+  bool seed_matters = false;
+  for (const WeightSpec& spec : weight_schema_stage(d.desc, kStageTargetEncoder)) {
+    const HostTensor &a = d.weight(spec.name), &b = st.weight(spec.name), &c = d4.weight(spec.name);
+    ASSERT_EQ(a.nbytes, b.nbytes) << spec.name;
+    EXPECT_EQ(0, std::memcmp(a.data, b.data, a.nbytes)) << spec.name << ": target encoders differ for one seed";
+    seed_matters = seed_matters || std::memcmp(a.data, c.data, a.nbytes) != 0;
+    ++target_tensors;
+  }
+  EXPECT_GT(target_tensors, 10u);
+  EXPECT_TRUE(seed_matters) << "seeds 3 and 4 gave the same weights";
   std::filesystem::remove_all(dir);
 }

@@ -121,14 +121,20 @@ TEST_F(Fuzz, Unpickler) {
   const int ok = fuzz("pickle", pkl, iterations(3000), pkl.size(),
                       [](std::vector<std::byte>& b) { pickle::unpickle(b, "mutant"); });
   EXPECT_LT(ok, iterations(3000));  // mutations do reach the error paths
-  // Also the real data.pkl of a golden checkpoint, when present.
-  const std::string golden = test::golden_path("regist3r_tiny/model.pth");
-  if (!golden.empty()) {
-    auto gz = ZipArchive::open(golden);
-    auto gs = gz.stored_data(*gz.find(gz.entries().begin()->first.substr(0, gz.entries().begin()->first.find('/')) + "/data.pkl"));
-    std::vector<std::byte> gp(gs.begin(), gs.end());
-    fuzz("golden pickle", gp, iterations(3000) / 6, gp.size(), [](std::vector<std::byte>& b) { pickle::unpickle(b, "mutant"); });
-  }
+}
+
+// The real data.pkl of a golden checkpoint (written by torch.save) as a second
+// corpus: golden data, so skipped with a message outside CI and failed under CI=true.
+TEST_F(Fuzz, GoldenPickle) {
+  R3_REQUIRE_GOLDEN(golden, "regist3r_tiny/model.pth");
+  AddressSpaceLimit limit;
+  auto gz = ZipArchive::open(golden);
+  auto gs = gz.stored_data(*gz.find(gz.entries().begin()->first.substr(0, gz.entries().begin()->first.find('/')) + "/data.pkl"));
+  std::vector<std::byte> gp(gs.begin(), gs.end());
+  ASSERT_NO_THROW(pickle::unpickle(gp, "golden"));
+  const int n = std::max(1, iterations(3000) / 6);
+  const int ok = fuzz("golden pickle", gp, n, gp.size(), [](std::vector<std::byte>& b) { pickle::unpickle(b, "mutant"); });
+  if (n >= 100) EXPECT_LT(ok, n);  // mutations do reach the error paths
 }
 
 TEST_F(Fuzz, PthArchive) {

@@ -51,14 +51,6 @@ void check_case(Context& ctx, const LayerNormCase& c, ops::LayerNormVariant vari
   EXPECT_TRUE(cmp.within(1e-5)) << ops::layer_norm_variant_name(variant) << ": " << cmp.str();
 }
 
-// The variants the device can run (issue #6: each forced; lavapipe runs both).
-std::vector<ops::LayerNormVariant> runnable_variants(const Context& ctx) {
-  std::vector<ops::LayerNormVariant> out;
-  for (auto v : {ops::LayerNormVariant::PerRow, ops::LayerNormVariant::Subgroup})
-    if (ops::layer_norm_variant_unavailable(ctx.info(), v).empty()) out.push_back(v);
-  return out;
-}
-
 TEST_P(LayerNormTest, MatchesReference) { check_case(ctx(), GetParam(), ops::LayerNormVariant::Auto); }
 
 TEST_P(LayerNormTest, PerRowVariantMatchesReference) { check_case(ctx(), GetParam(), ops::LayerNormVariant::PerRow); }
@@ -108,10 +100,21 @@ TEST_F(LayerNormTest, ConstantRowGivesBeta) {
   for (int64_t i = 0; i < M * C; ++i) EXPECT_EQ(y[size_t(i)], b[size_t(i % C)]) << "element " << i;
 }
 
-TEST_F(LayerNormTest, ViewsAtAnOffset) {
+// Each variant forced (issue #6; lavapipe runs both). One the device cannot
+// run is reported as skipped with the reason, never counted as passed.
+class LayerNormVariantTest : public r3::test::VulkanTest, public ::testing::WithParamInterface<ops::LayerNormVariant> {
+ protected:
+  void SetUp() override {
+    VulkanTest::SetUp();
+    if (auto why = ops::layer_norm_variant_unavailable(ctx().info(), GetParam()); !why.empty())
+      GTEST_SKIP() << ops::layer_norm_variant_name(GetParam()) << " LayerNorm not run: " << why;
+  }
+};
+
+TEST_P(LayerNormVariantTest, ViewsAtAnOffset) {
   // Input, gamma and output are views 4 floats (16 bytes, the device binding
   // alignment) into larger buffers; C = 17 takes the scalar path, C = 32 the vector path.
-  for (auto v : runnable_variants(ctx()))
+  const auto v = GetParam();
   for (int64_t C : {17, 32}) {
     const int64_t M = 9;
     auto xs = r3::test::random_floats(size_t(M * C + 4), 21);
@@ -132,9 +135,9 @@ TEST_F(LayerNormTest, ViewsAtAnOffset) {
   }
 }
 
-TEST_F(LayerNormTest, InPlace) {
+TEST_P(LayerNormVariantTest, InPlace) {
   // Each element is read and then written by one invocation only: y == x is allowed.
-  for (auto v : runnable_variants(ctx()))
+  const auto v = GetParam();
   for (int64_t C : {17, 64}) {
     const int64_t M = 13;
     auto x = r3::test::random_floats(size_t(M * C), 24);
@@ -147,6 +150,12 @@ TEST_F(LayerNormTest, InPlace) {
     EXPECT_TRUE(cmp.within(1e-5)) << ops::layer_norm_variant_name(v) << " C=" << C << ": " << cmp.str();
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(Variants, LayerNormVariantTest,
+                         ::testing::Values(ops::LayerNormVariant::PerRow, ops::LayerNormVariant::Subgroup),
+                         [](const auto& info) {
+                           return info.param == ops::LayerNormVariant::PerRow ? "PerRow" : "Subgroup";
+                         });
 
 TEST_F(LayerNormTest, RejectsMismatchedShapes) {
   auto dx = r3::test::upload({4, 8}, std::vector<float>(32, 1.f));

@@ -414,7 +414,12 @@ TEST_F(GemmVariantTest, EveryTuningCandidateMatchesReference) {
     for (const auto& cfg : ops::linear_candidates(ctx().info(), c.M, c.N)) {
       SCOPED_TRACE(cfg.str());
       const ops::LinearOptions forced = ops::with_linear_config({}, cfg);
-      if (auto why = ops::gemm_variant_unavailable(ctx().info(), forced.variant); !why.empty()) continue;
+      // The tuner may pick any candidate, so each must run here: one the
+      // device cannot run is a failure, not a silent pass.
+      if (auto why = ops::gemm_variant_unavailable(ctx().info(), forced.variant); !why.empty()) {
+        ADD_FAILURE() << "tuning candidate the device cannot run: " << why;
+        continue;
+      }
       VariantCase v = c;
       v.variant = forced.variant;
       check_linear_case(ctx(), v, forced.variant, &forced);

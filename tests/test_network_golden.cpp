@@ -51,7 +51,9 @@ TEST_P(NetworkGolden, MatchesOfficialOutputs) {
   auto expected = SafetensorsFile::open(dir + "/expected.safetensors");
   auto net = make_network(ctx(), model.config, model.lookup());
   auto out = run_forward(*net, inputs, /*intermediates=*/true);
-  expect_matches(out, expected, model.config);
+  double worst = 0;
+  expect_matches(out, expected, model.config, r3::test::kNetworkF32Tolerance, &worst);
+  std::printf("[ f32     ] %s: worst relative error %.3g\n", GetParam().c_str(), worst);
 }
 
 INSTANTIATE_TEST_SUITE_P(Cases, NetworkGolden,
@@ -73,7 +75,7 @@ TEST_P(NetworkGoldenF16, WithinOnePercent) {
   EXPECT_LT(double(net16->weight_bytes()), 0.75 * double(net32->weight_bytes()));
   auto out = run_forward(*net16, inputs, /*intermediates=*/true);
   double worst = 0;
-  expect_matches(out, expected, model.config, 1e-2, &worst);
+  expect_matches(out, expected, model.config, r3::test::kNetworkF16Tolerance, &worst);
   std::printf("[ f16     ] %s: worst relative error %.3g\n", GetParam().c_str(), worst);
   // Not silently fp32: rounding fp32 weights must show in the outputs, and a
   // checkpoint stored in fp16 must give exactly the fp32-storage outputs.

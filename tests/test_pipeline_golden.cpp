@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <map>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
@@ -24,6 +25,7 @@
 #include "model/networks.h"
 #include "pipeline/image/preprocess.h"
 #include "pipeline/reconstruction.h"
+#include "pipeline/reconstruction_steps.h"
 #include "tests/support/golden.h"
 #include "tests/support/vulkan_env.h"
 
@@ -126,6 +128,8 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
     // weights is nearly constant, the centred measure says little there).
     const int p = parent[i];
     const double steps = p < 0 ? INFINITY : float_steps_of_spread({epts.data() + size_t(p) * per, per});
+    std::printf("[ measured ] image %zu (parent %d, %.3g steps): pts3d %s | conf %s\n", i, p, steps, cp.str().c_str(),
+                cc.str().c_str());
     if (c.shared_encoder()) {
       // Measured in this case (MST k0): two confidences miss the bounds above
       // (image 4: centred 2.0e-4 with rel 1.1e-6, a nearly constant map;
@@ -196,6 +200,8 @@ TEST_P(PipelineSteps, EveryStepFedTheOfficialParentMatches) {
     const int v = children[size_t(b)];
     auto cp = r3::test::compare({pts.data() + b * HW * 3, size_t(HW * 3)}, {epts.data() + v * HW * 3, size_t(HW * 3)});
     auto cc = r3::test::compare({conf.data() + b * HW, size_t(HW)}, {econf.data() + v * HW, size_t(HW)});
+    std::printf("[ measured ] step %d from %d: pts3d %s | conf %s\n", v, parent_of[size_t(v)], cp.str().c_str(),
+                cc.str().c_str());
     EXPECT_TRUE(cp.within(1e-4)) << "pts3d of image " << v << " from " << parent_of[size_t(v)] << ": " << cp.str();
     EXPECT_TRUE(cc.within(1e-4)) << "conf of image " << v << " from " << parent_of[size_t(v)] << ": " << cc.str();
   }
@@ -257,4 +263,99 @@ TEST_F(SharedEncoderReuse, IsBitIdenticalToEncodingAgain) {
   }
 }
 
+// Our affinity of the 8 images (our preprocessing, our DUSt3R encoder, our
+// normdist) against the official `224/affinity`.
+class PipelineAffinity : public r3::test::VulkanTest {};
+
+TEST_F(PipelineAffinity, MatchesOfficial) {
+  R3_REQUIRE_GOLDEN(dir, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r_path, "dust3r_tiny/model.pth");
+  auto info = nlohmann::json::parse(std::ifstream(dir + "/case.json"));
+  std::vector<std::string> paths;
+  for (auto& name : info["images"]) paths.push_back(dir + "/" + name.get<std::string>());
+  const LoadedModel d = load_model(dust3r_path);
+  Dust3rNetwork dust3r(ctx(), d.config, d.lookup());
+  ReconstructionOptions opt;
+  opt.size = 224;
+  Progress progress(true);
+  const auto images = load_reconstruction_images(paths, opt, progress);
+  const EncodedImages encoded = encode_images(dust3r, images, 3, progress);
+  const Eigen::MatrixXd ours = image_affinity(encoded, int(d.config.enc_embed_dim), progress);
+  const auto expected = SafetensorsFile::open(dir + "/expected.safetensors");
+  const HostTensor& golden = expected.at("224/affinity");
+  const int64_t n = int64_t(paths.size());
+  ASSERT_EQ(golden.shape, (std::vector<int64_t>{n, n}));
+  ASSERT_EQ(ours.rows(), n);
+  const auto g = golden.to_float();
+  double worst = 0;
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t j = 0; j < n; ++j) worst = std::max(worst, std::abs(ours(i, j) - double(g[size_t(i * n + j)])));
+  std::printf("[ affinity ] largest difference from the official affinity: %.3g\n", worst);
+  EXPECT_LT(worst, 1e-4);
+  EXPECT_EQ(select_root(ours), select_root([&] {
+              Eigen::MatrixXd a(n, n);
+              for (int64_t i = 0; i < n; ++i)
+                for (int64_t j = 0; j < n; ++j) a(i, j) = g[size_t(i * n + j)];
+              return a;
+            }()));
+}
+
+// --conf-feedback constant (the paper's ablation): every parent's confidence
+// is fed back as ones. Each child of the CLI run is what Regist3R gives for
+// its parent's pointmap (from the same run) with ones; with the default
+// (aware) feedback, the children of non-root parents differ.
+class ConfFeedbackConstant : public r3::test::VulkanTest {};
+
+TEST_F(ConfFeedbackConstant, FeedsOnesForEveryParent) {
+  R3_REQUIRE_GOLDEN(dir, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  auto info = nlohmann::json::parse(std::ifstream(dir + "/case.json"));
+  std::vector<std::string> paths;
+  for (auto& name : info["images"]) paths.push_back(dir + "/" + name.get<std::string>());
+  const fs::path base = fs::temp_directory_path() / ("r3_conf_feedback_" + std::to_string(::getpid()));
+  fs::remove_all(base);
+  fs::create_directories(base);
+  std::map<std::string, SafetensorsFile> scenes;
+  for (const char* mode : {"aware", "constant"}) {
+    std::string cmd = r3::test::regist3r_command() + " reconstruct --quiet --size 224 --weights f32 --conf-feedback " +
+                      mode + " --dust3r " + quote(dust3r) + " --regist3r " + quote(regist3r) + " --output " +
+                      quote((base / mode).string()) + " --images";
+    for (auto& p : paths) cmd += " " + quote(p);
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    scenes.emplace(mode, SafetensorsFile::open((base / mode / "scene.safetensors").string()));
+  }
+  const SafetensorsFile& constant = scenes.at("constant");
+  EXPECT_EQ(constant.metadata.at("conf_feedback"), "constant");
+  const auto parent = constant.at("parent").view<int32_t>();
+  const auto pts = constant.at("pts3d").to_float(), aware_pts = scenes.at("aware").at("pts3d").to_float();
+  const auto images = load_images(paths, 224, /*consistent_shape=*/true);
+  const int64_t H = images[0].height, W = images[0].width, HW = H * W;
+  auto model = load_model(regist3r);
+  Regist3RNetwork net(ctx(), model.config, model.lookup());
+  int deeper = 0;
+  for (size_t v = 0; v < paths.size(); ++v) {
+    const int p = parent[v];
+    if (p < 0) continue;
+    const std::vector<float> pts_ref(pts.begin() + p * HW * 3, pts.begin() + (p + 1) * HW * 3);
+    auto out = net.forward(HostTensor::from_floats({1, 3, H, W}, images[size_t(p)].chw),
+                           HostTensor::from_floats({1, H, W, 3}, pts_ref),
+                           HostTensor::from_floats({1, H, W}, std::vector<float>(size_t(HW), 1.0f)),
+                           HostTensor::from_floats({1, 3, H, W}, images[v].chw));
+    auto cmp = r3::test::compare(out.at("pts3d").to_float(), {pts.data() + v * HW * 3, size_t(HW * 3)});
+    EXPECT_TRUE(cmp.within(1e-6)) << "image " << v << " from " << p << ": " << cmp.str();
+    if (parent[size_t(p)] >= 0) {  // the parent is not the root: aware feeds c/(1+c), not ones
+      ++deeper;
+      auto moved = r3::test::compare({aware_pts.data() + v * HW * 3, size_t(HW * 3)}, {pts.data() + v * HW * 3, size_t(HW * 3)});
+      EXPECT_GT(moved.rel, 1e-6) << "image " << v << ": the same pointmap with aware and constant feedback";
+    } else {  // the root feeds ones in both modes
+      EXPECT_TRUE(std::equal(aware_pts.begin() + v * HW * 3, aware_pts.begin() + (v + 1) * HW * 3, pts.begin() + v * HW * 3))
+          << "child " << v << " of the root differs between the modes";
+    }
+  }
+  EXPECT_GT(deeper, 0) << "no child of a non-root parent: the feedback never mattered";
+  fs::remove_all(base);
+}
+
 }  // namespace
+

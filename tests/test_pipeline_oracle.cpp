@@ -145,21 +145,38 @@ TEST(PipelineOracle, ExportsReadBack) {
   EXPECT_FALSE(fs::exists(dir / "images" / "view3.png"));
   EXPECT_TRUE(fs::exists(dir / "points.ply"));
 
-  // COLMAP itself reads the export and finds every image registered.
-  if (std::system("command -v colmap >/dev/null 2>&1") == 0) {
-    auto log = dir.string() + ".analyzer.txt";
-    std::string cmd = "colmap model_analyzer --path '" + (dir / "sparse" / "0").string() + "' > '" + log + "' 2>&1";
-    ASSERT_EQ(std::system(cmd.c_str()), 0);
-    std::ifstream in(log);
-    std::string text((std::istreambuf_iterator<char>(in)), {});
-    EXPECT_NE(text.find("Registered images: 4"), std::string::npos) << text;
-    fs::remove(log);
-  } else if (r3::test::in_ci()) {
-    ADD_FAILURE() << "colmap is not installed (apt-get install colmap)";
-  }
   OutputOptions over = oo;
   over.overwrite = true;
   EXPECT_NO_THROW(write_reconstruction(s.rec, dir.string(), over));
+  fs::remove_all(dir);
+}
+
+// COLMAP itself reads the export of a reconstruction with a PnP failure and
+// finds every other image registered. Without the `colmap` binary: skipped
+// with a message, a failure under CI=true (the README lists the package).
+TEST(PipelineOracle, ColmapReadsTheExport) {
+  if (std::system("command -v colmap >/dev/null 2>&1") != 0) {
+    if (r3::test::in_ci()) FAIL() << "colmap is not installed (apt-get install colmap) but CI=true";
+    GTEST_SKIP() << "colmap binary not found; install the Debian package `colmap` to run this check";
+  }
+  auto s = make_oracle_scene(5, 96, 64, 80.0);
+  Progress progress(true);
+  ReconstructionOptions opt;
+  s.rec.conf[3].assign(s.rec.conf[3].size(), 1.5f);  // image 3 fails PnP
+  estimate_cameras(s.rec, opt, progress);
+  ASSERT_FALSE(s.rec.poses[3].ok);
+  auto dir = fs::temp_directory_path() / ("r3_oracle_colmap_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  OutputOptions oo;
+  oo.max_points = 2000;
+  write_reconstruction(s.rec, dir.string(), oo);
+  auto log = dir.string() + ".analyzer.txt";
+  std::string cmd = "colmap model_analyzer --path '" + (dir / "sparse" / "0").string() + "' > '" + log + "' 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0);
+  std::ifstream in(log);
+  std::string text((std::istreambuf_iterator<char>(in)), {});
+  EXPECT_NE(text.find("Registered images: 4"), std::string::npos) << text;
+  fs::remove(log);
   fs::remove_all(dir);
 }
 

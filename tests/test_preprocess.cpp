@@ -56,7 +56,7 @@ void expect_matches_golden(const PreprocessedImage& img, const SafetensorsFile& 
   EXPECT_EQ(d.over_one, 0u) << key << ": max level difference " << d.max_diff;
   EXPECT_LE(double(d.differing), 1e-3 * double(d.count))
       << key << ": " << d.differing << " of " << d.count << " values differ by one level";
-  if (d.differing) std::printf("  %s: %zu/%zu values off by one\n", key.c_str(), d.differing, d.count);
+  std::printf("[ measured ] %s: %zu/%zu values differ (max %d)\n", key.c_str(), d.differing, d.count, d.max_diff);
   // PNG decoding is lossless, so there the tolerance only hides resampling bugs
   // (e.g. a coefficient rounding slip shows up as a few off-by-one values): be exact.
   if (key.size() > 4 && key.compare(key.size() - 4, 4, ".png") == 0) {

@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -13,10 +14,14 @@
 #include <sstream>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "model/checkpoint/safetensors.h"
 #include "pipeline/reconstruction.h"
 #include "runtime/context.h"
+#include "pipeline/geometry/focal.h"
+#include "tests/checkpoint_fixtures.h"
 #include "tests/support/golden.h"
 
 namespace fs = std::filesystem;
@@ -149,6 +154,9 @@ TEST_F(ReconstructCli, BadInputIsAOneLineErrorAndNothingIsWritten) {
     auto r = run(" --quiet --size 224 --output " + q(out) + " " + args);
     EXPECT_NE(r.status, 0) << args;
     EXPECT_NE(r.output.find(needle), std::string::npos) << "expected '" << needle << "' in: " << r.output;
+    // One line: the error, and nothing else (--quiet; no progress, no warning).
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+    EXPECT_EQ(r.output.rfind("regist3r reconstruct: error: ", 0), 0u) << r.output;
     EXPECT_FALSE(fs::exists(out)) << args;
     EXPECT_FALSE(fs::exists(out + ".partial")) << args;
   };
@@ -227,4 +235,361 @@ TEST_F(ReconstructCli, UsageListsEveryFlag) {
   EXPECT_NE(run(" --no-such-flag --help").output.find("unknown option --no-such-flag"), std::string::npos);
 }
 
+// The first `n` images of pipeline_tiny, quoted for the command line.
+std::string tiny_images(const std::string& dir, int n) {
+  static const char* names[] = {"left01.jpg", "left02.jpg", "left03.jpg", "left04.jpg",
+                                "left05.jpg", "left06.jpg", "left07.jpg", "left09.jpg"};
+  std::string out;
+  for (int i = 0; i < n; ++i) out += " " + q(dir + "/" + names[i]);
+  return out;
+}
+
+std::string file_text(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// Anything beside `dir` that a run left behind: DIR.partial, DIR.old-PID.
+std::vector<std::string> leftovers(const fs::path& dir) {
+  std::vector<std::string> found;
+  for (const auto& e : fs::directory_iterator(dir.parent_path())) {
+    const std::string name = e.path().filename().string();
+    if (name != dir.filename().string() && name.rfind(dir.filename().string(), 0) == 0) found.push_back(name);
+  }
+  return found;
+}
+
+// Atomic output (README: written as DIR.partial and renamed at the end).
+// Writing is made to fail by a file-size limit: with SIGXFSZ ignored, the
+// write of scene.safetensors (1.6 MB for two images) fails with EFBIG and the
+// command reports it; with the signal at its default, the process is killed
+// mid-write, as in a crash. The pipeline cache is off in the limited runs, so
+// only the output folder is written.
+class AtomicOutput : public ReconstructCli {
+ protected:
+  // A reconstruct command line for two tiny images into `out`.
+  std::string args(const fs::path& out, const std::string& extra = "") {
+    return " --quiet --size 224 --dust3r " + q(dust3r_) + " --regist3r " + q(regist3r_) + " --output " + q(out.string()) +
+           extra + " --images" + tiny_images(images_, 2);
+  }
+  void SetUp() override {
+    ReconstructCli::SetUp();
+    images_ = r3::test::golden_path("pipeline_tiny");
+    dust3r_ = r3::test::golden_path("dust3r_tiny/model.pth");
+    regist3r_ = r3::test::golden_path("regist3r_tiny/model.pth");
+  }
+  // 128-256 KB (sh counts 512- or 1024-byte blocks): the log fits, the scene does not.
+  static constexpr const char* kWriteFails = "ulimit -f 256; trap '' XFSZ; REGIST3R_PIPELINE_CACHE=off ";
+  static constexpr const char* kKilledMidWrite = "ulimit -f 256; REGIST3R_PIPELINE_CACHE=off ";
+  std::string images_, dust3r_, regist3r_;
+};
+
+TEST_F(AtomicOutput, AFailedOverwriteKeepsTheOldFolder) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const fs::path out = tmp_ / "scene";
+  auto first = run(args(out));
+  ASSERT_EQ(first.status, 0) << first.output;
+  const std::string scene_before = file_text(out / "scene.safetensors");
+  { std::ofstream(out / "user_notes.txt") << "kept"; }
+  auto failed = run(args(out, " --overwrite --max-points 100"), kWriteFails);
+  EXPECT_EQ(WEXITSTATUS(failed.status), 1) << failed.output;
+  EXPECT_NE(failed.output.find("scene.safetensors: write failed"), std::string::npos) << failed.output;
+  EXPECT_EQ(std::count(failed.output.begin(), failed.output.end(), '\n'), 1) << failed.output;
+  // The old folder is untouched and nothing is left beside it.
+  EXPECT_EQ(file_text(out / "scene.safetensors"), scene_before);
+  EXPECT_TRUE(fs::exists(out / "user_notes.txt"));
+  EXPECT_EQ(leftovers(out), std::vector<std::string>{});
+}
+
+TEST_F(AtomicOutput, ASuccessfulOverwriteReplacesTheFolder) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const fs::path out = tmp_ / "scene";
+  ASSERT_EQ(run(args(out)).status, 0);
+  { std::ofstream(out / "user_notes.txt") << "replaced"; }
+  fs::create_directories(out / "sparse" / "old_model");
+  auto again = run(args(out, " --overwrite --tree spt"));
+  ASSERT_EQ(again.status, 0) << again.output;
+  EXPECT_FALSE(fs::exists(out / "user_notes.txt"));
+  EXPECT_FALSE(fs::exists(out / "sparse" / "old_model"));
+  EXPECT_EQ(SafetensorsFile::open((out / "scene.safetensors").string()).metadata.at("tree"), "spt");
+  EXPECT_EQ(leftovers(out), std::vector<std::string>{});
+}
+
+TEST_F(AtomicOutput, ACrashLeavesOnlyDirPartialAndTheNextRunIgnoresIt) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const fs::path out = tmp_ / "scene";
+  auto crashed = run(args(out), kKilledMidWrite);
+  EXPECT_NE(crashed.status, 0) << crashed.output;
+  // Killed while writing: no DIR that looks complete, only DIR.partial.
+  EXPECT_FALSE(fs::exists(out));
+  ASSERT_TRUE(fs::is_directory(out.string() + ".partial")) << crashed.output;
+  { std::ofstream(out.string() + ".partial/stale.txt") << "from the crash"; }
+  auto next = run(args(out));
+  ASSERT_EQ(next.status, 0) << next.output;
+  EXPECT_TRUE(fs::exists(out / "scene.safetensors"));
+  EXPECT_FALSE(fs::exists(out / "stale.txt"));
+  EXPECT_EQ(leftovers(out), std::vector<std::string>{});
+}
+
+// Out of device memory (REGIST3R_MEMORY_LIMIT_MIB caps the heap): the error
+// names what did not fit and what to try, exit code 1, nothing written.
+TEST_F(ReconstructCli, OutOfDeviceMemory) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const fs::path out = tmp_ / "oom";
+  auto r = run(" --quiet --size 224 --batch 2 --weights f32 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r) +
+                   " --output " + q(out.string()) + " --images" + tiny_images(images, 3),
+               "REGIST3R_MEMORY_LIMIT_MIB=1 ");
+  EXPECT_EQ(WEXITSTATUS(r.status), 1) << r.output;
+  EXPECT_EQ(r.output.rfind("regist3r reconstruct: error: ", 0), 0u) << r.output;
+  EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+  for (const char* needle : {"out of device memory", "batch size 2", "(try --batch 1"})
+    EXPECT_NE(r.output.find(needle), std::string::npos) << "expected '" << needle << "' in: " << r.output;
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(out.string() + ".partial"));
+  // A bad limit is refused by name.
+  r = run(" --quiet --size 224 --dust3r " + q(dust3r) + " --output " + q(out.string()) + " --images" +
+              tiny_images(images, 1),
+          "REGIST3R_MEMORY_LIMIT_MIB=lots ");
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("REGIST3R_MEMORY_LIMIT_MIB='lots'"), std::string::npos) << r.output;
+}
+
+// With the tiny random networks every raw confidence stays below 6 (the
+// official run stores the identity for each), so at the default --min-conf
+// every image fails PnP: each is named with its reason on stderr, counted in
+// the summary, listed in pnp_failed, NaN in world_from_cam and left out of
+// cameras.json and the COLMAP model.
+TEST_F(ReconstructCli, PnpFailuresAreReported) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const fs::path out = tmp_ / "failed";
+  auto r = run(" --size 224 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r) + " --output " + q(out.string()) +
+               " --images" + tiny_images(images, 3));
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("3 images, root "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find(", 3 PnP failure(s);"), std::string::npos) << r.output;
+  auto scene = SafetensorsFile::open((out / "scene.safetensors").string());
+  const auto failed = nlohmann::json::parse(scene.metadata.at("pnp_failed"));
+  ASSERT_EQ(failed.size(), 3u) << failed.dump();
+  for (const char* name : {"left01.jpg", "left02.jpg", "left03.jpg"}) {
+    EXPECT_NE(r.output.find(std::string("warning: PnP failed for ") + name + ": only 0 points with conf > 6"),
+              std::string::npos)
+        << r.output;
+    bool listed = false;
+    for (auto& f : failed) listed |= f.at("name") == name && !f.at("reason").get<std::string>().empty();
+    EXPECT_TRUE(listed) << name << " not in " << failed.dump();
+  }
+  for (uint8_t ok : scene.at("pnp_ok").view<uint8_t>()) EXPECT_EQ(ok, 0);
+  for (float v : scene.at("world_from_cam").to_float()) EXPECT_TRUE(std::isnan(v));
+  EXPECT_EQ(nlohmann::json::parse(std::ifstream(out / "cameras.json")), nlohmann::json::array());
+  EXPECT_FALSE(fs::exists(out / "sparse" / "0" / "images.txt"));
+}
+
+// scene.safetensors and cameras.json hold what the README's output table
+// says, with the values of this run: depth per the tree, focal as given or
+// the Weiszfeld estimate from the root pointmap, the cameras.json keys.
+TEST_F(ReconstructCli, SceneAndCamerasHoldTheReadmeFields) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  // --min-conf 0: every pixel goes to PnP, so cameras.json has entries.
+  const std::string common = " --quiet --size 224 --min-conf 0 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r) +
+                             " --images" + tiny_images(images, 4);
+  ASSERT_EQ(run(common + " --output " + q((tmp_ / "estimated").string())).status, 0);
+  auto r = run(common + " --focal 123.5 --output " + q((tmp_ / "given").string()));
+  ASSERT_EQ(r.status, 0) << r.output;
+  for (const char* name : {"estimated", "given"}) {
+    SCOPED_TRACE(name);
+    const fs::path out = tmp_ / name;
+    auto scene = SafetensorsFile::open((out / "scene.safetensors").string());
+    const auto parent = scene.at("parent").view<int32_t>(), depth = scene.at("depth").view<int32_t>();
+    ASSERT_EQ(scene.at("depth").shape, (std::vector<int64_t>{4}));
+    for (size_t i = 0; i < 4; ++i) {
+      int d = 0;
+      for (int p = parent[i]; p >= 0; p = parent[size_t(p)]) ++d;
+      EXPECT_EQ(depth[i], d) << "image " << i;
+    }
+    ASSERT_EQ(scene.at("focal").shape, (std::vector<int64_t>{1}));
+    const float focal = scene.at("focal").view<float>()[0];
+    const int root = std::stoi(scene.metadata.at("root"));
+    EXPECT_EQ(parent[size_t(root)], -1);
+    if (std::string(name) == "given") {
+      EXPECT_EQ(focal, 123.5f);
+      EXPECT_EQ(scene.metadata.at("focal_estimated"), "false");
+    } else {
+      const auto pts = scene.at("pts3d").to_float();
+      const size_t per = 224 * 224 * 3;
+      EXPECT_EQ(focal, float(estimate_focal_weiszfeld(pts.data() + size_t(root) * per, 224, 224)));
+      EXPECT_EQ(scene.metadata.at("focal_estimated"), "true");
+    }
+    // cameras.json: exactly the keys of the README's table.
+    const auto cams = nlohmann::json::parse(std::ifstream(out / "cameras.json"));
+    ASSERT_TRUE(cams.is_array());
+    ASSERT_FALSE(cams.empty()) << "no image registered with --min-conf 0";
+    std::set<std::string> keys, original_keys;
+    for (auto& [k, v] : cams[0].items()) keys.insert(k);
+    for (auto& [k, v] : cams[0].at("original").items()) original_keys.insert(k);
+    EXPECT_EQ(keys, (std::set<std::string>{"name", "width", "height", "fx", "fy", "cx", "cy", "world_from_cam", "original"}));
+    EXPECT_EQ(original_keys,
+              (std::set<std::string>{"width", "height", "scale_x", "scale_y", "offset_x", "offset_y"}));
+    EXPECT_EQ(cams[0].at("width"), 224);
+    EXPECT_EQ(cams[0].at("fx").get<double>(), double(focal));
+    EXPECT_EQ(cams[0].at("cx").get<double>(), 111.5);  // pixel centres at integers: (W - 1) / 2
+    EXPECT_EQ(cams[0].at("world_from_cam").size(), 4u);
+    EXPECT_EQ(cams[0].at("original").at("width"), 640);  // the golden images are 640x480
+  }
+  // The README's row names the same keys.
+  const std::string readme = file_text(fs::path(REGIST3R_SOURCE_DIR) / "README.md");
+  const size_t row = readme.find("| `cameras.json` |");
+  ASSERT_NE(row, std::string::npos);
+  const std::string line = readme.substr(row, readme.find('\n', row) - row);
+  for (const char* key : {"name", "width", "height", "fx", "fy", "cx", "cy", "world_from_cam", "original", "scale_x",
+                          "scale_y", "offset_x", "offset_y"})
+    EXPECT_NE(line.find(key), std::string::npos) << key << " not in the README row: " << line;
+}
+
+// --root I: image I is the root (world = its camera frame), and the tree is
+// the one built from the affinity with that root.
+TEST_F(ReconstructCli, RootFlag) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const std::string common = " --quiet --size 224 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r) + " --images" +
+                             tiny_images(images, 4);
+  ASSERT_EQ(run(common + " --output " + q((tmp_ / "default").string())).status, 0);
+  const auto def = SafetensorsFile::open((tmp_ / "default" / "scene.safetensors").string());
+  const int default_root = std::stoi(def.metadata.at("root"));
+  const int root = (default_root + 1) % 4;
+  auto r = run(common + " --root " + std::to_string(root) + " --output " + q((tmp_ / "rooted").string()));
+  ASSERT_EQ(r.status, 0) << r.output;
+  const auto scene = SafetensorsFile::open((tmp_ / "rooted" / "scene.safetensors").string());
+  EXPECT_EQ(scene.metadata.at("root"), std::to_string(root));
+  const auto parent = scene.at("parent").view<int32_t>(), depth = scene.at("depth").view<int32_t>();
+  EXPECT_EQ(parent[size_t(root)], -1);
+  EXPECT_EQ(depth[size_t(root)], 0);
+  for (int i = 0; i < 4; ++i)
+    if (i != root) EXPECT_GE(parent[size_t(i)], 0) << i;
+  // The world is the root's camera frame: its pointmap has positive depth.
+  const auto pts = scene.at("pts3d").to_float();
+  const size_t per = 224 * 224 * 3;
+  double z = 0;
+  for (size_t k = 2; k < per; k += 3) z += pts[size_t(root) * per + k];
+  EXPECT_GT(z, 0);
+  EXPECT_NE(def.at("pts3d").to_float(), pts);
+}
+
+// --no-consistent-shape: at 224 every image is a 224x224 crop, so it changes
+// nothing; at 512 images of different aspect ratios are refused by name,
+// where the default squashes them to the first image's shape.
+TEST_F(ReconstructCli, NoConsistentShape) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(preprocess, "preprocess");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const std::string models = " --quiet --dust3r " + q(dust3r) + " --regist3r " + q(regist3r);
+  for (const char* name : {"consistent", "independent"}) {
+    auto r = run(models + " --size 224" + (std::string(name) == "independent" ? " --no-consistent-shape" : "") +
+                 " --output " + q((tmp_ / name).string()) + " --images" + tiny_images(images, 3));
+    ASSERT_EQ(r.status, 0) << r.output;
+  }
+  EXPECT_EQ(file_text(tmp_ / "consistent" / "points.ply"), file_text(tmp_ / "independent" / "points.ply"));
+  EXPECT_EQ(SafetensorsFile::open((tmp_ / "consistent" / "scene.safetensors").string()).at("pts3d").to_float(),
+            SafetensorsFile::open((tmp_ / "independent" / "scene.safetensors").string()).at("pts3d").to_float());
+  const std::string mixed = " --images " + q(preprocess + "/left01.jpg") + " " + q(preprocess + "/gen_portrait.png");
+  const fs::path out = tmp_ / "mixed";
+  auto refused = run(models + " --size 512 --no-consistent-shape --output " + q(out.string()) + mixed);
+  EXPECT_EQ(WEXITSTATUS(refused.status), 1) << refused.output;
+  EXPECT_NE(refused.output.find("gen_portrait.png"), std::string::npos) << refused.output;
+  EXPECT_EQ(std::count(refused.output.begin(), refused.output.end(), '\n'), 1) << refused.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+// --size 512 end to end: the images/ folder holds the processed images, which
+// are the official load_images(..., 512, consistent_shape=True) output
+// (golden/preprocess 512c) within the preprocessing bound of test_preprocess.
+TEST_F(ReconstructCli, Size512EndToEnd) {
+  R3_REQUIRE_GOLDEN(preprocess, "preprocess");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  const std::vector<std::string> files = {"aloeL.jpg", "graf1.png", "gen_portrait.png"};  // aloeL first, as in 512c
+  std::string list;
+  for (auto& f : files) list += " " + q(preprocess + "/" + f);
+  const fs::path out = tmp_ / "s512";
+  auto r = run(" --quiet --size 512 --min-conf 0 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r) + " --output " +
+               q(out.string()) + " --images" + list);
+  ASSERT_EQ(r.status, 0) << r.output;
+  const auto gold = SafetensorsFile::open(preprocess + "/expected.safetensors");
+  const auto scene = SafetensorsFile::open((out / "scene.safetensors").string());
+  const auto& first = gold.at("512c/" + files[0]);
+  EXPECT_EQ(scene.at("pts3d").shape, (std::vector<int64_t>{3, first.shape[0], first.shape[1], 3}));
+  EXPECT_EQ(scene.metadata.at("size"), "512");
+  const auto ok = scene.at("pnp_ok").view<uint8_t>();
+  int compared = 0;
+  for (size_t i = 0; i < files.size(); ++i) {
+    if (!ok[i]) continue;
+    const std::string png = (out / "images" / (fs::path(files[i]).stem().string() + ".png")).string();
+    const cv::Mat bgr = cv::imread(png, cv::IMREAD_COLOR);
+    ASSERT_FALSE(bgr.empty()) << png;
+    cv::Mat rgb;
+    cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+    const HostTensor& exp = gold.at("512c/" + files[i]);
+    ASSERT_EQ(rgb.rows, exp.shape[0]);
+    ASSERT_EQ(rgb.cols, exp.shape[1]);
+    const auto e = exp.view<uint8_t>();
+    size_t differing = 0;
+    int worst = 0;
+    for (size_t k = 0; k < e.size(); ++k) {
+      const int d = std::abs(int(rgb.data[k]) - int(e[k]));
+      differing += d != 0;
+      worst = std::max(worst, d);
+    }
+    EXPECT_LE(worst, 1) << files[i];
+    if (files[i].ends_with(".png")) EXPECT_EQ(differing, 0u) << files[i];
+    ++compared;
+  }
+  EXPECT_GT(compared, 0) << "no image registered: images/ not written";
+}
+
+// Checkpoints the reconstruction cannot use are refused before any device
+// work, by name: a Regist3R whose encoder does not match DUSt3R's, and output
+// modes other than the public ones.
+TEST_F(ReconstructCli, RefusesUnusableCheckpoints) {
+  R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  const fs::path out = tmp_ / "out";
+  auto expect_refused = [&](const std::string& models, const std::vector<std::string>& needles) {
+    auto r = run(" --quiet --size 224" + models + " --output " + q(out.string()) + " --images" + tiny_images(images, 2));
+    EXPECT_EQ(WEXITSTATUS(r.status), 1) << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
+    for (auto& n : needles) EXPECT_NE(r.output.find(n), std::string::npos) << "expected '" << n << "' in: " << r.output;
+    EXPECT_FALSE(fs::exists(out));
+  };
+  // A Regist3R with a 1x32 encoder against the golden DUSt3R's 4x96.
+  const std::string small_regist3r = r3::test::write_tiny_pth(tmp_.string(), true, "linear");
+  expect_refused(" --dust3r " + q(dust3r) + " --regist3r " + q(small_regist3r),
+                 {"model sizes do not match", "DUSt3R encoder 4x96", "Regist3R encoder 1x32"});
+  // Output modes: a depth mode and a confidence bound the official heads do not have.
+  for (auto [from, to, needle] :
+       {std::tuple<std::string, std::string, std::string>{"depth_mode=('exp', -inf, inf)", "depth_mode=('linear', -inf, inf)",
+                                                          "depth_mode 'linear'"},
+        std::tuple<std::string, std::string, std::string>{"conf_mode=('exp', 1, inf)", "conf_mode=('exp', 0, inf)",
+                                                          "unsupported output mode bounds"}}) {
+    std::string ctor = r3::test::tiny_constructor(false, "linear");
+    ctor.replace(ctor.find(from), from.size(), to);
+    const std::string path = (tmp_ / "odd_dust3r.pth").string();
+    write_pth(path, ctor, r3::test::tiny_weights(ctor), 3);
+    expect_refused(" --dust3r " + q(path), {needle});
+  }
+}
+
 }  // namespace
+

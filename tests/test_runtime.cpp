@@ -4,6 +4,7 @@
 
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
@@ -173,21 +174,41 @@ TEST_F(RuntimeTest, ChainedDispatchesSeeEachOthersResults) {
   EXPECT_EQ(fused, y2.download());
 }
 
+// Per-dispatch times measure the dispatch they are labelled with: a GEMM with
+// 256x the rows of another (2048x512x512, ~20 ms on lavapipe, against tens of
+// microseconds) takes clearly longer, and the times of one submit add up to no
+// more than its wall time (a wrong timestamp period or order would break either).
 TEST_F(RuntimeTest, TimestampsPerDispatch) {
   if (!ctx().info().timestamps) GTEST_SKIP() << "device has no timestamps";
-  auto x = r3::test::upload({8, 16}, r3::test::random_floats(128, 1));
-  auto w = r3::test::upload({16, 16}, r3::test::random_floats(256, 2));
-  auto y = r3::test::poisoned({8, 16});
+  const int64_t K = 512, N = 512;
+  auto x_small = r3::test::upload({8, K}, r3::test::random_floats(size_t(8 * K), 1));
+  auto x_big = r3::test::upload({2048, K}, r3::test::random_floats(size_t(2048 * K), 3));
+  auto w = r3::test::upload({N, K}, r3::test::random_floats(size_t(N * K), 2));
+  auto y_small = r3::test::poisoned({8, N}), y_big = r3::test::poisoned({2048, N}), y_copy = r3::test::poisoned({8, N});
   CommandStream cs(ctx(), /*profile=*/true);
-  ops::record_linear(cs, x, w, y);
-  auto y_copy = r3::test::poisoned({8, 16});
-  cs.copy(y, y_copy);
+  auto record = [&] {
+    ops::record_linear(cs, x_small, w, y_small);
+    ops::record_linear(cs, x_big, w, y_big);
+    cs.copy(y_small, y_copy);
+  };
+  record();  // first run: llvmpipe compiles each kernel at its first dispatch
   cs.submit_and_wait();
-  ASSERT_EQ(cs.timings().size(), 2u);
-  EXPECT_NE(cs.timings()[0].label.find("linear"), std::string::npos);
-  EXPECT_EQ(cs.timings()[1].label, "copy");
-  EXPECT_GE(cs.timings()[0].ms, 0.0);
-  EXPECT_EQ(y_copy.download(), y.download());
+  record();
+  cs.submit_and_wait();
+  const auto& t = cs.timings();
+  ASSERT_EQ(t.size(), 3u);
+  EXPECT_NE(t[0].label.find("linear"), std::string::npos);
+  EXPECT_NE(t[1].label.find("linear"), std::string::npos);
+  EXPECT_EQ(t[2].label, "copy");
+  double sum = 0;
+  for (const auto& d : t) {
+    EXPECT_TRUE(std::isfinite(d.ms) && d.ms >= 0) << d.label << ": " << d.ms << " ms";
+    sum += d.ms;
+  }
+  EXPECT_GT(t[1].ms, 4 * t[0].ms) << "2048-row GEMM " << t[1].ms << " ms, 8-row GEMM " << t[0].ms << " ms";
+  EXPECT_LE(sum, cs.last_submit_ms() * 1.01 + 0.01) << "dispatch times exceed the submit's wall time";
+  EXPECT_DOUBLE_EQ(cs.last_submit_gpu_ms(), sum);
+  EXPECT_EQ(y_copy.download(), y_small.download());
 }
 
 TEST_F(RuntimeTest, OutOfMemoryIsAnError) {

@@ -65,7 +65,10 @@ int forward_command(const std::vector<std::string>& argv) {
   std::vector<std::pair<std::string, r3::HostTensor>> list;
   for (auto& name : r3::forward_tensor_order(model.config))
     if (out.count(name)) list.push_back({name, out.at(name)});
-  r3::write_safetensors(out_path, list, {{"model", s.model}});
+  // The device and weight storage that ran, for the record (and the tests of
+  // --device / REGIST3R_DEVICE and --weights).
+  r3::write_safetensors(out_path, list,
+                        {{"model", s.model}, {"device", ctx.info().name}, {"weights", r3::weight_storage_name(storage)}});
   std::fprintf(stderr, "wrote %zu tensors to %s\n", list.size(), out_path.c_str());
   return 0;
 }

@@ -28,7 +28,15 @@ struct Comparison {
   size_t count = 0;
   std::string str() const;
   bool within(double tol) const { return finite && rel <= tol && rel_centered <= tol; }
+  bool within(double rel_tol, double centered_tol) const {
+    return finite && rel <= rel_tol && rel_centered <= centered_tol;
+  }
 };
+
+// Bounds of the network goldens (test_network_golden, test_forward_cli), both
+// measures, about 10x what is reached (see there for the measured figures).
+inline constexpr double kNetworkF32Tolerance = 1e-4;
+inline constexpr double kNetworkF16Tolerance = 1e-2;
 Comparison compare(std::span<const float> out, std::span<const float> expected);
 
 }  // namespace r3::test

@@ -170,14 +170,14 @@ TEST(Pnp, FailuresAreReportedNotIdentity) {
   EXPECT_FALSE(solve_pnp_pointmap(v.view(), NAN).ok);
   PointmapView short_view{kW, kH, std::span<const float>(v.xyz_world).first(10), {}, {}};
   EXPECT_FALSE(solve_pnp_pointmap(short_view, kFocal).ok);
-  // All points on one 3D point: degenerate; must not crash, and must not claim success
-  // with an arbitrary pose silently (either fails or reports ok with its inliers).
+  // All points on one 3D point: no pose is determined, so none is claimed.
   std::vector<float> same(npix * 3, 1.0f);
   PointmapView same_view{kW, kH, same, {}, {}};
   r = solve_pnp_pointmap(same_view, kFocal);
-  if (!r.ok) {
-    EXPECT_FALSE(r.reason.empty());
-  }
+  EXPECT_FALSE(r.ok);
+  EXPECT_EQ(r.num_points, int(npix));
+  EXPECT_NE(r.reason.find("no pose"), std::string::npos) << r.reason;
+  EXPECT_EQ(r.cam_from_world.matrix(), Rigid3d{}.matrix());
   // In a batch, the failing image does not affect the others.
   std::vector<PointmapView> batch{v.view(), v.view(low), v.view()};
   const auto rs = solve_pnp_all(batch, kFocal);
@@ -237,24 +237,45 @@ TEST(PnpGolden, PipelineTinyOutputs) {
   for (int i = 0; i < n; ++i) {
     size_t confident = 0;
     for (size_t p = 0; p < npix; ++p) confident += c[size_t(i) * npix + p] > 6.0f;
-    EXPECT_EQ(strict[size_t(i)].num_points, int(confident));
-    if (confident < 4) {
-      EXPECT_FALSE(strict[size_t(i)].ok);
-      EXPECT_FALSE(strict[size_t(i)].reason.empty());
-    }
+    EXPECT_EQ(confident, 0u) << "image " << i << ": the official confidences of this case stay below 6";
+    EXPECT_EQ(strict[size_t(i)].num_points, 0);
+    EXPECT_FALSE(strict[size_t(i)].ok);
+    EXPECT_NE(strict[size_t(i)].reason.find("only 0 points with conf > 6"), std::string::npos) << strict[size_t(i)].reason;
   }
+  // Every pixel: a solved image's pose explains its inliers (reprojected here
+  // within the 5 px RANSAC threshold); a failed one says why on one line.
   PnpOptions loose;
   loose.min_conf = 0.0;
   const auto all = solve_pnp_all(views, focal, loose);
+  int solved = 0;
   for (int i = 0; i < n; ++i) {
     const PnpResult& r = all[size_t(i)];
     EXPECT_EQ(r.num_points, int(npix));
-    EXPECT_TRUE(r.ok || !r.reason.empty());
     EXPECT_LE(r.num_inliers, r.num_points);
-    if (r.ok) {
-      EXPECT_LT((r.world_from_cam.matrix() * r.cam_from_world.matrix() - Eigen::Matrix4d::Identity()).norm(), 1e-9);
+    if (!r.ok) {
+      EXPECT_FALSE(r.reason.empty()) << "image " << i;
+      EXPECT_EQ(r.reason.find('\n'), std::string::npos) << r.reason;
+      EXPECT_EQ(r.num_inliers, 0) << "image " << i;
+      continue;
     }
+    ++solved;
+    EXPECT_TRUE(r.reason.empty()) << r.reason;
+    EXPECT_LT((r.world_from_cam.matrix() * r.cam_from_world.matrix() - Eigen::Matrix4d::Identity()).norm(), 1e-9);
+    const float f = float(focal);  // PnP takes K in float32
+    int within = 0;
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const float* q = &xyz[(size_t(i) * npix + size_t(y) * W + x) * 3];
+        const Eigen::Vector3d pc = r.cam_from_world * Eigen::Vector3d(q[0], q[1], q[2]);
+        if (pc.z() <= 0) continue;
+        const double u = f * pc.x() / pc.z() + W / 2.0, v = f * pc.y() / pc.z() + H / 2.0;
+        within += std::hypot(u - x, v - y) <= 5.0;
+      }
+    EXPECT_GE(r.num_inliers, 4) << "image " << i;
+    EXPECT_GE(within, r.num_inliers * 9 / 10) << "image " << i << ": the pose reprojects " << within << " points within 5 px, "
+                                              << r.num_inliers << " inliers claimed";
   }
+  EXPECT_GT(solved, 0) << "no image solved: the pose check above never ran";
 }
 
 }  // namespace

@@ -1,6 +1,5 @@
 // Image decoding, PIL-exact resampling and the official load_images, checked
-// against golden/preprocess (uint8 images: at most one level off on at most
-// 0.1% of the values; shapes exact).
+// against golden/preprocess (uint8 images bit-identical, shapes exact).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -47,21 +46,18 @@ U8Diff diff_u8(const cv::Mat& rgb, const HostTensor& expected) {
   return d;
 }
 
+// Bit-identical, JPEG included: measured 0 differing values of 16.7 million
+// over every golden image in 512, 224 and consistent-shape modes (OpenCV's
+// libjpeg-turbo decodes as PIL's does), so the README's "bit-identical" is
+// what is held. A differing value prints how many and by how much.
 void expect_matches_golden(const PreprocessedImage& img, const SafetensorsFile& gold, const std::string& key) {
   const HostTensor& exp = gold.at(key);
   ASSERT_EQ(exp.shape.size(), 3u) << key;
   ASSERT_EQ(img.height, exp.shape[0]) << key;
   ASSERT_EQ(img.width, exp.shape[1]) << key;
   const U8Diff d = diff_u8(img.rgb, exp);
-  EXPECT_EQ(d.over_one, 0u) << key << ": max level difference " << d.max_diff;
-  EXPECT_LE(double(d.differing), 1e-3 * double(d.count))
-      << key << ": " << d.differing << " of " << d.count << " values differ by one level";
-  std::printf("[ measured ] %s: %zu/%zu values differ (max %d)\n", key.c_str(), d.differing, d.count, d.max_diff);
-  // PNG decoding is lossless, so there the tolerance only hides resampling bugs
-  // (e.g. a coefficient rounding slip shows up as a few off-by-one values): be exact.
-  if (key.size() > 4 && key.compare(key.size() - 4, 4, ".png") == 0) {
-    EXPECT_EQ(d.differing, 0u) << key << ": PNG input must match exactly";
-  }
+  EXPECT_EQ(d.differing, 0u) << key << ": " << d.differing << " of " << d.count << " values differ, by up to "
+                             << d.max_diff << " levels (" << d.over_one << " by more than one)";
 }
 
 std::vector<std::string> golden_files(const std::string& dir) {

@@ -515,7 +515,7 @@ TEST_F(ReconstructCli, NoConsistentShape) {
 
 // --size 512 end to end: the images/ folder holds the processed images, which
 // are the official load_images(..., 512, consistent_shape=True) output
-// (golden/preprocess 512c) within the preprocessing bound of test_preprocess.
+// (golden/preprocess 512c), bit for bit as in test_preprocess.
 TEST_F(ReconstructCli, Size512EndToEnd) {
   R3_REQUIRE_GOLDEN(preprocess, "preprocess");
   R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
@@ -552,8 +552,7 @@ TEST_F(ReconstructCli, Size512EndToEnd) {
       differing += d != 0;
       worst = std::max(worst, d);
     }
-    EXPECT_LE(worst, 1) << files[i];
-    if (files[i].ends_with(".png")) EXPECT_EQ(differing, 0u) << files[i];
+    EXPECT_EQ(differing, 0u) << files[i] << ": up to " << worst << " levels off";
     ++compared;
   }
   EXPECT_GT(compared, 0) << "no image registered: images/ not written";

@@ -175,16 +175,17 @@ TEST_F(RuntimeTest, ChainedDispatchesSeeEachOthersResults) {
 }
 
 // Per-dispatch times measure the dispatch they are labelled with: a GEMM with
-// 256x the rows of another (2048x512x512, ~20 ms on lavapipe, against tens of
-// microseconds) takes clearly longer, and the times of one submit add up to no
+// 64x the rows of another (1792x512x512, ~15 ms on lavapipe, against a few
+// hundred microseconds) takes clearly longer, and the times of one submit add up to no
 // more than its wall time (a wrong timestamp period or order would break either).
 TEST_F(RuntimeTest, TimestampsPerDispatch) {
   if (!ctx().info().timestamps) GTEST_SKIP() << "device has no timestamps";
   const int64_t K = 512, N = 512;
-  auto x_small = r3::test::upload({8, K}, r3::test::random_floats(size_t(8 * K), 1));
-  auto x_big = r3::test::upload({2048, K}, r3::test::random_floats(size_t(2048 * K), 3));
+  // 28 and 64 x 28 rows: one register tile (28 rows on CPU devices), one pipeline to compile.
+  auto x_small = r3::test::upload({28, K}, r3::test::random_floats(size_t(28 * K), 1));
+  auto x_big = r3::test::upload({1792, K}, r3::test::random_floats(size_t(1792 * K), 3));
   auto w = r3::test::upload({N, K}, r3::test::random_floats(size_t(N * K), 2));
-  auto y_small = r3::test::poisoned({8, N}), y_big = r3::test::poisoned({2048, N}), y_copy = r3::test::poisoned({8, N});
+  auto y_small = r3::test::poisoned({28, N}), y_big = r3::test::poisoned({1792, N}), y_copy = r3::test::poisoned({28, N});
   CommandStream cs(ctx(), /*profile=*/true);
   auto record = [&] {
     ops::record_linear(cs, x_small, w, y_small);
@@ -205,7 +206,7 @@ TEST_F(RuntimeTest, TimestampsPerDispatch) {
     EXPECT_TRUE(std::isfinite(d.ms) && d.ms >= 0) << d.label << ": " << d.ms << " ms";
     sum += d.ms;
   }
-  EXPECT_GT(t[1].ms, 4 * t[0].ms) << "2048-row GEMM " << t[1].ms << " ms, 8-row GEMM " << t[0].ms << " ms";
+  EXPECT_GT(t[1].ms, 4 * t[0].ms) << "1792-row GEMM " << t[1].ms << " ms, 28-row GEMM " << t[0].ms << " ms";
   EXPECT_LE(sum, cs.last_submit_ms() * 1.01 + 0.01) << "dispatch times exceed the submit's wall time";
   EXPECT_DOUBLE_EQ(cs.last_submit_gpu_ms(), sum);
   EXPECT_EQ(y_copy.download(), y_small.download());

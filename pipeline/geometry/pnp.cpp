@@ -15,9 +15,18 @@ namespace r3 {
 
 namespace {
 
+// One line: OpenCV's exception texts end in a newline, and the reason goes
+// into a warning line and the scene metadata.
+std::string one_line(std::string text) {
+  for (char& c : text)
+    if (c == '\n' || c == '\r') c = ' ';
+  while (!text.empty() && text.back() == ' ') text.pop_back();
+  return text;
+}
+
 PnpResult fail(PnpResult r, std::string reason) {
   r.ok = false;
-  r.reason = std::move(reason);
+  r.reason = one_line(std::move(reason));
   r.cam_from_world = Rigid3d{};
   r.world_from_cam = Rigid3d{};
   return r;

@@ -134,7 +134,9 @@ TEST_F(Fuzz, GoldenPickle) {
   ASSERT_NO_THROW(pickle::unpickle(gp, "golden"));
   const int n = std::max(1, iterations(3000) / 6);
   const int ok = fuzz("golden pickle", gp, n, gp.size(), [](std::vector<std::byte>& b) { pickle::unpickle(b, "mutant"); });
-  if (n >= 100) EXPECT_LT(ok, n);  // mutations do reach the error paths
+  if (n >= 100) {
+    EXPECT_LT(ok, n);  // mutations do reach the error paths
+  }
 }
 
 TEST_F(Fuzz, PthArchive) {

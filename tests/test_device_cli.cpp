@@ -136,7 +136,8 @@ TEST(DevicesCli, PipelineCacheLocation) {
   const fs::path xdg = tmp / "xdg";
   fs::create_directories(xdg);
   // Mesa keeps its shader cache where it was (it also follows XDG_CACHE_HOME),
-  // so the kernels are not compiled afresh.
+  // so the kernels are not compiled afresh. (The validation layer writes its
+  // own cache under XDG_CACHE_HOME too, so only regist3r/ is counted.)
   const char* xdg_now = std::getenv("XDG_CACHE_HOME");
   const char* home = std::getenv("HOME");
   const std::string mesa_dir = xdg_now && *xdg_now ? xdg_now : std::string(home ? home : "/tmp") + "/.cache";
@@ -155,11 +156,11 @@ TEST(DevicesCli, PipelineCacheLocation) {
   ASSERT_EQ(r.status, 0) << r.out;
   EXPECT_TRUE(fs::exists(own));
   EXPECT_GT(fs::file_size(own), 0u);
-  EXPECT_EQ(files_under(xdg), 0u);
+  EXPECT_EQ(files_under(xdg / "regist3r"), 0u);
   // Off: nothing written.
   r = run(forward, xdg_env + "REGIST3R_PIPELINE_CACHE=off ");
   ASSERT_EQ(r.status, 0) << r.out;
-  EXPECT_EQ(files_under(xdg), 0u);
+  EXPECT_EQ(files_under(xdg / "regist3r"), 0u);
   fs::remove_all(tmp);
 }
 

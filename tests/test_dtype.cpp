@@ -36,7 +36,7 @@ const HalfPair kExactPairs[] = {
     {0x0001, 0x33800000, "smallest subnormal 2^-24"},
     {0x8001, 0xb3800000, "negative smallest subnormal"},
     {0x0002, 0x34000000, "subnormal 2^-23"},
-    {0x0155, 0x36aa0000, "subnormal 341 * 2^-24"},
+    {0x0155, 0x37aa8000, "subnormal 341 * 2^-24"},
     {0x03ff, 0x387fc000, "largest subnormal 1023 * 2^-24"},
     {0x0400, 0x38800000, "smallest normal 2^-14"},
     {0x3555, 0x3eaaa000, "0.333251953125"},

@@ -26,7 +26,7 @@ TEST(ForwardCli, WritesGoldenNamedOutputs) {
   auto expected = SafetensorsFile::open(dir + "/expected.safetensors");
   for (const char* name : {"pts3d_1", "conf_1", "pts3d_2", "conf_2", "enc_1", "dec2_10"}) {
     auto cmp = r3::test::compare(got.at(name).to_float(), expected.at(name).to_float());
-    EXPECT_TRUE(cmp.within(r3::test::kNetworkF32Tolerance)) << name << ": " << cmp.str();
+    EXPECT_TRUE(cmp.within(r3::test::kNetworkF32RelTolerance, r3::test::kNetworkF32CenteredTolerance)) << name << ": " << cmp.str();
   }
   fs::remove(out);
 }
@@ -46,7 +46,7 @@ TEST(ForwardCli, Regist3RInputsGiveTheOfficialOutputs) {
   for (const char* name : {"pts3d", "conf", "enc", "enc_ref", "ref_input_normalized", "dec_0", "head_raw"}) {
     ASSERT_TRUE(got.has(name)) << name;
     auto cmp = r3::test::compare(got.at(name).to_float(), expected.at(name).to_float());
-    EXPECT_TRUE(cmp.within(r3::test::kNetworkF32Tolerance)) << name << ": " << cmp.str();
+    EXPECT_TRUE(cmp.within(r3::test::kNetworkF32RelTolerance, r3::test::kNetworkF32CenteredTolerance)) << name << ": " << cmp.str();
   }
   fs::remove(out);
 }

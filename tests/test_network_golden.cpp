@@ -1,7 +1,8 @@
 // Network parity with the official PyTorch outputs on every golden model case:
-// all outputs and every intermediate within 1e-4 relative (both measures) with
-// float32 weights, within 1e-2 with float16 weight storage (the bar for making
-// f16 the default, issue #6).
+// all outputs and every intermediate within 1e-5 relative and 1e-4 centred
+// with float32 weights, within 1e-2 by both measures with float16 weight
+// storage (the bar for making f16 the default, issue #6). The measured
+// figures are beside the bounds in tests/support/golden.h; each run prints its own.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -20,10 +21,25 @@ namespace {
 
 class NetworkGolden : public r3::test::VulkanTest, public ::testing::WithParamInterface<std::string> {};
 
+// The largest error of a case by each measure, and where.
+struct WorstError {
+  double rel = 0, rel_centered = 0;
+  std::string rel_at, centered_at;
+  void add(const std::string& name, const r3::test::Comparison& c) {
+    if (c.rel >= rel) rel = c.rel, rel_at = name;
+    if (c.rel_centered >= rel_centered) rel_centered = c.rel_centered, centered_at = name;
+  }
+  double either() const { return std::max(rel, rel_centered); }
+  void print(const char* storage, const std::string& name) const {
+    std::printf("[ %-7s ] %s: worst rel %.3g (%s), worst centred %.3g (%s)\n", storage, name.c_str(), rel, rel_at.c_str(),
+                rel_centered, centered_at.c_str());
+  }
+};
+
 // Compares in forward order; the first failure names the layer that diverges.
-// `worst` (optional) receives the largest error by either measure.
+// `worst` (optional) receives the largest error by each measure.
 void expect_matches(const TensorMap& out, const SafetensorsFile& expected, const ModelDescription& cfg,
-                    double tol = 1e-4, double* worst = nullptr) {
+                    double rel_tol, double centered_tol, WorstError* worst = nullptr) {
   size_t compared = 0;
   std::string first_bad;
   for (auto& name : forward_tensor_order(cfg)) {
@@ -33,9 +49,9 @@ void expect_matches(const TensorMap& out, const SafetensorsFile& expected, const
     ASSERT_EQ(it->second.shape, expected.at(name).shape) << name;
     auto cmp = r3::test::compare(it->second.to_float(), expected.at(name).to_float());
     ++compared;
-    if (worst) *worst = std::max({*worst, cmp.rel, cmp.rel_centered});
-    if (!cmp.within(tol) && first_bad.empty()) first_bad = name;
-    EXPECT_TRUE(cmp.within(tol)) << name << ": " << cmp.str();
+    if (worst) worst->add(name, cmp);
+    if (!cmp.within(rel_tol, centered_tol) && first_bad.empty()) first_bad = name;
+    EXPECT_TRUE(cmp.within(rel_tol, centered_tol)) << name << ": " << cmp.str();
   }
   EXPECT_TRUE(first_bad.empty()) << "first diverging tensor: " << first_bad;
   // Every expected tensor was compared.
@@ -51,9 +67,10 @@ TEST_P(NetworkGolden, MatchesOfficialOutputs) {
   auto expected = SafetensorsFile::open(dir + "/expected.safetensors");
   auto net = make_network(ctx(), model.config, model.lookup());
   auto out = run_forward(*net, inputs, /*intermediates=*/true);
-  double worst = 0;
-  expect_matches(out, expected, model.config, r3::test::kNetworkF32Tolerance, &worst);
-  std::printf("[ f32     ] %s: worst relative error %.3g\n", GetParam().c_str(), worst);
+  WorstError worst;
+  expect_matches(out, expected, model.config, r3::test::kNetworkF32RelTolerance, r3::test::kNetworkF32CenteredTolerance,
+                 &worst);
+  worst.print("f32", GetParam());
 }
 
 INSTANTIATE_TEST_SUITE_P(Cases, NetworkGolden,
@@ -74,9 +91,9 @@ TEST_P(NetworkGoldenF16, WithinOnePercent) {
   ASSERT_EQ(net16->weights().storage(), WeightStorage::F16);
   EXPECT_LT(double(net16->weight_bytes()), 0.75 * double(net32->weight_bytes()));
   auto out = run_forward(*net16, inputs, /*intermediates=*/true);
-  double worst = 0;
-  expect_matches(out, expected, model.config, r3::test::kNetworkF16Tolerance, &worst);
-  std::printf("[ f16     ] %s: worst relative error %.3g\n", GetParam().c_str(), worst);
+  WorstError worst;
+  expect_matches(out, expected, model.config, r3::test::kNetworkF16Tolerance, r3::test::kNetworkF16Tolerance, &worst);
+  worst.print("f16", GetParam());
   // Not silently fp32: rounding fp32 weights must show in the outputs, and a
   // checkpoint stored in fp16 must give exactly the fp32-storage outputs.
   bool f16_checkpoint = true;

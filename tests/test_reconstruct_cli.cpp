@@ -293,7 +293,7 @@ TEST_F(AtomicOutput, AFailedOverwriteKeepsTheOldFolder) {
   ASSERT_EQ(first.status, 0) << first.output;
   const std::string scene_before = file_text(out / "scene.safetensors");
   { std::ofstream(out / "user_notes.txt") << "kept"; }
-  auto failed = run(args(out, " --overwrite --max-points 100"), kWriteFails);
+  auto failed = run(args(out, " --overwrite"), kWriteFails);
   EXPECT_EQ(WEXITSTATUS(failed.status), 1) << failed.output;
   EXPECT_NE(failed.output.find("scene.safetensors: write failed"), std::string::npos) << failed.output;
   EXPECT_EQ(std::count(failed.output.begin(), failed.output.end(), '\n'), 1) << failed.output;
@@ -390,7 +390,7 @@ TEST_F(ReconstructCli, PnpFailuresAreReported) {
   }
   for (uint8_t ok : scene.at("pnp_ok").view<uint8_t>()) EXPECT_EQ(ok, 0);
   for (float v : scene.at("world_from_cam").to_float()) EXPECT_TRUE(std::isnan(v));
-  EXPECT_EQ(nlohmann::json::parse(std::ifstream(out / "cameras.json")), nlohmann::json::array());
+  EXPECT_EQ(nlohmann::json::parse(std::ifstream(out / "cameras.json")).at("images"), nlohmann::json::array());
   EXPECT_FALSE(fs::exists(out / "sparse" / "0" / "images.txt"));
 }
 
@@ -432,7 +432,11 @@ TEST_F(ReconstructCli, SceneAndCamerasHoldTheReadmeFields) {
       EXPECT_EQ(scene.metadata.at("focal_estimated"), "true");
     }
     // cameras.json: exactly the keys of the README's table.
-    const auto cams = nlohmann::json::parse(std::ifstream(out / "cameras.json"));
+    const auto file = nlohmann::json::parse(std::ifstream(out / "cameras.json"));
+    std::set<std::string> top;
+    for (auto& [k, v] : file.items()) top.insert(k);
+    EXPECT_EQ(top, (std::set<std::string>{"images", "convention"}));
+    const auto& cams = file.at("images");
     ASSERT_TRUE(cams.is_array());
     ASSERT_FALSE(cams.empty()) << "no image registered with --min-conf 0";
     std::set<std::string> keys, original_keys;
@@ -452,8 +456,8 @@ TEST_F(ReconstructCli, SceneAndCamerasHoldTheReadmeFields) {
   const size_t row = readme.find("| `cameras.json` |");
   ASSERT_NE(row, std::string::npos);
   const std::string line = readme.substr(row, readme.find('\n', row) - row);
-  for (const char* key : {"name", "width", "height", "fx", "fy", "cx", "cy", "world_from_cam", "original", "scale_x",
-                          "scale_y", "offset_x", "offset_y"})
+  for (const char* key : {"`images`", "`convention`", "name", "width", "height", "fx", "fy", "cx", "cy", "world_from_cam",
+                          "original", "scale_x", "scale_y", "offset_x", "offset_y"})
     EXPECT_NE(line.find(key), std::string::npos) << key << " not in the README row: " << line;
 }
 
@@ -476,8 +480,11 @@ TEST_F(ReconstructCli, RootFlag) {
   const auto parent = scene.at("parent").view<int32_t>(), depth = scene.at("depth").view<int32_t>();
   EXPECT_EQ(parent[size_t(root)], -1);
   EXPECT_EQ(depth[size_t(root)], 0);
-  for (int i = 0; i < 4; ++i)
-    if (i != root) EXPECT_GE(parent[size_t(i)], 0) << i;
+  for (int i = 0; i < 4; ++i) {
+    if (i != root) {
+      EXPECT_GE(parent[size_t(i)], 0) << i;
+    }
+  }
   // The world is the root's camera frame: its pointmap has positive depth.
   const auto pts = scene.at("pts3d").to_float();
   const size_t per = 224 * 224 * 3;

@@ -33,9 +33,14 @@ struct Comparison {
   }
 };
 
-// Bounds of the network goldens (test_network_golden, test_forward_cli), both
-// measures, about 10x what is reached (see there for the measured figures).
-inline constexpr double kNetworkF32Tolerance = 1e-4;
+// Bounds of the network goldens (test_network_golden, test_forward_cli),
+// about 10x what is reached. Measured over every output and intermediate of
+// the five cases (lavapipe, Mesa 22.3): relative error at most 9.3e-7
+// (regist3r_realhead_fp16 head_raw), centred at most 7.8e-6 (the nearly
+// constant confidence of regist3r_tiny_portrait_b2); with float16 weight
+// storage at most 2.6e-3 by either measure (regist3r_tiny), held to 1e-2.
+inline constexpr double kNetworkF32RelTolerance = 1e-5;
+inline constexpr double kNetworkF32CenteredTolerance = 1e-4;
 inline constexpr double kNetworkF16Tolerance = 1e-2;
 Comparison compare(std::span<const float> out, std::span<const float> expected);
 

@@ -2,12 +2,13 @@
 // Regist3R weights; and pipeline_shared_encoder, the same with a Regist3R whose
 // target encoder is DUSt3R's (the features are reused: checked, not assumed).
 // - End to end through the CLI: the registration parents exact, per image
-//   pts3d within 1e-4 (both measures), conf within 1e-4 wherever the parent's
-//   pointmap is resolved in float32 (see below); with float16 weight storage
-//   (the default where supported) pts3d and conf within 1e-2.
+//   pts3d and conf within the bounds below (conf where the parent's pointmap
+//   is resolved in float32, see below); with float16 weight storage (the
+//   default where supported) looser bounds.
 // - Step by step: every Regist3R step, fed the official parent outputs, gives
-//   the official child's pts3d and conf within 1e-4 (both measures), at every
-//   depth.
+//   the official child's pts3d and conf within the step bounds, at every depth.
+// Each bound is about 10x the largest error measured over all cases (lavapipe,
+// Mesa 22.3; every run prints its figures as "[ measured ]" lines).
 #include <gtest/gtest.h>
 
 #include <unistd.h>
@@ -33,6 +34,19 @@ namespace fs = std::filesystem;
 using namespace r3;
 
 namespace {
+
+// End to end, float32 weights. pts3d measured <= 2.3e-7 relative, 2.7e-7 centred.
+constexpr double kPts3dTolerance = 2.5e-6;
+// conf where the parent spans >= 1e4 float steps: measured <= 4.5e-7 relative,
+// 9.2e-5 centred (the nearly constant confidence of random weights; held at
+// 1e-4, the bound it had). Deeper: measured <= 5e-4 relative, held to 1e-3.
+constexpr double kConfRelTolerance = 5e-6, kConfCenteredTolerance = 1e-4, kDeepConfRelTolerance = 1e-3;
+// End to end, float16 weights (MST k0): pts3d measured <= 2.9e-4 relative,
+// 3.4e-4 centred; conf <= 1.1e-4 relative (1.4e-4 in an earlier measurement).
+constexpr double kF16Pts3dTolerance = 3.5e-3, kF16ConfRelTolerance = 1.5e-3;
+// Step by step: pts3d measured <= 2.1e-8 relative, 2.5e-8 centred; conf <=
+// 4.1e-8 relative, 7.1e-6 centred.
+constexpr double kStepPts3dTolerance = 2.5e-7, kStepConfRelTolerance = 5e-7, kStepConfCenteredTolerance = 1e-4;
 
 struct PipelineCase {
   const char* tree;
@@ -75,7 +89,7 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
   R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
   R3_REQUIRE_GOLDEN(regist3r, c.regist3r);
   const bool f16 = std::string(c.weights) == "f16";
-  const double tol = f16 ? 1e-2 : 1e-4;
+  const double pts_tol = f16 ? kF16Pts3dTolerance : kPts3dTolerance;
   const std::string key = case_key(c);
   auto out = fs::temp_directory_path() / ("r3_pipe_" + std::string(c.golden) + "_" + std::string(c.tree) +
                                           std::to_string(c.compress) + c.weights + "_b" + std::to_string(c.batch) + "_" +
@@ -116,15 +130,15 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
   for (size_t i = 0; i < n; ++i) {
     auto cp = r3::test::compare({pts.data() + i * per, per}, {epts.data() + i * per, per});
     auto cc = r3::test::compare({conf.data() + i * per_c, per_c}, {econf.data() + i * per_c, per_c});
-    EXPECT_TRUE(cp.within(tol)) << "pts3d of image " << i << ": " << cp.str();
+    EXPECT_TRUE(cp.within(pts_tol)) << "pts3d of image " << i << ": " << cp.str();
     // A child's confidence follows its parent's pointmap to the last bit once
     // that pointmap spans few float steps: a one-ulp change of the
     // normalisation mean moves the depth-3 confidence by 1.2e-5 (2.4e-3 of
     // its spread), and every pointmap here differs from the official one by
     // 1-3 ulps, however exact each step is (PipelineSteps checks that).
     // Where the parent spans >= 1e4 steps (the root and depth 1 here) the
-    // confidence must match to 1e-4; deeper, only to 1e-3 of its magnitude.
-    // With f16 weights: 1e-2 of its magnitude (the confidence of random
+    // confidence must match to the bounds above; deeper, only to 1e-3 of its
+    // magnitude. With f16 weights: relative only (the confidence of random
     // weights is nearly constant, the centred measure says little there).
     const int p = parent[i];
     const double steps = p < 0 ? INFINITY : float_steps_of_spread({epts.data() + size_t(p) * per, per});
@@ -140,11 +154,11 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
       // confidence is held to 1e-2 of its magnitude.
       EXPECT_TRUE(cc.finite && cc.rel <= 1e-2) << "conf of image " << i << ": " << cc.str();
     } else if (f16)
-      EXPECT_TRUE(cc.finite && cc.rel <= tol) << "conf of image " << i << " (f16 weights): " << cc.str();
+      EXPECT_TRUE(cc.finite && cc.rel <= kF16ConfRelTolerance) << "conf of image " << i << " (f16 weights): " << cc.str();
     else if (steps >= 1e4)
-      EXPECT_TRUE(cc.within(1e-4)) << "conf of image " << i << ": " << cc.str();
+      EXPECT_TRUE(cc.within(kConfRelTolerance, kConfCenteredTolerance)) << "conf of image " << i << ": " << cc.str();
     else
-      EXPECT_TRUE(cc.finite && cc.rel <= 1e-3)
+      EXPECT_TRUE(cc.finite && cc.rel <= kDeepConfRelTolerance)
           << "conf of image " << i << " (parent spread " << steps << " float steps): " << cc.str();
   }
   fs::remove_all(out);
@@ -202,8 +216,9 @@ TEST_P(PipelineSteps, EveryStepFedTheOfficialParentMatches) {
     auto cc = r3::test::compare({conf.data() + b * HW, size_t(HW)}, {econf.data() + v * HW, size_t(HW)});
     std::printf("[ measured ] step %d from %d: pts3d %s | conf %s\n", v, parent_of[size_t(v)], cp.str().c_str(),
                 cc.str().c_str());
-    EXPECT_TRUE(cp.within(1e-4)) << "pts3d of image " << v << " from " << parent_of[size_t(v)] << ": " << cp.str();
-    EXPECT_TRUE(cc.within(1e-4)) << "conf of image " << v << " from " << parent_of[size_t(v)] << ": " << cc.str();
+    EXPECT_TRUE(cp.within(kStepPts3dTolerance)) << "pts3d of image " << v << " from " << parent_of[size_t(v)] << ": " << cp.str();
+    EXPECT_TRUE(cc.within(kStepConfRelTolerance, kStepConfCenteredTolerance))
+        << "conf of image " << v << " from " << parent_of[size_t(v)] << ": " << cc.str();
   }
 }
 
@@ -291,7 +306,7 @@ TEST_F(PipelineAffinity, MatchesOfficial) {
   for (int64_t i = 0; i < n; ++i)
     for (int64_t j = 0; j < n; ++j) worst = std::max(worst, std::abs(ours(i, j) - double(g[size_t(i * n + j)])));
   std::printf("[ affinity ] largest difference from the official affinity: %.3g\n", worst);
-  EXPECT_LT(worst, 1e-4);
+  EXPECT_LT(worst, 1.2e-6);  // measured 1.19e-7 (float32 features, float64 descriptors)
   EXPECT_EQ(select_root(ours), select_root([&] {
               Eigen::MatrixXd a(n, n);
               for (int64_t i = 0; i < n; ++i)

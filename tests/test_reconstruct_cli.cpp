@@ -381,12 +381,13 @@ TEST_F(ReconstructCli, PnpFailuresAreReported) {
   const auto failed = nlohmann::json::parse(scene.metadata.at("pnp_failed"));
   ASSERT_EQ(failed.size(), 3u) << failed.dump();
   for (const char* name : {"left01.jpg", "left02.jpg", "left03.jpg"}) {
-    EXPECT_NE(r.output.find(std::string("warning: PnP failed for ") + name + ": only 0 points with conf > 6"),
-              std::string::npos)
+    std::string reason;
+    for (auto& f : failed)
+      if (f.at("name") == name) reason = f.at("reason").get<std::string>();
+    EXPECT_FALSE(reason.empty()) << name << " not in " << failed.dump();
+    // The same reason on stderr, one line per image.
+    EXPECT_NE(r.output.find(std::string("\nwarning: PnP failed for ") + name + ": " + reason + "\n"), std::string::npos)
         << r.output;
-    bool listed = false;
-    for (auto& f : failed) listed |= f.at("name") == name && !f.at("reason").get<std::string>().empty();
-    EXPECT_TRUE(listed) << name << " not in " << failed.dump();
   }
   for (uint8_t ok : scene.at("pnp_ok").view<uint8_t>()) EXPECT_EQ(ok, 0);
   for (float v : scene.at("world_from_cam").to_float()) EXPECT_TRUE(std::isnan(v));
@@ -446,8 +447,8 @@ TEST_F(ReconstructCli, SceneAndCamerasHoldTheReadmeFields) {
     EXPECT_EQ(original_keys,
               (std::set<std::string>{"width", "height", "scale_x", "scale_y", "offset_x", "offset_y"}));
     EXPECT_EQ(cams[0].at("width"), 224);
-    EXPECT_EQ(cams[0].at("fx").get<double>(), double(focal));
-    EXPECT_EQ(cams[0].at("cx").get<double>(), 111.5);  // pixel centres at integers: (W - 1) / 2
+    EXPECT_EQ(float(cams[0].at("fx").get<double>()), focal);  // scene.safetensors holds it in float32
+    EXPECT_EQ(cams[0].at("cx").get<double>(), 112.0);  // W / 2, the principal point PnP used
     EXPECT_EQ(cams[0].at("world_from_cam").size(), 4u);
     EXPECT_EQ(cams[0].at("original").at("width"), 640);  // the golden images are 640x480
   }

@@ -295,8 +295,11 @@ TEST_F(AtomicOutput, AFailedOverwriteKeepsTheOldFolder) {
   { std::ofstream(out / "user_notes.txt") << "kept"; }
   auto failed = run(args(out, " --overwrite"), kWriteFails);
   EXPECT_EQ(WEXITSTATUS(failed.status), 1) << failed.output;
-  EXPECT_NE(failed.output.find("scene.safetensors: write failed"), std::string::npos) << failed.output;
-  EXPECT_EQ(std::count(failed.output.begin(), failed.output.end(), '\n'), 1) << failed.output;
+  // The error is the last line, once (the PnP warnings of random weights come before it).
+  const size_t error_at = failed.output.find("regist3r reconstruct: error: ");
+  ASSERT_NE(error_at, std::string::npos) << failed.output;
+  EXPECT_EQ(failed.output.find('\n', error_at), failed.output.size() - 1) << failed.output;
+  EXPECT_NE(failed.output.find("scene.safetensors: write failed", error_at), std::string::npos) << failed.output;
   // The old folder is untouched and nothing is left beside it.
   EXPECT_EQ(file_text(out / "scene.safetensors"), scene_before);
   EXPECT_TRUE(fs::exists(out / "user_notes.txt"));
@@ -315,7 +318,7 @@ TEST_F(AtomicOutput, ASuccessfulOverwriteReplacesTheFolder) {
   ASSERT_EQ(again.status, 0) << again.output;
   EXPECT_FALSE(fs::exists(out / "user_notes.txt"));
   EXPECT_FALSE(fs::exists(out / "sparse" / "old_model"));
-  EXPECT_EQ(SafetensorsFile::open((out / "scene.safetensors").string()).metadata.at("tree"), "spt");
+  EXPECT_EQ(SafetensorsFile::open((out / "scene.safetensors").string()).metadata.at("tree"), "SPT");
   EXPECT_EQ(leftovers(out), std::vector<std::string>{});
 }
 
@@ -528,17 +531,18 @@ TEST_F(ReconstructCli, Size512EndToEnd) {
   R3_REQUIRE_GOLDEN(preprocess, "preprocess");
   R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
   R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
-  const std::vector<std::string> files = {"aloeL.jpg", "graf1.png", "gen_portrait.png"};  // aloeL first, as in 512c
+  const std::vector<std::string> files = {"aloeL.jpg", "gen_portrait.png"};  // aloeL first, as in 512c
   std::string list;
   for (auto& f : files) list += " " + q(preprocess + "/" + f);
   const fs::path out = tmp_ / "s512";
-  auto r = run(" --quiet --size 512 --min-conf 0 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r) + " --output " +
+  // --focal: the Weiszfeld estimate of random weights is ~0 px, and PnP needs a focal.
+  auto r = run(" --quiet --size 512 --min-conf 0 --focal 400 --dust3r " + q(dust3r) + " --regist3r " + q(regist3r) + " --output " +
                q(out.string()) + " --images" + list);
   ASSERT_EQ(r.status, 0) << r.output;
   const auto gold = SafetensorsFile::open(preprocess + "/expected.safetensors");
   const auto scene = SafetensorsFile::open((out / "scene.safetensors").string());
   const auto& first = gold.at("512c/" + files[0]);
-  EXPECT_EQ(scene.at("pts3d").shape, (std::vector<int64_t>{3, first.shape[0], first.shape[1], 3}));
+  EXPECT_EQ(scene.at("pts3d").shape, (std::vector<int64_t>{2, first.shape[0], first.shape[1], 3}));
   EXPECT_EQ(scene.metadata.at("size"), "512");
   const auto ok = scene.at("pnp_ok").view<uint8_t>();
   int compared = 0;

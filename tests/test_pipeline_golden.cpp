@@ -348,16 +348,28 @@ TEST_F(ConfFeedbackConstant, FeedsOnesForEveryParent) {
   const int64_t H = images[0].height, W = images[0].width, HW = H * W;
   auto model = load_model(regist3r);
   Regist3RNetwork net(ctx(), model.config, model.lookup());
-  int deeper = 0;
+  // One batch of every child with its parent from this run and ones (the
+  // batch of PipelineSteps: the same kernels).
+  std::vector<float> img_ref, pts_ref, img;
+  std::vector<size_t> children;
   for (size_t v = 0; v < paths.size(); ++v) {
     const int p = parent[v];
     if (p < 0) continue;
-    const std::vector<float> pts_ref(pts.begin() + p * HW * 3, pts.begin() + (p + 1) * HW * 3);
-    auto out = net.forward(HostTensor::from_floats({1, 3, H, W}, images[size_t(p)].chw),
-                           HostTensor::from_floats({1, H, W, 3}, pts_ref),
-                           HostTensor::from_floats({1, H, W}, std::vector<float>(size_t(HW), 1.0f)),
-                           HostTensor::from_floats({1, 3, H, W}, images[v].chw));
-    auto cmp = r3::test::compare(out.at("pts3d").to_float(), {pts.data() + v * HW * 3, size_t(HW * 3)});
+    children.push_back(v);
+    img_ref.insert(img_ref.end(), images[size_t(p)].chw.begin(), images[size_t(p)].chw.end());
+    img.insert(img.end(), images[v].chw.begin(), images[v].chw.end());
+    pts_ref.insert(pts_ref.end(), pts.begin() + p * HW * 3, pts.begin() + (p + 1) * HW * 3);
+  }
+  const int64_t B = int64_t(children.size());
+  auto out = net.forward(HostTensor::from_floats({B, 3, H, W}, img_ref), HostTensor::from_floats({B, H, W, 3}, pts_ref),
+                         HostTensor::from_floats({B, H, W}, std::vector<float>(size_t(B * HW), 1.0f)),
+                         HostTensor::from_floats({B, 3, H, W}, img));
+  const auto fed_ones = out.at("pts3d").to_float();
+  int deeper = 0;
+  for (int64_t b = 0; b < B; ++b) {
+    const size_t v = children[size_t(b)];
+    const int p = parent[v];
+    auto cmp = r3::test::compare({fed_ones.data() + b * HW * 3, size_t(HW * 3)}, {pts.data() + v * HW * 3, size_t(HW * 3)});
     EXPECT_TRUE(cmp.within(1e-6)) << "image " << v << " from " << p << ": " << cmp.str();
     if (parent[size_t(p)] >= 0) {  // the parent is not the root: aware feeds c/(1+c), not ones
       ++deeper;

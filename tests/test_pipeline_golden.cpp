@@ -2,12 +2,13 @@
 // Regist3R weights; and pipeline_shared_encoder, the same with a Regist3R whose
 // target encoder is DUSt3R's (the features are reused: checked, not assumed).
 // - End to end through the CLI: the registration parents exact, per image
-//   pts3d within 1e-4 (both measures), conf within 1e-4 wherever the parent's
-//   pointmap is resolved in float32 (see below); with float16 weight storage
-//   (the default where supported) pts3d and conf within 1e-2.
+//   pts3d and conf within the bounds below (conf where the parent's pointmap
+//   is resolved in float32, see below); with float16 weight storage (the
+//   default where supported) looser bounds.
 // - Step by step: every Regist3R step, fed the official parent outputs, gives
-//   the official child's pts3d and conf within 1e-4 (both measures), at every
-//   depth.
+//   the official child's pts3d and conf within the step bounds, at every depth.
+// Each bound is about 10x the largest error measured over all cases (lavapipe,
+// Mesa 22.3; every run prints its figures as "[ measured ]" lines).
 #include <gtest/gtest.h>
 
 #include <unistd.h>
@@ -15,6 +16,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
+#include <map>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
@@ -24,6 +26,7 @@
 #include "model/networks.h"
 #include "pipeline/image/preprocess.h"
 #include "pipeline/reconstruction.h"
+#include "pipeline/reconstruction_steps.h"
 #include "tests/support/golden.h"
 #include "tests/support/vulkan_env.h"
 
@@ -31,6 +34,19 @@ namespace fs = std::filesystem;
 using namespace r3;
 
 namespace {
+
+// End to end, float32 weights. pts3d measured <= 2.3e-7 relative, 2.7e-7 centred.
+constexpr double kPts3dTolerance = 2.5e-6;
+// conf where the parent spans >= 1e4 float steps: measured <= 4.5e-7 relative,
+// 9.2e-5 centred (the nearly constant confidence of random weights; held at
+// 1e-4, the bound it had). Deeper: measured <= 5e-4 relative, held to 1e-3.
+constexpr double kConfRelTolerance = 5e-6, kConfCenteredTolerance = 1e-4, kDeepConfRelTolerance = 1e-3;
+// End to end, float16 weights (MST k0): pts3d measured <= 2.9e-4 relative,
+// 3.4e-4 centred; conf <= 1.1e-4 relative (1.4e-4 in an earlier measurement).
+constexpr double kF16Pts3dTolerance = 3.5e-3, kF16ConfRelTolerance = 1.5e-3;
+// Step by step: pts3d measured <= 2.1e-8 relative, 2.5e-8 centred; conf <=
+// 4.1e-8 relative, 7.1e-6 centred.
+constexpr double kStepPts3dTolerance = 2.5e-7, kStepConfRelTolerance = 5e-7, kStepConfCenteredTolerance = 1e-4;
 
 struct PipelineCase {
   const char* tree;
@@ -73,7 +89,7 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
   R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
   R3_REQUIRE_GOLDEN(regist3r, c.regist3r);
   const bool f16 = std::string(c.weights) == "f16";
-  const double tol = f16 ? 1e-2 : 1e-4;
+  const double pts_tol = f16 ? kF16Pts3dTolerance : kPts3dTolerance;
   const std::string key = case_key(c);
   auto out = fs::temp_directory_path() / ("r3_pipe_" + std::string(c.golden) + "_" + std::string(c.tree) +
                                           std::to_string(c.compress) + c.weights + "_b" + std::to_string(c.batch) + "_" +
@@ -114,18 +130,20 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
   for (size_t i = 0; i < n; ++i) {
     auto cp = r3::test::compare({pts.data() + i * per, per}, {epts.data() + i * per, per});
     auto cc = r3::test::compare({conf.data() + i * per_c, per_c}, {econf.data() + i * per_c, per_c});
-    EXPECT_TRUE(cp.within(tol)) << "pts3d of image " << i << ": " << cp.str();
+    EXPECT_TRUE(cp.within(pts_tol)) << "pts3d of image " << i << ": " << cp.str();
     // A child's confidence follows its parent's pointmap to the last bit once
     // that pointmap spans few float steps: a one-ulp change of the
     // normalisation mean moves the depth-3 confidence by 1.2e-5 (2.4e-3 of
     // its spread), and every pointmap here differs from the official one by
     // 1-3 ulps, however exact each step is (PipelineSteps checks that).
     // Where the parent spans >= 1e4 steps (the root and depth 1 here) the
-    // confidence must match to 1e-4; deeper, only to 1e-3 of its magnitude.
-    // With f16 weights: 1e-2 of its magnitude (the confidence of random
+    // confidence must match to the bounds above; deeper, only to 1e-3 of its
+    // magnitude. With f16 weights: relative only (the confidence of random
     // weights is nearly constant, the centred measure says little there).
     const int p = parent[i];
     const double steps = p < 0 ? INFINITY : float_steps_of_spread({epts.data() + size_t(p) * per, per});
+    std::printf("[ measured ] image %zu (parent %d, %.3g steps): pts3d %s | conf %s\n", i, p, steps, cp.str().c_str(),
+                cc.str().c_str());
     if (c.shared_encoder()) {
       // Measured in this case (MST k0): two confidences miss the bounds above
       // (image 4: centred 2.0e-4 with rel 1.1e-6, a nearly constant map;
@@ -136,11 +154,11 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
       // confidence is held to 1e-2 of its magnitude.
       EXPECT_TRUE(cc.finite && cc.rel <= 1e-2) << "conf of image " << i << ": " << cc.str();
     } else if (f16)
-      EXPECT_TRUE(cc.finite && cc.rel <= tol) << "conf of image " << i << " (f16 weights): " << cc.str();
+      EXPECT_TRUE(cc.finite && cc.rel <= kF16ConfRelTolerance) << "conf of image " << i << " (f16 weights): " << cc.str();
     else if (steps >= 1e4)
-      EXPECT_TRUE(cc.within(1e-4)) << "conf of image " << i << ": " << cc.str();
+      EXPECT_TRUE(cc.within(kConfRelTolerance, kConfCenteredTolerance)) << "conf of image " << i << ": " << cc.str();
     else
-      EXPECT_TRUE(cc.finite && cc.rel <= 1e-3)
+      EXPECT_TRUE(cc.finite && cc.rel <= kDeepConfRelTolerance)
           << "conf of image " << i << " (parent spread " << steps << " float steps): " << cc.str();
   }
   fs::remove_all(out);
@@ -196,8 +214,11 @@ TEST_P(PipelineSteps, EveryStepFedTheOfficialParentMatches) {
     const int v = children[size_t(b)];
     auto cp = r3::test::compare({pts.data() + b * HW * 3, size_t(HW * 3)}, {epts.data() + v * HW * 3, size_t(HW * 3)});
     auto cc = r3::test::compare({conf.data() + b * HW, size_t(HW)}, {econf.data() + v * HW, size_t(HW)});
-    EXPECT_TRUE(cp.within(1e-4)) << "pts3d of image " << v << " from " << parent_of[size_t(v)] << ": " << cp.str();
-    EXPECT_TRUE(cc.within(1e-4)) << "conf of image " << v << " from " << parent_of[size_t(v)] << ": " << cc.str();
+    std::printf("[ measured ] step %d from %d: pts3d %s | conf %s\n", v, parent_of[size_t(v)], cp.str().c_str(),
+                cc.str().c_str());
+    EXPECT_TRUE(cp.within(kStepPts3dTolerance)) << "pts3d of image " << v << " from " << parent_of[size_t(v)] << ": " << cp.str();
+    EXPECT_TRUE(cc.within(kStepConfRelTolerance, kStepConfCenteredTolerance))
+        << "conf of image " << v << " from " << parent_of[size_t(v)] << ": " << cc.str();
   }
 }
 
@@ -257,4 +278,111 @@ TEST_F(SharedEncoderReuse, IsBitIdenticalToEncodingAgain) {
   }
 }
 
+// Our affinity of the 8 images (our preprocessing, our DUSt3R encoder, our
+// normdist) against the official `224/affinity`.
+class PipelineAffinity : public r3::test::VulkanTest {};
+
+TEST_F(PipelineAffinity, MatchesOfficial) {
+  R3_REQUIRE_GOLDEN(dir, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r_path, "dust3r_tiny/model.pth");
+  auto info = nlohmann::json::parse(std::ifstream(dir + "/case.json"));
+  std::vector<std::string> paths;
+  for (auto& name : info["images"]) paths.push_back(dir + "/" + name.get<std::string>());
+  const LoadedModel d = load_model(dust3r_path);
+  Dust3rNetwork dust3r(ctx(), d.config, d.lookup());
+  ReconstructionOptions opt;
+  opt.size = 224;
+  Progress progress(true);
+  const auto images = load_reconstruction_images(paths, opt, progress);
+  const EncodedImages encoded = encode_images(dust3r, images, 3, progress);
+  const Eigen::MatrixXd ours = image_affinity(encoded, int(d.config.enc_embed_dim), progress);
+  const auto expected = SafetensorsFile::open(dir + "/expected.safetensors");
+  const HostTensor& golden = expected.at("224/affinity");
+  const int64_t n = int64_t(paths.size());
+  ASSERT_EQ(golden.shape, (std::vector<int64_t>{n, n}));
+  ASSERT_EQ(ours.rows(), n);
+  const auto g = golden.to_float();
+  double worst = 0;
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t j = 0; j < n; ++j) worst = std::max(worst, std::abs(ours(i, j) - double(g[size_t(i * n + j)])));
+  std::printf("[ affinity ] largest difference from the official affinity: %.3g\n", worst);
+  EXPECT_LT(worst, 1.2e-6);  // measured 1.19e-7 (float32 features, float64 descriptors)
+  EXPECT_EQ(select_root(ours), select_root([&] {
+              Eigen::MatrixXd a(n, n);
+              for (int64_t i = 0; i < n; ++i)
+                for (int64_t j = 0; j < n; ++j) a(i, j) = g[size_t(i * n + j)];
+              return a;
+            }()));
+}
+
+// --conf-feedback constant (the paper's ablation): every parent's confidence
+// is fed back as ones. Each child of the CLI run is what Regist3R gives for
+// its parent's pointmap (from the same run) with ones; with the default
+// (aware) feedback, the children of non-root parents differ.
+class ConfFeedbackConstant : public r3::test::VulkanTest {};
+
+TEST_F(ConfFeedbackConstant, FeedsOnesForEveryParent) {
+  R3_REQUIRE_GOLDEN(dir, "pipeline_tiny");
+  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(regist3r, "regist3r_tiny/model.pth");
+  auto info = nlohmann::json::parse(std::ifstream(dir + "/case.json"));
+  std::vector<std::string> paths;
+  for (auto& name : info["images"]) paths.push_back(dir + "/" + name.get<std::string>());
+  const fs::path base = fs::temp_directory_path() / ("r3_conf_feedback_" + std::to_string(::getpid()));
+  fs::remove_all(base);
+  fs::create_directories(base);
+  std::map<std::string, SafetensorsFile> scenes;
+  for (const char* mode : {"aware", "constant"}) {
+    std::string cmd = r3::test::regist3r_command() + " reconstruct --quiet --size 224 --weights f32 --conf-feedback " +
+                      mode + " --dust3r " + quote(dust3r) + " --regist3r " + quote(regist3r) + " --output " +
+                      quote((base / mode).string()) + " --images";
+    for (auto& p : paths) cmd += " " + quote(p);
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+    scenes.emplace(mode, SafetensorsFile::open((base / mode / "scene.safetensors").string()));
+  }
+  const SafetensorsFile& constant = scenes.at("constant");
+  EXPECT_EQ(constant.metadata.at("conf_feedback"), "constant");
+  const auto parent = constant.at("parent").view<int32_t>();
+  const auto pts = constant.at("pts3d").to_float(), aware_pts = scenes.at("aware").at("pts3d").to_float();
+  const auto images = load_images(paths, 224, /*consistent_shape=*/true);
+  const int64_t H = images[0].height, W = images[0].width, HW = H * W;
+  auto model = load_model(regist3r);
+  Regist3RNetwork net(ctx(), model.config, model.lookup());
+  // One batch of every child with its parent from this run and ones (the
+  // batch of PipelineSteps: the same kernels).
+  std::vector<float> img_ref, pts_ref, img;
+  std::vector<size_t> children;
+  for (size_t v = 0; v < paths.size(); ++v) {
+    const int p = parent[v];
+    if (p < 0) continue;
+    children.push_back(v);
+    img_ref.insert(img_ref.end(), images[size_t(p)].chw.begin(), images[size_t(p)].chw.end());
+    img.insert(img.end(), images[v].chw.begin(), images[v].chw.end());
+    pts_ref.insert(pts_ref.end(), pts.begin() + p * HW * 3, pts.begin() + (p + 1) * HW * 3);
+  }
+  const int64_t B = int64_t(children.size());
+  auto out = net.forward(HostTensor::from_floats({B, 3, H, W}, img_ref), HostTensor::from_floats({B, H, W, 3}, pts_ref),
+                         HostTensor::from_floats({B, H, W}, std::vector<float>(size_t(B * HW), 1.0f)),
+                         HostTensor::from_floats({B, 3, H, W}, img));
+  const auto fed_ones = out.at("pts3d").to_float();
+  int deeper = 0;
+  for (int64_t b = 0; b < B; ++b) {
+    const size_t v = children[size_t(b)];
+    const int p = parent[v];
+    auto cmp = r3::test::compare({fed_ones.data() + b * HW * 3, size_t(HW * 3)}, {pts.data() + v * HW * 3, size_t(HW * 3)});
+    EXPECT_TRUE(cmp.within(1e-6)) << "image " << v << " from " << p << ": " << cmp.str();
+    if (parent[size_t(p)] >= 0) {  // the parent is not the root: aware feeds c/(1+c), not ones
+      ++deeper;
+      auto moved = r3::test::compare({aware_pts.data() + v * HW * 3, size_t(HW * 3)}, {pts.data() + v * HW * 3, size_t(HW * 3)});
+      EXPECT_GT(moved.rel, 1e-6) << "image " << v << ": the same pointmap with aware and constant feedback";
+    } else {  // the root feeds ones in both modes
+      EXPECT_TRUE(std::equal(aware_pts.begin() + v * HW * 3, aware_pts.begin() + (v + 1) * HW * 3, pts.begin() + v * HW * 3))
+          << "child " << v << " of the root differs between the modes";
+    }
+  }
+  EXPECT_GT(deeper, 0) << "no child of a non-root parent: the feedback never mattered";
+  fs::remove_all(base);
+}
+
 }  // namespace
+

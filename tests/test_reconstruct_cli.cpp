@@ -424,9 +424,9 @@ TEST_F(ReconstructCli, OutOfDeviceMemory) {
 
 // With the tiny random networks every raw confidence stays below 6 (the
 // official run stores the identity for each), so at the default --min-conf
-// every image fails PnP: each is named with its reason on stderr, counted in
-// the summary, listed in pnp_failed, NaN in world_from_cam and left out of
-// cameras.json and the COLMAP model.
+// every image fails PnP: one warning names them all (the reasons are in the
+// metadata), the summary counts them, pnp_failed lists each with its reason,
+// world_from_cam is NaN and cameras.json and the COLMAP model leave them out.
 TEST_F(ReconstructCli, PnpFailuresAreReported) {
   R3_REQUIRE_GOLDEN(images, "pipeline_tiny");
   R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
@@ -445,10 +445,12 @@ TEST_F(ReconstructCli, PnpFailuresAreReported) {
     for (auto& f : failed)
       if (f.at("name") == name) reason = f.at("reason").get<std::string>();
     EXPECT_FALSE(reason.empty()) << name << " not in " << failed.dump();
-    // The same reason on stderr, one line per image.
-    EXPECT_NE(r.output.find(std::string("\nwarning: PnP failed for ") + name + ": " + reason + "\n"), std::string::npos)
-        << r.output;
+    // All of them failed: no per-image warning, the one summary line names each.
+    EXPECT_EQ(r.output.find(std::string("warning: PnP failed for ") + name + ": "), std::string::npos) << r.output;
   }
+  const size_t summary = r.output.find("\nwarning: PnP failed for all 3 images (left01.jpg, left02.jpg, left03.jpg;");
+  EXPECT_NE(summary, std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("warning: PnP failed", summary + 2), std::string::npos) << "said more than once: " << r.output;
   for (uint8_t ok : scene.at("pnp_ok").view<uint8_t>()) EXPECT_EQ(ok, 0);
   for (float v : scene.at("world_from_cam").to_float()) EXPECT_TRUE(std::isnan(v));
   EXPECT_EQ(nlohmann::json::parse(std::ifstream(out / "cameras.json")).at("images"), nlohmann::json::array());

@@ -36,6 +36,12 @@ layout(constant_id = 6) const int ACT = 0;
 // one vec4 store instead of four scalar ones (and the unrolled epilogue below)
 // cut the epilogue of a 768x3072 output from ~7.5 to ~2 ms.
 layout(constant_id = 7) const int VEC_Y = 0;
+// 1: the GELU epilogue unrolled as well (TM*TN inlined GELUs). Mesa 25's
+// lavapipe keeps the accumulators in registers only when every index is a
+// constant: the looped epilogue below halves its GEMM speed (29 against 59
+// GFLOP/s at 196x1024x4096). Mesa 22.3 runs the looped one ~15% faster and
+// compiles the unrolled one for seconds.
+layout(constant_id = 8) const int UNROLL_ACT = 0;
 
 layout(binding = 0) uniform textureBuffer X;     // [M, K]
 layout(binding = 1) uniform textureBuffer W;     // see above, RGBA
@@ -108,7 +114,7 @@ void main() {
   // inlined bias/GELU/residual/store instead of TM*TN (the erf is long; fully
   // unrolled, a 24x16 GELU variant took ~10 s to JIT on lavapipe). The copy
   // uses constant indices only, so the accumulators stay in registers above.
-  if (VEC_Y == 1 && ACT == 0) {
+  if (VEC_Y == 1 && (ACT == 0 || UNROLL_ACT == 1)) {
     // Unrolled: constant indices keep the accumulators where they are (a loop
     // over a copy reads it through lavapipe's slow indirect addressing).
     [[unroll]] for (int i = 0; i < TM; ++i) {
@@ -119,6 +125,7 @@ void main() {
         if (n >= p.N) continue;
         vec4 v = vec4(acc[i][j], acc[i][j + 1], acc[i][j + 2], acc[i][j + 3]);
         if (p.has_bias != 0) v += texelFetch(B, n >> 2);
+        if (ACT == 1) v = vec4(r3_gelu(v.x), r3_gelu(v.y), r3_gelu(v.z), r3_gelu(v.w));
         int o = (m * p.N + n) >> 2;
         if (p.has_residual != 0) v += texelFetch(R, o);
         y4[o] = v;

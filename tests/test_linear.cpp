@@ -78,6 +78,7 @@ void check_linear_case(Context& ctx, const VariantCase& c, ops::GemmVariant vari
   opt.smem = c.tile;
   if (tiles) {
     opt.tile_m = tiles->tile_m, opt.tile_n = tiles->tile_n, opt.interleave = tiles->interleave;
+    opt.unroll_activation = tiles->unroll_activation;
     opt.smem = tiles->smem;
   }
   CommandStream cs(ctx);
@@ -170,6 +171,7 @@ TEST_F(PackedLinearTest, EveryColumnOrderMatchesReference) {
         for (int fusion = 1; fusion < 3; ++fusion) {  // residual only; bias + GELU + residual
           ops::LinearOptions tiles;
           tiles.tile_m = 7, tiles.tile_n = tn, tiles.interleave = il;
+          tiles.unroll_activation = (tn == 8) ? 1 : 0;  // both GELU epilogues
           const bool bias = fusion == 2, gelu = fusion == 2, residual = true;
           check_linear_case(ctx(), {ops::GemmVariant::Auto, sh.M, sh.N, sh.K, bias, gelu, residual, true},
                             ops::GemmVariant::Auto, &tiles, 5 + uint32_t(fusion));

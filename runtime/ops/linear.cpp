@@ -1,6 +1,7 @@
 #include "runtime/ops/linear.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <memory>
 #include <optional>
 
@@ -175,6 +176,13 @@ int pick_tile_m(int64_t M) {
   return best;
 }
 
+// Mesa's major version from the driver info ("Mesa 25.0.7 (LLVM 15.0.6)"; lavapipe
+// reports driverVersion 1), 0 when it is not there.
+int mesa_major_version(const DeviceInfo& info) {
+  const auto at = info.driver_info.find("Mesa ");
+  return at == std::string::npos ? 0 : std::atoi(info.driver_info.c_str() + at + 5);
+}
+
 // The tiled kernel; w_packed selects the W layout (wn: its texel columns).
 void record_tiled(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& wt, bool w_packed,
                   int64_t wn, int64_t M, int64_t N, int64_t K, const DeviceTensor& y, const LinearOptions& opt) {
@@ -194,6 +202,8 @@ void record_tiled(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& 
   const auto aligned = [](const std::optional<DeviceTensor>& t) { return !t || t->offset % 16 == 0; };
   const bool vec_y = interleave != 1 && tn % 4 == 0 && N % 4 == 0 && y.offset % 16 == 0 && aligned(opt.bias) &&
                      aligned(opt.residual);
+  const bool mesa22_lavapipe = ctx.info().is_llvmpipe() && mesa_major_version(ctx.info()) < 23;
+  const bool unroll_act = opt.unroll_activation >= 0 ? opt.unroll_activation == 1 : !mesa22_lavapipe;
   const int64_t tiles_n = interleave ? ceil_div(N, 8 * tn) : ceil_div(N, tn);
   const int64_t tiles = int64_t(ceil_div(M, tm)) * tiles_n * (interleave ? 8 : 1);
   require_int32_indexing("linear", {tiles}, "tile count");
@@ -204,7 +214,8 @@ void record_tiled(CommandStream& cs, const DeviceTensor& x, const DeviceTensor& 
   using S = GemmTiledSpec;
   sc.set(S::LocalSize, local).set(S::TileM, tm).set(S::TileN, tn).set(S::Vec4Input, vec_x ? 1 : 0)
       .set(S::PackedWeight, w_packed ? 1 : 0).set(S::Interleave, interleave)
-      .set(S::Activation, opt.activation == Activation::Gelu ? 1 : 0).set(S::Vec4Output, vec_y ? 1 : 0);
+      .set(S::Activation, opt.activation == Activation::Gelu ? 1 : 0).set(S::Vec4Output, vec_y ? 1 : 0)
+      .set(S::UnrollActivation, unroll_act ? 1 : 0);
   const Kernel& k = ctx.kernels().get("gemm_tiled", sc);
   const GemmTiledPush push{int32_t(M),     int32_t(N),  int32_t(K),       int32_t(tiles_n),
                            int32_t(tiles), int32_t(wn), opt.bias ? 1 : 0, opt.residual ? 1 : 0};

@@ -54,6 +54,9 @@ struct LinearOptions {
   // Tiled kernel column order (see gemm_tiled.comp): -1 by shape; 0 adjacent,
   // 1 interleaved across a subgroup, 2 interleaved in groups of 4 columns.
   int interleave = -1;
+  // Tiled kernel: the GELU epilogue unrolled (1) or looped (0); -1 by driver
+  // (looped on Mesa 22's lavapipe, unrolled elsewhere).
+  int unroll_activation = -1;
   // Kernel variant. tile_m / tile_n / interleave are CpuTiled options: with
   // any of them set, Auto means CpuTiled.
   GemmVariant variant = GemmVariant::Auto;

@@ -44,6 +44,7 @@ enum class GemmTiledSpec : uint32_t {
   Interleave = 5,    // column order: 0 adjacent, 1 lane-interleaved, 2 lane-interleaved groups of 4
   Activation = 6,    // 0 none, 1 exact GELU
   Vec4Output = 7,    // VEC_Y: RGBA epilogue
+  UnrollActivation = 8,  // UNROLL_ACT: the GELU epilogue unrolled too
 };
 
 // gemm_smem.comp: shared-memory blocks (GPUs).

@@ -64,7 +64,7 @@ const std::vector<ShaderContract>& shader_contracts() {
                          {G::LocalSize, G::TileM, G::TileN, G::Vec4, G::HasBias, G::Activation, G::HasResidual}),
       contract<GemmTiledPush>("gemm_tiled", "GemmTiledPush",
                               {GT::LocalSize, GT::TileM, GT::TileN, GT::Vec4Input, GT::PackedWeight, GT::Interleave,
-                               GT::Activation, GT::Vec4Output}),
+                               GT::Activation, GT::Vec4Output, GT::UnrollActivation}),
       contract<GemmSmemPush>("gemm_smem", "GemmSmemPush",
                              {GS::LocalSize, GS::BlockM, GS::BlockN, GS::BlockK, GS::TileM, GS::TileN, GS::Vec4Input,
                               GS::PackedWeight, GS::Activation}),

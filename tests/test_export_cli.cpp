@@ -19,6 +19,7 @@
 #include "pipeline/export/export_cameras_json.h"
 #include "pipeline/export/export_ply.h"
 #include "pipeline/reconstruction_output.h"
+#include "tests/support/cli_run.h"
 #include "tests/support/golden.h"
 #include "tests/support/scene_files.h"
 
@@ -27,24 +28,10 @@ using namespace r3;
 
 namespace {
 
-struct RunResult {
-  int status = -1;
-  std::string output;  // stdout + stderr
-};
-
 std::string q(const std::string& s) { return "'" + s + "'"; }
 
-RunResult run(const std::string& args, const std::string& env = "") {
-  auto log = fs::temp_directory_path() / ("r3_export_cli_" + std::to_string(::getpid()) + ".log");
-  const std::string cmd =
-      env + r3::test::regist3r_command() + " reconstruct " + args + " > " + q(log.string()) + " 2>&1";
-  RunResult r;
-  r.status = std::system(cmd.c_str());
-  std::ifstream in(log);
-  r.output.assign(std::istreambuf_iterator<char>(in), {});
-  fs::remove(log);
-  return r;
-}
+using r3::test::RunResult;
+RunResult run(const std::string& args, const std::string& env = "") { return r3::test::run_reconstruct(args, env); }
 
 // The files and folders directly in `dir`.
 std::set<std::string> entries(const fs::path& dir) {
@@ -53,15 +40,9 @@ std::set<std::string> entries(const fs::path& dir) {
   return out;
 }
 
-class ExportCli : public ::testing::Test {
+class ExportCli : public r3::test::ScratchDirTest {
  protected:
-  void SetUp() override {
-    tmp_ = fs::temp_directory_path() / ("r3_export_cli_" + std::to_string(::getpid()));
-    fs::remove_all(tmp_);
-    fs::create_directories(tmp_);
-  }
-  void TearDown() override { fs::remove_all(tmp_); }
-  fs::path tmp_;
+  ExportCli() : ScratchDirTest("r3_export_cli_") {}
 };
 
 // The golden tiny case's first `n_images` images and its checkpoints as

@@ -25,6 +25,7 @@
 #include "runtime/context.h"
 #include "pipeline/geometry/focal.h"
 #include "tests/checkpoint_fixtures.h"
+#include "tests/support/cli_run.h"
 #include "tests/support/golden.h"
 
 namespace fs = std::filesystem;
@@ -32,32 +33,13 @@ using namespace r3;
 
 namespace {
 
-struct RunResult {
-  int status = -1;
-  std::string output;  // stdout + stderr
-};
+using r3::test::RunResult;
 
-// `env`: variable assignments put before the command ("A=1 B=2 ").
-RunResult run(const std::string& args, const std::string& env = "") {
-  auto log = fs::temp_directory_path() / ("r3_cli_" + std::to_string(::getpid()) + ".log");
-  std::string cmd = env + r3::test::regist3r_command() + " reconstruct " + args + " > '" + log.string() + "' 2>&1";
-  RunResult r;
-  r.status = std::system(cmd.c_str());
-  std::ifstream in(log);
-  r.output.assign(std::istreambuf_iterator<char>(in), {});
-  fs::remove(log);
-  return r;
-}
+RunResult run(const std::string& args, const std::string& env = "") { return r3::test::run_reconstruct(args, env); }
 
-class ReconstructCli : public ::testing::Test {
+class ReconstructCli : public r3::test::ScratchDirTest {
  protected:
-  void SetUp() override {
-    tmp_ = fs::temp_directory_path() / ("r3_recon_" + std::to_string(::getpid()));
-    fs::remove_all(tmp_);
-    fs::create_directories(tmp_);
-  }
-  void TearDown() override { fs::remove_all(tmp_); }
-  fs::path tmp_;
+  ReconstructCli() : ScratchDirTest("r3_recon_") {}
 };
 
 std::string q(const std::string& s) { return "'" + s + "'"; }

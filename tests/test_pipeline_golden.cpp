@@ -37,12 +37,21 @@ namespace {
 
 // End to end, float32 weights. pts3d measured <= 2.3e-7 relative, 2.7e-7 centred.
 constexpr double kPts3dTolerance = 2.5e-6;
-// conf where the parent spans >= 1e4 float steps: measured <= 4.5e-7 relative,
-// 9.2e-5 centred (the nearly constant confidence of random weights; held at
-// 1e-4, the bound it had). Deeper: measured <= 5e-4 relative, held to 1e-3.
-constexpr double kConfRelTolerance = 5e-6, kConfCenteredTolerance = 1e-4, kDeepConfRelTolerance = 1e-3;
+// conf: a child's confidence follows its parent's pointmap to the last bit, so
+// its error scales with 1 / (float steps the parent's spread spans, see
+// float_steps_of_spread): measured over every f32 case of pipeline_tiny and
+// pipeline_shared_encoder, rel * steps <= 0.02 and centred * steps <= 3.6
+// (7.4 to 1.9e4 steps); the root's own error (no parent) 4.7e-8 relative,
+// 5.7e-6 centred. One law for both cases, each bound 9-32x what was measured:
+//   rel <= max(5e-7, 0.2 / steps), centred <= max(6e-5, 40 / steps).
+constexpr double kConfRelFloor = 5e-7, kConfCenteredFloor = 6e-5, kConfRelPerStep = 0.2, kConfCenteredPerStep = 40;
 // End to end, float16 weights (MST k0): pts3d measured <= 2.9e-4 relative,
 // 3.4e-4 centred; conf <= 1.1e-4 relative (1.4e-4 in an earlier measurement).
+// pipeline_lively (pointmaps keep their spread: no float32 rounding pattern to
+// follow, one bound at every depth), end to end and step by step alike: pts3d
+// measured <= 1.5e-6 relative, 2.3e-6 centred (the perturbed heads' wider
+// range); conf <= 4.2e-7 relative, 3.0e-6 centred.
+constexpr double kLivelyPts3dTolerance = 2.5e-5, kLivelyConfRelTolerance = 5e-6, kLivelyConfCenteredTolerance = 3e-5;
 constexpr double kF16Pts3dTolerance = 3.5e-3, kF16ConfRelTolerance = 1.5e-3;
 // Step by step: pts3d measured <= 2.1e-8 relative, 2.5e-8 centred; conf <=
 // 4.1e-8 relative, 7.1e-6 centred.
@@ -57,11 +66,21 @@ struct PipelineCase {
   // checkpoint whose target encoder is DUSt3R's, as in real checkpoints.
   const char* golden = "pipeline_tiny";
   const char* regist3r = "regist3r_tiny/model.pth";
+  // pipeline_lively brings its own DUSt3R too.
+  const char* dust3r = "dust3r_tiny/model.pth";
   bool shared_encoder() const { return std::string(golden) == "pipeline_shared_encoder"; }
+  bool lively() const { return std::string(golden) == "pipeline_lively"; }
+  std::string prefix() const { return shared_encoder() ? "SharedEncoder_" : lively() ? "Lively_" : ""; }
 };
 
 PipelineCase shared_encoder_case(const char* tree, int compress, int batch = 0) {
   return {tree, compress, "f32", batch, "pipeline_shared_encoder", "pipeline_shared_encoder/regist3r.pth"};
+}
+
+// Networks whose pointmaps keep their spread at every depth: no float32
+// rounding pattern anywhere, so every view is held to one bound.
+PipelineCase lively_case(const char* tree, int compress) {
+  return {tree, compress, "f32", 0, "pipeline_lively", "pipeline_lively/regist3r.pth", "pipeline_lively/dust3r.pth"};
 }
 
 class PipelineGolden : public ::testing::TestWithParam<PipelineCase> {};
@@ -86,10 +105,10 @@ double float_steps_of_spread(std::span<const float> xyz) {
 TEST_P(PipelineGolden, MatchesOfficialInference) {
   const auto c = GetParam();
   R3_REQUIRE_GOLDEN(dir, c.golden);
-  R3_REQUIRE_GOLDEN(dust3r, "dust3r_tiny/model.pth");
+  R3_REQUIRE_GOLDEN(dust3r, c.dust3r);
   R3_REQUIRE_GOLDEN(regist3r, c.regist3r);
   const bool f16 = std::string(c.weights) == "f16";
-  const double pts_tol = f16 ? kF16Pts3dTolerance : kPts3dTolerance;
+  const double pts_tol = c.lively() ? kLivelyPts3dTolerance : f16 ? kF16Pts3dTolerance : kPts3dTolerance;
   const std::string key = case_key(c);
   auto out = fs::temp_directory_path() / ("r3_pipe_" + std::string(c.golden) + "_" + std::string(c.tree) +
                                           std::to_string(c.compress) + c.weights + "_b" + std::to_string(c.batch) + "_" +
@@ -136,30 +155,28 @@ TEST_P(PipelineGolden, MatchesOfficialInference) {
     // normalisation mean moves the depth-3 confidence by 1.2e-5 (2.4e-3 of
     // its spread), and every pointmap here differs from the official one by
     // 1-3 ulps, however exact each step is (PipelineSteps checks that).
-    // Where the parent spans >= 1e4 steps (the root and depth 1 here) the
-    // confidence must match to the bounds above; deeper, only to 1e-3 of its
-    // magnitude. With f16 weights: relative only (the confidence of random
-    // weights is nearly constant, the centred measure says little there).
+    // So the bound on the confidence is a function of the parent's spread in
+    // float steps (the law above), the same for every case. With f16 weights:
+    // relative only (the confidence of random weights is nearly constant, the
+    // centred measure says little there).
     const int p = parent[i];
     const double steps = p < 0 ? INFINITY : float_steps_of_spread({epts.data() + size_t(p) * per, per});
     std::printf("[ measured ] image %zu (parent %d, %.3g steps): pts3d %s | conf %s\n", i, p, steps, cp.str().c_str(),
                 cc.str().c_str());
-    if (c.shared_encoder()) {
-      // Measured in this case (MST k0): two confidences miss the bounds above
-      // (image 4: centred 2.0e-4 with rel 1.1e-6, a nearly constant map;
-      // image 7, parent spread 7 float steps: rel 1.5e-3), although reusing
-      // the DUSt3R features is bit-identical to Regist3R encoding the targets
-      // itself (SharedEncoderReuse below) and every step fed the official
-      // parent matches to 1e-4 (PipelineSteps/SharedEncoder_*). Here the
-      // confidence is held to 1e-2 of its magnitude.
-      EXPECT_TRUE(cc.finite && cc.rel <= 1e-2) << "conf of image " << i << ": " << cc.str();
-    } else if (f16)
+    if (c.lively()) {
+      EXPECT_TRUE(cc.within(kLivelyConfRelTolerance, kLivelyConfCenteredTolerance)) << "conf of image " << i << ": " << cc.str();
+    } else if (f16) {
       EXPECT_TRUE(cc.finite && cc.rel <= kF16ConfRelTolerance) << "conf of image " << i << " (f16 weights): " << cc.str();
-    else if (steps >= 1e4)
-      EXPECT_TRUE(cc.within(kConfRelTolerance, kConfCenteredTolerance)) << "conf of image " << i << ": " << cc.str();
-    else
-      EXPECT_TRUE(cc.finite && cc.rel <= kDeepConfRelTolerance)
-          << "conf of image " << i << " (parent spread " << steps << " float steps): " << cc.str();
+    } else {
+      const double rel_bound = std::max(kConfRelFloor, kConfRelPerStep / steps);
+      const double centered_bound = std::max(kConfCenteredFloor, kConfCenteredPerStep / steps);
+      if (std::isfinite(steps))
+        std::printf("[ measured ] image %zu conf: rel * steps %.3g, centred * steps %.3g\n", i, cc.rel * steps,
+                    cc.rel_centered * steps);
+      EXPECT_TRUE(cc.within(rel_bound, centered_bound))
+          << "conf of image " << i << " (parent spread " << steps << " float steps; bounds rel " << rel_bound
+          << ", centred " << centered_bound << "): " << cc.str();
+    }
   }
   fs::remove_all(out);
 }
@@ -216,17 +233,20 @@ TEST_P(PipelineSteps, EveryStepFedTheOfficialParentMatches) {
     auto cc = r3::test::compare({conf.data() + b * HW, size_t(HW)}, {econf.data() + v * HW, size_t(HW)});
     std::printf("[ measured ] step %d from %d: pts3d %s | conf %s\n", v, parent_of[size_t(v)], cp.str().c_str(),
                 cc.str().c_str());
-    EXPECT_TRUE(cp.within(kStepPts3dTolerance)) << "pts3d of image " << v << " from " << parent_of[size_t(v)] << ": " << cp.str();
-    EXPECT_TRUE(cc.within(kStepConfRelTolerance, kStepConfCenteredTolerance))
+    EXPECT_TRUE(cp.within(c.lively() ? kLivelyPts3dTolerance : kStepPts3dTolerance))
+        << "pts3d of image " << v << " from " << parent_of[size_t(v)] << ": " << cp.str();
+    EXPECT_TRUE(c.lively() ? cc.within(kLivelyConfRelTolerance, kLivelyConfCenteredTolerance)
+                           : cc.within(kStepConfRelTolerance, kStepConfCenteredTolerance))
         << "conf of image " << v << " from " << parent_of[size_t(v)] << ": " << cc.str();
   }
 }
 
 INSTANTIATE_TEST_SUITE_P(Trees, PipelineSteps,
                          ::testing::Values(PipelineCase{"MST", 0}, PipelineCase{"MST", 1}, PipelineCase{"SPT", 0},
-                                           shared_encoder_case("MST", 0), shared_encoder_case("MST", 1)),
+                                           shared_encoder_case("MST", 0), shared_encoder_case("MST", 1),
+                                           lively_case("MST", 0), lively_case("MST", 1), lively_case("SPT", 0)),
                          [](const auto& info) {
-                           return std::string(info.param.shared_encoder() ? "SharedEncoder_" : "") + info.param.tree +
+                           return info.param.prefix() + info.param.tree +
                                   "_k" + std::to_string(info.param.compress);
                          });
 
@@ -236,9 +256,11 @@ INSTANTIATE_TEST_SUITE_P(Trees, PipelineGolden,
                                            // Encoder passes, reference sides and registrations split into batches.
                                            PipelineCase{"MST", 0, "f32", 1}, PipelineCase{"SPT", 0, "f32", 3},
                                            // The target encoder shared with DUSt3R, as in real checkpoints.
-                                           shared_encoder_case("MST", 0), shared_encoder_case("MST", 1, 2)),
+                                           shared_encoder_case("MST", 0), shared_encoder_case("MST", 1, 2),
+                                           // Pointmaps that keep their spread: every depth to one bound.
+                                           lively_case("MST", 0), lively_case("MST", 1), lively_case("SPT", 0)),
                          [](const auto& info) {
-                           return std::string(info.param.shared_encoder() ? "SharedEncoder_" : "") + info.param.tree +
+                           return info.param.prefix() + info.param.tree +
                                   "_k" + std::to_string(info.param.compress) + "_" + info.param.weights +
                                   (info.param.batch ? "_batch" + std::to_string(info.param.batch) : "");
                          });

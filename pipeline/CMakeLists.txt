@@ -2,6 +2,7 @@ add_subdirectory(image)
 add_subdirectory(geometry)
 add_subdirectory(export)
 add_subdirectory(evaluation)
+add_subdirectory(run)
 
 # The reconstruction itself: images through the networks down the registration
 # tree, and the output folder it writes.

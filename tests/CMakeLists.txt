@@ -74,6 +74,9 @@ r3_test(test_progress LIBS regist3r_pipeline)
 r3_test(test_export_cli CLI LIBS regist3r_pipeline)
 r3_test(test_viewer_browser CLI LIBS regist3r_pipeline)
 
+# pipeline/run: the state of a run on disk (manifest, result store).
+r3_test(test_run_state LIBS regist3r_run)
+
 # The scene exports' read-back checks (tests/support/scene_files.h) run the Khronos
 # glTF validator that scripts/setup.sh installs with npm into the build folder.
 foreach(t test_scene_exports test_export_cli)

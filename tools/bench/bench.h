@@ -7,4 +7,6 @@ namespace r3::bench {
 int run_kernel_bench(const std::vector<std::string>& argv);
 // `regist3r bench model ...`.
 int run_model_bench(const std::vector<std::string>& argv);
+// `regist3r bench scale ...`: reconstruct on growing collections, time and peak RSS.
+int run_scale_bench(const std::vector<std::string>& argv);
 }  // namespace r3::bench

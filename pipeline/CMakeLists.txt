@@ -3,6 +3,7 @@ add_subdirectory(geometry)
 add_subdirectory(export)
 add_subdirectory(evaluation)
 add_subdirectory(run)
+add_subdirectory(distribution)
 
 # The reconstruction itself: images through the networks down the registration
 # tree, and the output folder it writes.

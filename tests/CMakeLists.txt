@@ -76,6 +76,8 @@ r3_test(test_viewer_browser CLI LIBS regist3r_pipeline)
 
 # pipeline/run: the state of a run on disk (manifest, result store).
 r3_test(test_run_state LIBS regist3r_run)
+# pipeline/distribution: the subtree split over devices and ranks.
+r3_test(test_subtree_split LIBS regist3r_distribution)
 
 # The scene exports' read-back checks (tests/support/scene_files.h) run the Khronos
 # glTF validator that scripts/setup.sh installs with npm into the build folder.

@@ -24,6 +24,7 @@ PACKAGES=(
   libstb-dev                       # stb_image_write for small image outputs
   nlohmann-json3-dev               # JSON (safetensors headers, configs, cameras.json)
   libssl-dev                       # SHA-256 of the inputs a partial run is bound to (OpenSSL)
+  libopenmpi-dev openmpi-bin       # several machines: mpirun -n R regist3r reconstruct (Open MPI)
   libgtest-dev googletest          # unit tests
   colmap                           # tests read our COLMAP export back with `colmap model_analyzer`
   libtinygltf-dev                  # scene.glb writer (header-only) and the tests' glTF reader

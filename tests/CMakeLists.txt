@@ -78,6 +78,8 @@ r3_test(test_viewer_browser CLI LIBS regist3r_pipeline)
 r3_test(test_run_state LIBS regist3r_run)
 # pipeline/distribution: the subtree split over devices and ranks.
 r3_test(test_subtree_split LIBS regist3r_distribution)
+r3_test(test_distribution LIBS regist3r_distribution)
+target_compile_definitions(test_distribution PRIVATE REGIST3R_MPIEXEC="${REGIST3R_MPIEXEC}")
 
 # The scene exports' read-back checks (tests/support/scene_files.h) run the Khronos
 # glTF validator that scripts/setup.sh installs with npm into the build folder.

@@ -102,9 +102,16 @@ ImageResultStore::~ImageResultStore() {
   fd_ = -1;
 }
 
-void ImageResultStore::map(int fd, uint64_t bytes) {
+void ImageResultStore::map(int fd, int64_t images, const std::vector<StoreField>& fields,
+                           const std::vector<uint64_t>& record_bytes, const std::vector<uint64_t>& offsets,
+                           uint64_t states_offset, uint64_t bytes) {
   fd_ = fd;
   bytes_ = bytes;
+  images_ = images;
+  fields_ = fields;
+  record_bytes_ = record_bytes;
+  offsets_ = offsets;
+  states_offset_ = states_offset;
   void* p = ::mmap(nullptr, bytes, PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
   if (p == MAP_FAILED) throw Error(path_ + ": cannot be mapped into memory (" + os_error(errno) + ")");
   base_ = static_cast<uint8_t*>(p);
@@ -127,12 +134,7 @@ ImageResultStore ImageResultStore::create(const std::string& path, int64_t image
     throw Error(path + ": cannot reserve " + std::to_string(l.total) + " bytes for the per-image results (" +
                 os_error(rc) + ")");
   }
-  s.map(fd, l.total);
-  s.images_ = images;
-  s.fields_ = fields;
-  s.record_bytes_ = l.record_bytes;
-  s.offsets_ = l.offsets;
-  s.states_offset_ = l.states_offset;
+  s.map(fd, images, fields, l.record_bytes, l.offsets, l.states_offset, l.total);
   FileHeader h{};
   std::memcpy(h.magic, kMagic, sizeof kMagic);
   h.version = kVersion;
@@ -200,12 +202,7 @@ ImageResultStore ImageResultStore::open(const std::string& path, int64_t images,
     fail("truncated: " + std::to_string(st.st_size) + " bytes, the layout needs " + std::to_string(l.total));
   ImageResultStore s;
   s.path_ = path;
-  s.map(fd, l.total);
-  s.images_ = images;
-  s.fields_ = fields;
-  s.record_bytes_ = l.record_bytes;
-  s.offsets_ = l.offsets;
-  s.states_offset_ = l.states_offset;
+  s.map(fd, images, fields, l.record_bytes, l.offsets, l.states_offset, l.total);
   for (size_t f = 0; f < fields.size(); ++f)
     for (int64_t i = 0; i < images; ++i)
       if (*s.state_byte(int(f), i) > uint8_t(RecordState::Released))

@@ -70,7 +70,9 @@ class ImageResultStore {
 
  private:
   ImageResultStore() = default;
-  void map(int fd, uint64_t bytes);
+  // Takes the open file and its layout, and maps it whole.
+  void map(int fd, int64_t images, const std::vector<StoreField>& fields, const std::vector<uint64_t>& record_bytes,
+           const std::vector<uint64_t>& offsets, uint64_t states_offset, uint64_t bytes);
   uint8_t* state_byte(int field, int64_t image) const;
   uint8_t* record(int field, int64_t image) const;
   void check(int field, int64_t image) const;

@@ -10,4 +10,4 @@ add_subdirectory(distribution)
 file(GLOB PIPELINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(regist3r_pipeline STATIC ${PIPELINE_SOURCES})
 target_link_libraries(regist3r_pipeline PUBLIC regist3r_model regist3r_image regist3r_geometry regist3r_export
-                      Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json)
+                      regist3r_distribution Eigen3::Eigen PRIVATE nlohmann_json::nlohmann_json)

@@ -9,6 +9,7 @@
 #include "model/architecture/weight_schema.h"
 #include "pipeline/geometry/focal.h"
 #include "pipeline/geometry/point_cloud.h"
+#include "pipeline/distributed_registration.h"
 #include "pipeline/reconstruction_steps.h"
 #include "runtime/context.h"
 
@@ -155,7 +156,8 @@ std::vector<ReconstructionNote> pnp_failure_notes(const Reconstruction& rec, con
 }
 
 Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNetwork& dust3r,
-                           Regist3RNetwork* regist3r, const ReconstructionOptions& opt, Progress& progress) {
+                           Regist3RNetwork* regist3r, const ReconstructionOptions& opt, Progress& progress,
+                           RegistrationWorkers* workers) {
   opt.check();
   if (regist3r) check_compatible_networks(dust3r.config(), regist3r->config());
   Reconstruction rec;
@@ -173,8 +175,11 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
     if (regist3r) {
       dust3r.release_device_memory();  // Regist3R's stages need the heap
       rec.shared_target_encoder = opt.shared_target_encoder;
-      rec.regist3r_target_encodings = register_with_regist3r(*regist3r, rec.images, encoded, rec.tree, opt, rec.batch,
-                                                             flops, maps, rec.flops_saved, progress);
+      rec.regist3r_target_encodings =
+          workers ? register_distributed(*workers, rec.images, encoded, rec.tree, opt, rec.batch, flops, maps,
+                                         rec.flops_saved, progress)
+                  : register_with_regist3r(*regist3r, rec.images, encoded, rec.tree, opt, rec.batch, flops, maps,
+                                           rec.flops_saved, progress);
     } else {
       register_with_dust3r_dagger(dust3r, encoded, rec.tree, rec.batch, maps, progress);
     }

@@ -26,6 +26,8 @@
 
 namespace r3 {
 
+struct RegistrationWorkers;  // distributed_registration.h
+
 enum class ConfFeedback { Aware, Constant };
 
 // "aware" or "constant"; anything else is an InvalidSetting of conf_feedback.
@@ -90,8 +92,11 @@ std::string batch_shape_class(int width, int height);
 // Checks `options` and the two networks first; throws r3::Error with a
 // one-line reason on bad input (InvalidSetting for a bad setting), and
 // ReconstructionOutOfMemory when the device runs out of memory.
+// `workers`, when given, spreads the registration over several devices and MPI
+// ranks (distributed_registration.h; its devices[0] must be `regist3r`).
 Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNetwork& dust3r,
-                           Regist3RNetwork* regist3r, const ReconstructionOptions& options, Progress& progress);
+                           Regist3RNetwork* regist3r, const ReconstructionOptions& options, Progress& progress,
+                           RegistrationWorkers* workers = nullptr);
 
 // Steps 6 and 7 on predicted pointmaps (rec.images, tree, pts3d, conf set):
 // the focal (estimated from the root pointmap unless options.focal_px) and a

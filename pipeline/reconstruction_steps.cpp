@@ -157,16 +157,38 @@ int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedI
                             const EncodedImages& encoded, const RegistrationTree& tree,
                             const ReconstructionOptions& opt, int batch, const StageFlops& flops,
                             RegisteredPointmaps& maps, double& flops_saved, Progress& progress) {
+  size_t to_register = 0;
+  for (size_t d = 1; d < tree.levels.size(); ++d) to_register += tree.levels[d].size();
+  progress.begin("Regist3R", to_register);
+  const int encodings = register_levels(net, images, encoded, /*features_on_this_device=*/true, tree.parent,
+                                        tree.levels, opt, batch, flops, maps, flops_saved, progress);
+  progress.end();
+  return encodings;
+}
+
+int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& images, const EncodedImages& encoded,
+                    bool features_on_this_device, const std::vector<int>& parent,
+                    const std::vector<std::vector<int>>& levels, const ReconstructionOptions& opt, int batch,
+                    const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved, Progress& progress) {
   const int n = int(images.size());
   const int H = images[0].height, W = images[0].width;
-  const size_t to_register = size_t(n - 1);
-  progress.begin("Regist3R", to_register);
+  size_t to_register = 0;
+  for (size_t d = 1; d < levels.size(); ++d) to_register += levels[d].size();
   std::map<int, ReferenceSide> sides;      // parent -> its reference side
   std::map<int, int> children_left;        // parent -> children not yet registered
   std::vector<DeviceTensor> reg_features(static_cast<size_t>(n));
   int target_encodings = 0;
   auto target_features = [&](int i) -> const DeviceTensor& {
-    if (opt.shared_target_encoder) return encoded.features[size_t(i)];
+    if (opt.shared_target_encoder && features_on_this_device) return encoded.features[size_t(i)];
+    if (opt.shared_target_encoder) {
+      // The DUSt3R features of another device (or rank), uploaded to this one.
+      if (!reg_features[size_t(i)].valid())
+        reg_features[size_t(i)] =
+            DeviceTensor::from_floats(net.context(), {encoded.grid.tokens(), int64_t(encoded.host[size_t(i)].size()) /
+                                                                                   encoded.grid.tokens()},
+                                      encoded.host[size_t(i)], "shared target features");
+      return reg_features[size_t(i)];
+    }
     if (!reg_features[size_t(i)].valid()) {
       reg_features[size_t(i)] = net.encode(net.upload_image(image_tensor(images[size_t(i)]), "image"));
       ++target_encodings;
@@ -174,15 +196,15 @@ int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedI
     return reg_features[size_t(i)];
   };
   if (opt.shared_target_encoder) flops_saved += double(to_register) * flops.target_encoder;
-  for (size_t d = 1; d < tree.levels.size(); ++d) {
-    const auto& level = tree.levels[d];
-    for (int v : level) ++children_left[tree.parent[size_t(v)]];
+  for (size_t d = 1; d < levels.size(); ++d) {
+    const auto& level = levels[d];
+    for (int v : level) ++children_left[parent[size_t(v)]];
     for (size_t start = 0; start < level.size(); start += size_t(batch)) {
       const size_t end = std::min(level.size(), start + size_t(batch));
       // The reference sides of this batch's new parents, in one batch of their own.
       std::vector<int> new_parents;
       for (size_t k = start; k < end; ++k) {
-        const int p = tree.parent[size_t(level[k])];
+        const int p = parent[size_t(level[k])];
         if (sides.count(p) || std::find(new_parents.begin(), new_parents.end(), p) != new_parents.end())
           flops_saved += flops.reference_encoder + flops.reference_decoder;  // the official code re-encodes it
         else
@@ -196,13 +218,13 @@ int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedI
       std::vector<const ReferenceSide*> refs;
       std::vector<DeviceTensor> targets;
       for (size_t k = start; k < end; ++k) {
-        const int v = level[k], p = tree.parent[size_t(v)];
+        const int v = level[k], p = parent[size_t(v)];
         refs.push_back(&sides.at(p));
         targets.push_back(target_features(v));
       }
       auto out = net.register_targets(refs, targets);
       for (size_t k = start; k < end; ++k) {
-        const int v = level[k], p = tree.parent[size_t(v)];
+        const int v = level[k], p = parent[size_t(v)];
         maps.pts3d[size_t(v)] = sample_values(out.at("pts3d"), int64_t(k - start));
         maps.conf[size_t(v)] = sample_values(out.at("conf"), int64_t(k - start));
         maps.conf_in[size_t(v)] = opt.conf_feedback == ConfFeedback::Aware ? confidence_feedback(maps.conf[size_t(v)])
@@ -213,7 +235,6 @@ int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedI
       progress.advance(end - start);
     }
   }
-  progress.end();
   return target_encodings;
 }
 

@@ -78,6 +78,18 @@ int register_with_regist3r(Regist3RNetwork& regist3r, const std::vector<Preproce
                             const ReconstructionOptions& options, int batch, const StageFlops& flops,
                             RegisteredPointmaps& maps, double& flops_saved, Progress& progress);
 
+// The loop of register_with_regist3r over some of the nodes, for a worker of a
+// distributed registration (distributed_registration.h): levels[d] (d >= 1)
+// lists the nodes to register at depth d, each registered from parent[v],
+// whose pointmap and fed-back confidence must be in `maps` before its level.
+// `features_on_this_device`: encoded.features live on net's device; otherwise
+// (another device, another rank) the shared target features are uploaded from
+// encoded.host. Advances `progress` per image; returns the target encodings.
+int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& images, const EncodedImages& encoded,
+                    bool features_on_this_device, const std::vector<int>& parent,
+                    const std::vector<std::vector<int>>& levels, const ReconstructionOptions& options, int batch,
+                    const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved, Progress& progress);
+
 // The DUSt3R-dagger baseline (infer-then-align): DUSt3R on (parent, child),
 // then the confidence-weighted similarity taking the parent's DUSt3R pointmap
 // onto its world pointmap, applied to the child. A level's pairs in batches.

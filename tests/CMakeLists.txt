@@ -80,6 +80,8 @@ r3_test(test_run_state LIBS regist3r_run)
 r3_test(test_subtree_split LIBS regist3r_distribution)
 r3_test(test_distribution LIBS regist3r_distribution)
 target_compile_definitions(test_distribution PRIVATE REGIST3R_MPIEXEC="${REGIST3R_MPIEXEC}")
+r3_test(test_distributed_cli CLI LIBS regist3r_checkpoint regist3r_distribution)
+target_compile_definitions(test_distributed_cli PRIVATE REGIST3R_MPIEXEC="${REGIST3R_MPIEXEC}")
 
 # The scene exports' read-back checks (tests/support/scene_files.h) run the Khronos
 # glTF validator that scripts/setup.sh installs with npm into the build folder.

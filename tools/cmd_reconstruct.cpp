@@ -5,6 +5,8 @@
 #include <optional>
 
 #include "model/network_from_checkpoint.h"
+#include "pipeline/distributed_registration.h"
+#include "pipeline/distribution/mpi_session.h"
 #include "pipeline/image/image_io.h"
 #include "pipeline/reconstruction.h"
 #include "pipeline/reconstruction_output.h"
@@ -101,7 +103,11 @@ const FlagSet<ReconstructSettings>& reconstruct_flags() {
                "skip_bad_images", false, false, false, "pass --skip-bad-images to leave them out"},
           Flag{"quiet", "", "", "no progress and no summary (warnings are still printed)",
                [](ReconstructSettings& s, const std::string&) { s.quiet = true; }},
-          device_flag(&ReconstructSettings::device),
+          Flag{"device", "D[,D...]", "",
+               "Vulkan device index or name (`regist3r devices` lists them); several, comma-separated, spread the "
+               "registration over them (whole subtrees per device, each with its own weights; the same device may "
+               "be named twice). Under mpirun every rank uses its own --device",
+               [](ReconstructSettings& s, const std::string& v) { s.device = v; }, "device"},
           Flag{"weights", "auto|f32|f16", "auto: f16 where the device reads float16 texel buffers",
                "device storage of the weight matrices: f32 (the reference computation) or f16 (half the memory); "
                "accumulation is fp32",
@@ -116,6 +122,40 @@ std::string either(const std::vector<std::string>& items) {
   for (size_t i = 0; i < items.size(); ++i)
     out += (i == 0 ? "" : i + 1 == items.size() ? " or " : ", ") + items[i];
   return out;
+}
+
+// "0,1" -> {"0", "1"}; "" -> {""} (the default device).
+std::vector<std::string> device_list(const std::string& text) {
+  std::vector<std::string> out;
+  size_t start = 0;
+  for (;;) {
+    const size_t comma = text.find(',', start);
+    out.push_back(text.substr(start, comma == std::string::npos ? std::string::npos : comma - start));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  for (const auto& d : out)
+    if (d.empty() && out.size() > 1) throw InvalidSetting("device", "empty device name in '" + text + "'");
+  return out;
+}
+
+// MPI ranks > 0: the Regist3R network on this rank's device, registering the
+// subtrees rank 0 sends until it says the run is over.
+int serve_as_registration_rank(const ReconstructSettings& s) {
+  MpiSession& mpi = MpiSession::get();
+  try {
+    if (!s.regist3r) throw Error("several MPI ranks need --regist3r (the DUSt3R-dagger baseline runs in one process)");
+    if (device_list(s.device).size() > 1) throw InvalidSetting("device", "one device per MPI rank");
+    auto model = load_model(*s.regist3r);
+    ContextOptions copt;
+    copt.device = s.device;
+    Context ctx(copt);
+    Regist3RNetwork net(ctx, model.config, model.lookup(), parse_weight_storage(s.weights, ctx));
+    serve_registration_rank(net);
+  } catch (const std::exception& e) {
+    mpi.abort(e.what());
+  }
+  return 0;
 }
 
 // The flags that would make a reconstruction that ran out of memory need less.
@@ -135,6 +175,8 @@ int reconstruct_command(const std::vector<std::string>& argv) {
     return 0;
   }
   const auto t_start = std::chrono::steady_clock::now();
+  MpiSession& mpi = MpiSession::get();
+  if (mpi.rank() > 0) return serve_as_registration_rank(s);
   ReconstructionOptions& opt = s.reconstruction;
   // Checked here as well as by the library, so a bad setting fails before the
   // checkpoints (gigabytes) are read.
@@ -169,8 +211,13 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   }
   progress.end();
 
+  const std::vector<std::string> devices = device_list(s.device);
+  if (devices.size() > 1 && !s.regist3r)
+    throw InvalidSetting("device", "several devices need --regist3r (the DUSt3R-dagger baseline runs on one device)");
+  if (mpi.distributed() && !s.regist3r)
+    throw Error("several MPI ranks need --regist3r (the DUSt3R-dagger baseline runs in one process)");
   ContextOptions copt;
-  copt.device = s.device;
+  copt.device = devices[0];
   Context ctx(copt);
   const WeightStorage storage = parse_weight_storage(s.weights, ctx);
   // R3_DW overrides the DUSt3R network's weight storage alone (for comparing the two storages' effect).
@@ -180,16 +227,33 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   std::unique_ptr<Regist3RNetwork> regist3r;
   if (regist3r_model)
     regist3r = std::make_unique<Regist3RNetwork>(ctx, regist3r_model->config, regist3r_model->lookup(), storage);
+  // Further devices: a context, weights and workspace each.
+  std::vector<std::unique_ptr<Context>> extra_contexts;
+  std::vector<std::unique_ptr<Regist3RNetwork>> extra_networks;
+  RegistrationWorkers workers;
+  if (regist3r) {
+    workers.devices.push_back(regist3r.get());
+    for (size_t d = 1; d < devices.size(); ++d) {
+      ContextOptions o;
+      o.device = devices[d];
+      extra_contexts.push_back(std::make_unique<Context>(o));
+      extra_networks.push_back(std::make_unique<Regist3RNetwork>(*extra_contexts.back(), regist3r_model->config,
+                                                                 regist3r_model->lookup(), storage));
+      workers.devices.push_back(extra_networks.back().get());
+    }
+    workers.mpi_ranks = mpi.distributed();
+  }
 
   // Per network stage wall times (each stage submitted on its own) for the summary.
   dust3r.set_stage_timing(true);
   if (regist3r) regist3r->set_stage_timing(true);
   Reconstruction rec;
   try {
-    rec = reconstruct(paths, dust3r, regist3r.get(), opt, progress);
+    rec = reconstruct(paths, dust3r, regist3r.get(), opt, progress, regist3r ? &workers : nullptr);
   } catch (const ReconstructionOutOfMemory& e) {
     throw Error(e.what() + out_of_memory_hint(e, storage, ctx));
   }
+  release_registration_ranks();  // the other ranks' part is done
 
   progress.begin("export");
   OutputOptions& oo = s.export_options;
@@ -206,6 +270,18 @@ int reconstruct_command(const std::vector<std::string>& argv) {
                  {"skip_bad_images", opt.skip_bad_images ? "true" : "false"},
                  {"weights", weight_storage_name(storage)},
                  {"device", ctx.info().name}};
+  if (workers.count() > 1) {
+    std::string names = ctx.info().name;
+    for (auto& c : extra_contexts) names += ", " + c->info().name;
+    oo.settings["registration_devices"] = names;
+    oo.settings["mpi_ranks"] = std::to_string(mpi.size());
+    std::string per;
+    for (int c : workers.registered) {
+      if (!per.empty()) per += ',';
+      per += std::to_string(c);
+    }
+    oo.settings["registered_per_worker"] = per;  // devices of this process, then ranks 1..
+  }
   write_reconstruction(rec, output, oo);
   progress.end();
 
@@ -246,7 +322,17 @@ int reconstruct_command(const std::vector<std::string>& argv) {
 }
 
 int run_reconstruct(const std::vector<std::string>& argv) {
-  return reconstruct_flags().run([&] { return reconstruct_command(argv); });
+  return reconstruct_flags().run([&] {
+    MpiSession& mpi = MpiSession::get();
+    if (!mpi.distributed()) return reconstruct_command(argv);
+    // In an MPI job a failure on rank 0 ends every rank (they would wait for
+    // work forever), naming the rank; nothing is left looking complete.
+    try {
+      return reconstruct_command(argv);
+    } catch (const std::exception& e) {
+      mpi.abort(e.what());
+    }
+  });
 }
 
 }  // namespace

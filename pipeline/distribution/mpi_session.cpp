@@ -1,6 +1,8 @@
 #include "pipeline/distribution/mpi_session.h"
 
 #include <algorithm>
+#include <chrono>
+#include <thread>
 #include <cstdio>
 #include <cstdlib>
 
@@ -22,6 +24,20 @@ bool launched_by_mpirun() {
 
 constexpr size_t kPiece = size_t(1) << 30;
 
+#ifdef REGIST3R_HAVE_MPI
+// Waits for a message without spinning: Open MPI's blocking receive polls at
+// full speed, which on a machine shared with the device threads (lavapipe
+// runs on the CPU) halves the speed of the rank that is working.
+MPI_Status wait_for(int from, int tag) {
+  MPI_Status st;
+  for (int flag = 0;;) {
+    if (MPI_Iprobe(from, tag, MPI_COMM_WORLD, &flag, &st) != MPI_SUCCESS) throw Error("MPI: probe failed");
+    if (flag) return st;
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+}
+#endif
+
 }  // namespace
 
 bool MpiSession::built_with_mpi() {
@@ -42,7 +58,10 @@ MpiSession::MpiSession() {
   if (!launched_by_mpirun()) return;
   int done = 0;
   MPI_Initialized(&done);
-  if (!done && MPI_Init(nullptr, nullptr) != MPI_SUCCESS) throw Error("MPI: cannot initialise (started by mpirun?)");
+  // Only the main thread calls MPI; device threads run beside it.
+  int provided = 0;
+  if (!done && MPI_Init_thread(nullptr, nullptr, MPI_THREAD_FUNNELED, &provided) != MPI_SUCCESS)
+    throw Error("MPI: cannot initialise (started by mpirun?)");
   initialised_ = true;
   // Errors come back as codes (turned into r3::Error naming the peer), not as
   // an abort deep inside a call.
@@ -81,6 +100,7 @@ void MpiSession::send(int to, int tag, const std::vector<uint8_t>& bytes) {
 std::vector<uint8_t> MpiSession::receive(int from, int tag) {
 #ifdef REGIST3R_HAVE_MPI
   if (!initialised_) throw Error("MPI: not in an MPI job, cannot receive from rank " + std::to_string(from));
+  wait_for(from, tag);
   uint64_t n = 0;
   if (MPI_Recv(&n, 1, MPI_UINT64_T, from, tag, MPI_COMM_WORLD, MPI_STATUS_IGNORE) != MPI_SUCCESS)
     throw Error("MPI: receiving from rank " + std::to_string(from) + " failed");
@@ -100,9 +120,7 @@ std::vector<uint8_t> MpiSession::receive(int from, int tag) {
 int MpiSession::probe_any(int tag) {
 #ifdef REGIST3R_HAVE_MPI
   if (!initialised_) throw Error("MPI: not in an MPI job");
-  MPI_Status st;
-  if (MPI_Probe(MPI_ANY_SOURCE, tag, MPI_COMM_WORLD, &st) != MPI_SUCCESS) throw Error("MPI: probe failed");
-  return st.MPI_SOURCE;
+  return wait_for(MPI_ANY_SOURCE, tag).MPI_SOURCE;
 #else
   (void)tag;
   throw Error("MPI: this build has no MPI");

@@ -9,6 +9,9 @@
 #include "model/architecture/weight_schema.h"
 #include "pipeline/geometry/focal.h"
 #include "pipeline/geometry/point_cloud.h"
+#include "pipeline/pointmap_registrar.h"
+#include "pipeline/reconstruction_ensemble.h"
+#include "pipeline/reconstruction_forest.h"
 #include "pipeline/reconstruction_steps.h"
 #include "runtime/context.h"
 
@@ -40,6 +43,35 @@ void ReconstructionOptions::check() const {
   if (std::isnan(min_conf)) throw InvalidSetting("min_conf", "the PnP confidence threshold is not a number");
   if (focal_px && !(*focal_px > 0))
     throw InvalidSetting("focal_px", "focal length " + number_text(*focal_px) + " px must be positive");
+  if (keyframes && *keyframes < 1)
+    throw InvalidSetting("keyframes", "keyframe count " + std::to_string(*keyframes) + " must be >= 1");
+  if (keyframes && !keyframe_list.empty())
+    throw InvalidSetting("keyframe_list", "keyframes are given both as a count and as the list " + keyframe_list);
+  const bool with_keyframes = keyframes || !keyframe_list.empty();
+  if (!keyframe_pointmaps.empty() && !with_keyframes)
+    throw InvalidSetting("keyframe_pointmaps", "keyframe pointmaps " + keyframe_pointmaps +
+                                                   " need keyframes (a count or a list)");
+  if (with_keyframes && root >= 0)
+    throw InvalidSetting("root", "a root image cannot be given with keyframes: the keyframes root the forest");
+  if (ensemble && *ensemble < 1)
+    throw InvalidSetting("ensemble", "ensemble size " + std::to_string(*ensemble) + " must be >= 1");
+  if (ensemble && with_keyframes)
+    throw InvalidSetting("ensemble", "the ensemble and keyframes cannot be combined (an ensemble of forests is not "
+                                     "implemented)");
+  if (ensemble && root >= 0)
+    throw InvalidSetting("root", "a root image cannot be given with an ensemble: the ensemble picks its roots");
+  if (ensemble_iterations < 1)
+    throw InvalidSetting("ensemble_iterations",
+                         "ensemble iteration cap " + std::to_string(ensemble_iterations) + " must be >= 1");
+}
+
+RegistrationForest registration_forest(const Reconstruction& rec) {
+  return rec.forest.parent.empty() ? forest_from_tree(rec.tree) : rec.forest;
+}
+
+int world_frame_image(const Reconstruction& rec) {
+  if (rec.world_image >= 0) return rec.world_image;
+  return rec.forest.parent.empty() ? rec.tree.root : -1;
 }
 
 void check_compatible_networks(const ModelDescription& d, const ModelDescription& r) {
@@ -84,11 +116,14 @@ void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& opt, Pro
   opt.check();
   const int n = int(rec.images.size());
   const int H = rec.images[0].height, W = rec.images[0].width;
-  const int root = rec.tree.root;
-  // Intrinsics: one focal from the root pointmap.
+  const int root = world_frame_image(rec);
+  // Intrinsics: one focal from the pointmap of the image whose camera frame is the world.
   if (opt.focal_px) {
     rec.focal_px = *opt.focal_px;
     rec.focal_estimated = false;
+  } else if (root < 0) {
+    throw InvalidSetting("focal_px", "no image's camera frame is the world (the keyframe pointmaps file has none and "
+                                     "no focal), so the focal cannot be estimated: give the focal length");
   } else {
     rec.focal_px = estimate_focal_weiszfeld(rec.pts3d[size_t(root)].data(), H, W);
   }
@@ -163,20 +198,39 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
   const int n = int(rec.images.size());
   const int H = rec.images[0].height, W = rec.images[0].width;
   rec.batch = choose_batch(opt, dust3r.context(), W, H);
+  // Keyframes (and their pointmaps from a file) are checked before any network work.
+  std::optional<KeyframePointmaps> given_keyframe_maps;
+  const std::vector<int> keyframes = choose_keyframes(rec.images, opt, &given_keyframe_maps);
+  if (opt.ensemble && *opt.ensemble > n)
+    throw InvalidSetting("ensemble", "ensemble size " + std::to_string(*opt.ensemble) + " must be between 1 and the " +
+                                         std::to_string(n) + " images");
+  ReconstructionOptions camera_options = opt;
+  if (given_keyframe_maps && !opt.focal_px && given_keyframe_maps->focal_px) {
+    camera_options.focal_px = given_keyframe_maps->focal_px;  // the file's world has no camera of ours
+  }
   try {
-    const StageFlops flops = stage_flops(dust3r.config(), H, W);
     const EncodedImages encoded = encode_images(dust3r, rec.images, rec.batch, progress);
     rec.affinity = image_affinity(encoded, int(dust3r.config().enc_embed_dim), progress);
-    rec.tree = choose_tree(rec.affinity, opt, progress);
+    NetworkRegistrar registrar(dust3r, regist3r, rec.images, encoded, opt, rec.batch, rec, progress);
+    if (opt.ensemble) {
+      reconstruct_ensemble(rec, registrar, opt, progress);  // cameras included
+      return rec;
+    }
     RegisteredPointmaps maps(static_cast<size_t>(n));
-    bootstrap_root(dust3r, encoded, rec.tree, flops, maps, rec.flops_saved, progress);
-    if (regist3r) {
-      dust3r.release_device_memory();  // Regist3R's stages need the heap
-      rec.shared_target_encoder = opt.shared_target_encoder;
-      rec.regist3r_target_encodings = register_with_regist3r(*regist3r, rec.images, encoded, rec.tree, opt, rec.batch,
-                                                             flops, maps, rec.flops_saved, progress);
+    if (!keyframes.empty()) {
+      KeyframeForest kf = register_keyframe_forest(rec.affinity, keyframes,
+                                                   given_keyframe_maps ? &*given_keyframe_maps : nullptr, opt,
+                                                   registrar, maps, progress);
+      rec.forest = std::move(kf.forest);
+      rec.keyframe_tree = std::move(kf.keyframe_tree);
+      rec.world_image = kf.world_image;
+      rec.keyframe_source = kf.source;
     } else {
-      register_with_dust3r_dagger(dust3r, encoded, rec.tree, rec.batch, maps, progress);
+      rec.tree = choose_tree(rec.affinity, opt, progress);
+      rec.forest = forest_from_tree(rec.tree);
+      rec.world_image = rec.tree.root;
+      registrar.bootstrap(rec.tree.root, bootstrap_partner(rec.forest, rec.tree.root), maps);
+      registrar.register_down(rec.forest, maps);
     }
     rec.pts3d = std::move(maps.pts3d);
     rec.conf = std::move(maps.conf);
@@ -186,7 +240,7 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
                                         " images does not fit in device memory",
                                     rec.batch, opt.size);
   }
-  estimate_cameras(rec, opt, progress);
+  estimate_cameras(rec, camera_options, progress);
   return rec;
 }
 

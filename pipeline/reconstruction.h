@@ -10,6 +10,11 @@
 //      infer-then-align with a weighted similarity);
 //   6. focal from the root pointmap (Weiszfeld) unless given;
 //   7. PnP (SQPnP + RANSAC) for every image.
+// Large scenes (paper appendix; reconstruction_forest.h, reconstruction_ensemble.h):
+// with keyframes, steps 3-5 become a first-level reconstruction of the
+// keyframes (or their pointmaps from a file) and a forest of trees rooted at
+// them; with an ensemble, steps 3-7 run from K roots and the poses are fused.
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -20,6 +25,7 @@
 #include "model/networks.h"
 #include "pipeline/geometry/pnp.h"
 #include "pipeline/geometry/point_cloud.h"
+#include "pipeline/geometry/registration_forest.h"
 #include "pipeline/geometry/registration_tree.h"
 #include "pipeline/image/preprocess.h"
 #include "pipeline/progress.h"
@@ -52,16 +58,58 @@ struct ReconstructionOptions {
   // the run, all named in one InvalidSetting of skip_bad_images.
   bool skip_bad_images = false;
 
+  // Hierarchical forest: the keyframe count (equidistant in the input order)
+  // or a file naming them; unset and empty: the plain single tree.
+  std::optional<int> keyframes;
+  std::string keyframe_list;
+  // The keyframes' world pointmaps from a file (keyframe_pointmaps.h) instead
+  // of a first-level reconstruction of the keyframes.
+  std::string keyframe_pointmaps;
+  // K-root ensemble: K registrations from the K-medoids of 1 - affinity, the
+  // poses fused (pose_ensemble.h); unset: one registration.
+  std::optional<int> ensemble;
+  uint64_t ensemble_seed = 0;      // K-medoids' random start
+  int ensemble_iterations = 100;   // cap on the alternations
+
   // Throws InvalidSetting naming the first setting whose value cannot work
   // (the root's range needs the image count and is checked when it is known).
   void check() const;
+};
+
+// What the K-root ensemble did (reconstruction_ensemble.h).
+struct EnsembleSummary {
+  std::vector<int> roots;                  // run k's root (K-medoids; run 0 fixes the world)
+  std::vector<std::vector<int>> depth;     // [K][N]: depth of each image in run k's tree
+  std::vector<std::vector<char>> posed;    // [K][N]: PnP gave a pose in run k
+  std::vector<int> pointmap_run;           // [N]: the run each output pointmap came from (shallowest)
+  int iterations = 0;                      // alternations kept
+  bool converged = false;                  // stopped by the tolerance, not the cap
+  double initial_objective = 0, objective = 0;
 };
 
 struct Reconstruction {
   std::vector<PreprocessedImage> images;
   std::vector<SkippedImage> skipped_images;  // left out (options.skip_bad_images), in input order
   Eigen::MatrixXd affinity;
+  // The single tree of a plain run; with an ensemble, run 0's tree; with
+  // keyframes unused (root -1): see `forest`.
   RegistrationTree tree;
+  // What each image was registered from: the plain tree (one root), the
+  // keyframe forest (roots: the keyframes), or with an ensemble the parents in
+  // the run each pointmap came from (roots: the ensemble's roots). Empty when
+  // a caller set only `tree` (registration_forest(rec) then uses the tree).
+  RegistrationForest forest;
+  // The image whose camera frame is the world and whose pointmap gives the
+  // focal: the tree's root, the keyframe tree's root, a single keyframe, run 0's
+  // root; -1 when the keyframe pointmaps came from a file (their world).
+  // Unset (-1) with an empty `forest`: tree.root.
+  int world_image = -1;
+  // With keyframes made here: the first-level tree over the keyframes (image
+  // indices; a forest of one tree over the keyframes alone); no roots when
+  // there was none (one keyframe, or keyframe pointmaps from a file).
+  RegistrationForest keyframe_tree;
+  std::string keyframe_source;            // "", "keyframe tree", "bootstrap" or "file"
+  std::optional<EnsembleSummary> ensemble;
   std::vector<std::vector<float>> pts3d;  // per image [H*W*3], world = root camera frame
   std::vector<std::vector<float>> conf;   // per image [H*W], raw confidence (>= 1)
   double focal_px = 0;
@@ -82,6 +130,12 @@ class ReconstructionOutOfMemory : public OutOfDeviceMemory {
   int batch;  // images per network call
   int size;   // ReconstructionOptions::size
 };
+
+// rec.forest, or the forest of rec.tree when a caller set only the tree.
+RegistrationForest registration_forest(const Reconstruction& rec);
+// The image whose camera frame is the world (rec.world_image, else tree.root
+// when only the tree is set); -1 when the world came from a file.
+int world_frame_image(const Reconstruction& rec);
 
 // Tuning-table key of the measured batch size for WxH images (`regist3r tune`).
 std::string batch_shape_class(int width, int height);

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <sstream>
 
 #include "model/checkpoint/safetensors.h"
 #include "pipeline/export/export_cameras_json.h"
@@ -53,6 +54,58 @@ std::vector<std::string> output_names(const Reconstruction& rec) {
 const std::pair<OutputFormat, const char*> kOutputFormatNames[] = {
     {OutputFormat::Ply, "ply"},   {OutputFormat::Colmap, "colmap"},         {OutputFormat::Json, "json"},
     {OutputFormat::Glb, "glb"},   {OutputFormat::Transforms, "transforms"}, {OutputFormat::Viewer, "viewer"}};
+
+// The world's origin and how the large-scene paths made the pointmaps.
+void add_large_scene_metadata(const Reconstruction& rec, std::map<std::string, std::string>& meta) {
+  const int world = world_frame_image(rec);
+  meta["world_frame"] = world >= 0 ? "camera frame of " + rec.images[size_t(world)].name +
+                                         " (OpenCV axes: x right, y down, z forward)"
+                                   : "the world of the keyframe pointmaps file";
+  const RegistrationForest forest = registration_forest(rec);
+  if (!rec.keyframe_source.empty()) {
+    nlohmann::json keyframes = nlohmann::json::array(), tree = nlohmann::json::object();
+    for (int k : forest.roots) keyframes.push_back(rec.images[size_t(k)].name);
+    meta["keyframes"] = keyframes.dump();
+    meta["keyframe_source"] = rec.keyframe_source;
+    // The first-level tree over the keyframes: each keyframe's parent (null for its root).
+    if (!rec.keyframe_tree.roots.empty()) {
+      for (int k : forest.roots) {
+        const int p = rec.keyframe_tree.parent[size_t(k)];
+        tree[rec.images[size_t(k)].name] = p < 0 ? nlohmann::json() : nlohmann::json(rec.images[size_t(p)].name);
+      }
+      meta["keyframe_tree"] = tree.dump();
+    }
+  }
+  if (rec.ensemble) {
+    nlohmann::json roots = nlohmann::json::array();
+    for (int r : rec.ensemble->roots) roots.push_back(rec.images[size_t(r)].name);
+    meta["ensemble_roots"] = roots.dump();
+    meta["ensemble_iterations"] = std::to_string(rec.ensemble->iterations);
+    meta["ensemble_converged"] = rec.ensemble->converged ? "true" : "false";
+    std::ostringstream os;
+    os.precision(17);
+    os << rec.ensemble->objective;
+    meta["ensemble_objective"] = os.str();
+    os.str("");
+    os << rec.ensemble->initial_objective;
+    meta["ensemble_initial_objective"] = os.str();
+  }
+}
+
+// ensemble_run [N]: the run each pointmap came from; ensemble_depth [K,N] and
+// ensemble_pnp_ok [K,N]: each image's depth and PnP success in every run.
+void add_ensemble_tensors(const EnsembleSummary& e, int n, std::vector<std::pair<std::string, HostTensor>>& tensors) {
+  const int K = int(e.roots.size());
+  std::vector<int32_t> run(e.pointmap_run.begin(), e.pointmap_run.end()), depth;
+  std::vector<uint8_t> posed;
+  for (int k = 0; k < K; ++k) {
+    depth.insert(depth.end(), e.depth[size_t(k)].begin(), e.depth[size_t(k)].end());
+    for (char c : e.posed[size_t(k)]) posed.push_back(c ? 1 : 0);
+  }
+  tensors.push_back({"ensemble_run", HostTensor::from_vector(DType::I32, {n}, run)});
+  tensors.push_back({"ensemble_depth", HostTensor::from_vector(DType::I32, {K, n}, depth)});
+  tensors.push_back({"ensemble_pnp_ok", HostTensor::from_vector(DType::U8, {K, n}, posed)});
+}
 
 }  // namespace
 
@@ -131,8 +184,17 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
 
     // scene.safetensors
     std::vector<float> pts, conf, poses;
-    std::vector<int32_t> parent(rec.tree.parent.begin(), rec.tree.parent.end());
-    std::vector<int32_t> depth(rec.tree.depth.begin(), rec.tree.depth.end());
+    const RegistrationForest forest = registration_forest(rec);
+    std::vector<int32_t> parent(forest.parent.begin(), forest.parent.end());
+    std::vector<int32_t> depth(forest.depth.begin(), forest.depth.end());
+    // The keyframes (roots of the forest; a plain run's root) and the keyframe
+    // each image hangs from (-1 for keyframes).
+    std::vector<uint8_t> keyframe(size_t(n), 0);
+    std::vector<int32_t> tree_root(size_t(n), -1);
+    for (int i = 0; i < n; ++i) {
+      keyframe[size_t(i)] = forest.depth[size_t(i)] == 0 ? 1 : 0;
+      if (!keyframe[size_t(i)]) tree_root[size_t(i)] = forest.tree_root[size_t(i)];
+    }
     std::vector<uint8_t> ok;
     nlohmann::json failed = nlohmann::json::array(), image_names = nlohmann::json::array();
     for (int i = 0; i < n; ++i) {
@@ -152,21 +214,24 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
     nlohmann::json skipped = nlohmann::json::array();
     for (const auto& sk : rec.skipped_images) skipped.push_back({{"name", sk.name}, {"reason", sk.reason}});
     meta["skipped_images"] = skipped.dump();
-    meta["world_frame"] = "camera frame of the root image (OpenCV axes: x right, y down, z forward)";
     meta["focal_estimated"] = rec.focal_estimated ? "true" : "false";
     // Whether registration reused the DUSt3R encoder features (real checkpoints
     // share the target encoder), and how many images Regist3R encoded itself.
     meta["target_encoder_shared"] = rec.shared_target_encoder ? "true" : "false";
     meta["regist3r_target_encodings"] = std::to_string(rec.regist3r_target_encodings);
-    write_safetensors((tmp / "scene.safetensors").string(),
-                      {{"pts3d", HostTensor::from_floats({n, H, W, 3}, pts)},
-                       {"conf", HostTensor::from_floats({n, H, W}, conf)},
-                       {"parent", HostTensor::from_vector(DType::I32, {n}, parent)},
-                       {"depth", HostTensor::from_vector(DType::I32, {n}, depth)},
-                       {"world_from_cam", HostTensor::from_floats({n, 4, 4}, poses)},
-                       {"focal", HostTensor::from_floats({1}, {float(rec.focal_px)})},
-                       {"pnp_ok", HostTensor::from_vector(DType::U8, {n}, ok)}},
-                      meta);
+    add_large_scene_metadata(rec, meta);
+    std::vector<std::pair<std::string, HostTensor>> tensors = {
+        {"pts3d", HostTensor::from_floats({n, H, W, 3}, pts)},
+        {"conf", HostTensor::from_floats({n, H, W}, conf)},
+        {"parent", HostTensor::from_vector(DType::I32, {n}, parent)},
+        {"depth", HostTensor::from_vector(DType::I32, {n}, depth)},
+        {"keyframe", HostTensor::from_vector(DType::U8, {n}, keyframe)},
+        {"tree_root", HostTensor::from_vector(DType::I32, {n}, tree_root)},
+        {"world_from_cam", HostTensor::from_floats({n, 4, 4}, poses)},
+        {"focal", HostTensor::from_floats({1}, {float(rec.focal_px)})},
+        {"pnp_ok", HostTensor::from_vector(DType::U8, {n}, ok)}};
+    if (rec.ensemble) add_ensemble_tensors(*rec.ensemble, n, tensors);
+    write_safetensors((tmp / "scene.safetensors").string(), tensors, meta);
 
     // Views with colours, the point cloud.
     auto wants = [&](OutputFormat f) { return opt.exports.count(f) > 0; };
@@ -180,8 +245,8 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
       const auto& pose = rec.poses[size_t(i)];
       SceneCamera sc;
       sc.name = rec.images[size_t(i)].name;
-      sc.parent = rec.tree.parent[size_t(i)];
-      sc.depth = rec.tree.depth[size_t(i)];
+      sc.parent = forest.parent[size_t(i)];
+      sc.depth = forest.depth[size_t(i)];
       sc.registered = pose.ok;
       sc.status = pose.ok ? "ok" : pose.reason;
       sc.camera = PinholeCamera::from_focal(W, H, rec.focal_px);

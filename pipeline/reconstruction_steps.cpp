@@ -138,11 +138,13 @@ RegistrationTree choose_tree(const Eigen::MatrixXd& affinity, const Reconstructi
   return tree;
 }
 
-void bootstrap_root(Dust3rNetwork& dust3r, const EncodedImages& encoded, const RegistrationTree& tree,
+int bootstrap_partner(const RegistrationForest& forest, int root) {
+  const auto& children = forest.children[size_t(root)];
+  return children.empty() ? root : children[0];
+}
+
+void bootstrap_root(Dust3rNetwork& dust3r, const EncodedImages& encoded, int root, int partner,
                     const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved, Progress& progress) {
-  const int root = tree.root;
-  // The official demo pairs a single image with itself.
-  const int partner = tree.children[size_t(root)].empty() ? root : tree.children[size_t(root)][0];
   progress.begin("DUSt3R", 1, "pair");
   flops_saved += 2 * flops.target_encoder;  // the official bootstrap re-encodes both images
   auto out = dust3r.forward_encoded(encoded.features[size_t(root)], encoded.features[size_t(partner)], encoded.grid);
@@ -154,12 +156,12 @@ void bootstrap_root(Dust3rNetwork& dust3r, const EncodedImages& encoded, const R
 }
 
 int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedImage>& images,
-                            const EncodedImages& encoded, const RegistrationTree& tree,
+                            const EncodedImages& encoded, const RegistrationForest& forest,
                             const ReconstructionOptions& opt, int batch, const StageFlops& flops,
                             RegisteredPointmaps& maps, double& flops_saved, Progress& progress) {
   const int n = int(images.size());
   const int H = images[0].height, W = images[0].width;
-  const size_t to_register = size_t(n - 1);
+  const size_t to_register = size_t(forest.num_nodes()) - forest.roots.size();
   progress.begin("Regist3R", to_register);
   std::map<int, ReferenceSide> sides;      // parent -> its reference side
   std::map<int, int> children_left;        // parent -> children not yet registered
@@ -174,15 +176,15 @@ int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedI
     return reg_features[size_t(i)];
   };
   if (opt.shared_target_encoder) flops_saved += double(to_register) * flops.target_encoder;
-  for (size_t d = 1; d < tree.levels.size(); ++d) {
-    const auto& level = tree.levels[d];
-    for (int v : level) ++children_left[tree.parent[size_t(v)]];
+  for (size_t d = 1; d < forest.levels.size(); ++d) {
+    const auto& level = forest.levels[d];
+    for (int v : level) ++children_left[forest.parent[size_t(v)]];
     for (size_t start = 0; start < level.size(); start += size_t(batch)) {
       const size_t end = std::min(level.size(), start + size_t(batch));
       // The reference sides of this batch's new parents, in one batch of their own.
       std::vector<int> new_parents;
       for (size_t k = start; k < end; ++k) {
-        const int p = tree.parent[size_t(level[k])];
+        const int p = forest.parent[size_t(level[k])];
         if (sides.count(p) || std::find(new_parents.begin(), new_parents.end(), p) != new_parents.end())
           flops_saved += flops.reference_encoder + flops.reference_decoder;  // the official code re-encodes it
         else
@@ -196,13 +198,13 @@ int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedI
       std::vector<const ReferenceSide*> refs;
       std::vector<DeviceTensor> targets;
       for (size_t k = start; k < end; ++k) {
-        const int v = level[k], p = tree.parent[size_t(v)];
+        const int v = level[k], p = forest.parent[size_t(v)];
         refs.push_back(&sides.at(p));
         targets.push_back(target_features(v));
       }
       auto out = net.register_targets(refs, targets);
       for (size_t k = start; k < end; ++k) {
-        const int v = level[k], p = tree.parent[size_t(v)];
+        const int v = level[k], p = forest.parent[size_t(v)];
         maps.pts3d[size_t(v)] = sample_values(out.at("pts3d"), int64_t(k - start));
         maps.conf[size_t(v)] = sample_values(out.at("conf"), int64_t(k - start));
         maps.conf_in[size_t(v)] = opt.conf_feedback == ConfFeedback::Aware ? confidence_feedback(maps.conf[size_t(v)])
@@ -217,14 +219,14 @@ int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedI
   return target_encodings;
 }
 
-void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& encoded, const RegistrationTree& tree,
+void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& encoded, const RegistrationForest& forest,
                                  int batch, RegisteredPointmaps& maps, Progress& progress) {
   // The official infer_then_align applies R transposed and does not correct the
   // scale on a reflection; this is the correct s R x + t (similarity_alignment.h).
   // The encoded features (kept on the host for the affinity) are gathered into
   // one [B*N, C] tensor per view.
   const int64_t N = encoded.grid.tokens(), Ce = dust3r.config().enc_embed_dim;
-  const size_t to_register = encoded.features.size() - 1;
+  const size_t to_register = size_t(forest.num_nodes()) - forest.roots.size();
   progress.begin("DUSt3R-align", to_register);
   auto gather = [&](const std::vector<int>& ids) {
     std::vector<float> v;
@@ -232,12 +234,12 @@ void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& enc
     for (int i : ids) v.insert(v.end(), encoded.host[size_t(i)].begin(), encoded.host[size_t(i)].end());
     return DeviceTensor::from_floats(dust3r.context(), {int64_t(ids.size()) * N, Ce}, v, "encoder features");
   };
-  for (size_t d = 1; d < tree.levels.size(); ++d) {
-    const auto& level = tree.levels[d];
+  for (size_t d = 1; d < forest.levels.size(); ++d) {
+    const auto& level = forest.levels[d];
     for (size_t start = 0; start < level.size(); start += size_t(batch)) {
       const size_t end = std::min(level.size(), start + size_t(batch));
       std::vector<int> parents, children(level.begin() + long(start), level.begin() + long(end));
-      for (int v : children) parents.push_back(tree.parent[size_t(v)]);
+      for (int v : children) parents.push_back(forest.parent[size_t(v)]);
       const auto g = dust3r.grid(int64_t(children.size()), encoded.height, encoded.width);
       auto out = dust3r.forward_encoded(gather(parents), gather(children), g);
       for (size_t k = 0; k < children.size(); ++k) {

@@ -12,6 +12,7 @@
 
 #include "model/architecture/flops.h"
 #include "model/networks.h"
+#include "pipeline/geometry/registration_forest.h"
 #include "pipeline/geometry/registration_tree.h"
 #include "pipeline/image/preprocess.h"
 #include "pipeline/progress.h"
@@ -62,26 +63,31 @@ struct RegisteredPointmaps {
   explicit RegisteredPointmaps(size_t n) : pts3d(n), conf(n), conf_in(n) {}
 };
 
-// DUSt3R on (root, its first child; the root itself when it has none): the
-// root's pointmap defines the world. Adds the work the official code spends
-// re-encoding both images to `flops_saved`.
-void bootstrap_root(Dust3rNetwork& dust3r, const EncodedImages& encoded, const RegistrationTree& tree,
+// DUSt3R on (root, partner): the root's pointmap defines the world. The
+// partner is the root's first child (the root itself when it has none; see
+// bootstrap_partner). Adds the work the official code spends re-encoding both
+// images to `flops_saved`.
+void bootstrap_root(Dust3rNetwork& dust3r, const EncodedImages& encoded, int root, int partner,
                     const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved, Progress& progress);
+// The root's first child, the root itself when it has none (the official demo
+// pairs a single image with itself).
+int bootstrap_partner(const RegistrationForest& forest, int root);
 
-// Regist3R registration, breadth-first by depth in batches of `batch`: each
-// parent's reference side is computed once for all its children; with
+// Regist3R registration down every tree of `forest` (its roots' pointmaps
+// set), breadth-first by depth over all the trees together in batches of
+// `batch`: each parent's reference side is computed once for all its children; with
 // options.shared_target_encoder the DUSt3R features are the targets'.
 // Returns how many images Regist3R's own target encoder encoded (0 when the
 // DUSt3R features were reused).
 int register_with_regist3r(Regist3RNetwork& regist3r, const std::vector<PreprocessedImage>& images,
-                            const EncodedImages& encoded, const RegistrationTree& tree,
+                            const EncodedImages& encoded, const RegistrationForest& forest,
                             const ReconstructionOptions& options, int batch, const StageFlops& flops,
                             RegisteredPointmaps& maps, double& flops_saved, Progress& progress);
 
 // The DUSt3R-dagger baseline (infer-then-align): DUSt3R on (parent, child),
 // then the confidence-weighted similarity taking the parent's DUSt3R pointmap
 // onto its world pointmap, applied to the child. A level's pairs in batches.
-void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& encoded, const RegistrationTree& tree,
+void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& encoded, const RegistrationForest& forest,
                                  int batch, RegisteredPointmaps& maps, Progress& progress);
 
 }  // namespace r3

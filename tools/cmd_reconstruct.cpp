@@ -58,6 +58,31 @@ const FlagSet<ReconstructSettings>& reconstruct_flags() {
                "compress"},
           Flag{"root", "I", "argmax of the affinity's column sums", "root image index",
                [](ReconstructSettings& s, const std::string& v) { s.reconstruction.root = parse_int(v); }, "root"},
+          Flag{"keyframes", "N", "",
+               "hierarchical forest: N keyframes at equidistant positions of the input order (the middle image "
+               "of each N-th), registered first as a tree of their own; every other image is registered down the "
+               "tree of the keyframe it hangs from (the MST/SPT grown from a virtual node joined to every keyframe)",
+               [](ReconstructSettings& s, const std::string& v) { s.reconstruction.keyframes = parse_int(v); },
+               "keyframes"},
+          Flag{"keyframe-list", "FILE", "", "the keyframes by name instead: one image file name a line ('#' comments)",
+               [](ReconstructSettings& s, const std::string& v) { s.reconstruction.keyframe_list = v; },
+               "keyframe_list"},
+          Flag{"keyframe-pointmaps", "FILE", "a first-level reconstruction of the keyframes",
+               "the keyframes' world pointmaps from a safetensors file (pts3d [M,H,W,3], conf [M,H,W], metadata "
+               "images; optional focal [1]), such as the scene.safetensors of an earlier run at the same size",
+               [](ReconstructSettings& s, const std::string& v) { s.reconstruction.keyframe_pointmaps = v; },
+               "keyframe_pointmaps"},
+          Flag{"ensemble", "K", "",
+               "K-root ensemble: K registrations from the K-medoids (FasterPAM) of 1 - affinity, each down its own "
+               "tree from the shared encoder features, the poses fused by the paper's post-optimisation (K = 1: the "
+               "usual root)",
+               [](ReconstructSettings& s, const std::string& v) { s.reconstruction.ensemble = parse_int(v); },
+               "ensemble"},
+          Flag{"ensemble-seed", "S", "0", "the K-medoids' random start",
+               [](ReconstructSettings& s, const std::string& v) {
+                 s.reconstruction.ensemble_seed = uint64_t(parse_count(v));
+               },
+               "ensemble_seed"},
           Flag{"batch", "N", "measured for this device by `regist3r tune`, else 8",
                "images per network call: encoder passes, reference sides, registrations",
                [](ReconstructSettings& s, const std::string& v) { s.reconstruction.batch = parse_int(v); }, "batch"},
@@ -199,13 +224,20 @@ int reconstruct_command(const std::vector<std::string>& argv) {
                  {"size", std::to_string(opt.size)},
                  {"tree", tree_type_name(opt.tree)},
                  {"compress", std::to_string(opt.compress)},
-                 {"root", std::to_string(rec.tree.root)},
+                 {"root", std::to_string(world_frame_image(rec))},
                  {"batch", std::to_string(rec.batch)},
                  {"conf_feedback", conf_feedback_name(opt.conf_feedback)},
                  {"min_conf", s.min_conf_text},
                  {"skip_bad_images", opt.skip_bad_images ? "true" : "false"},
                  {"weights", weight_storage_name(storage)},
                  {"device", ctx.info().name}};
+  if (opt.keyframes) oo.settings["keyframes"] = std::to_string(*opt.keyframes);
+  if (!opt.keyframe_list.empty()) oo.settings["keyframe_list"] = opt.keyframe_list;
+  if (!opt.keyframe_pointmaps.empty()) oo.settings["keyframe_pointmaps"] = opt.keyframe_pointmaps;
+  if (opt.ensemble) {
+    oo.settings["ensemble"] = std::to_string(*opt.ensemble);
+    oo.settings["ensemble_seed"] = std::to_string(opt.ensemble_seed);
+  }
   write_reconstruction(rec, output, oo);
   progress.end();
 
@@ -227,8 +259,17 @@ int reconstruct_command(const std::vector<std::string>& argv) {
     }
     const std::string left_out =
         rec.skipped_images.empty() ? "" : " (" + std::to_string(rec.skipped_images.size()) + " bad ones left out)";
-    std::fprintf(stderr, "\n%zu images%s, root %d (%s), focal %.2f px%s, %d PnP failure(s); %.1f views/min\n",
-                 rec.images.size(), left_out.c_str(), rec.tree.root, rec.images[size_t(rec.tree.root)].name.c_str(),
+    const int world = world_frame_image(rec);
+    std::string root_text = world >= 0 ? "root " + std::to_string(world) + " (" + rec.images[size_t(world)].name + ")"
+                                       : "world of " + opt.keyframe_pointmaps;
+    if (!rec.keyframe_source.empty())
+      root_text += ", " + std::to_string(rec.forest.roots.size()) + " keyframes (" + rec.keyframe_source + ")";
+    if (rec.ensemble)
+      root_text += ", ensemble of " + std::to_string(rec.ensemble->roots.size()) + " runs (" +
+                   std::to_string(rec.ensemble->iterations) + " iterations, objective " +
+                   std::to_string(rec.ensemble->objective) + ")";
+    std::fprintf(stderr, "\n%zu images%s, %s, focal %.2f px%s, %d PnP failure(s); %.1f views/min\n",
+                 rec.images.size(), left_out.c_str(), root_text.c_str(),
                  rec.focal_px,
                  rec.focal_estimated ? " (estimated)" : "", failed, 60.0 * double(rec.images.size()) / total);
     std::fprintf(stderr, "device %s, %s weights; peak device memory %.0f MiB of %.0f MiB, peak host RSS %.0f MiB\n",

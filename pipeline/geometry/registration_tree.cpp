@@ -10,19 +10,10 @@
 #include <utility>
 
 #include "core/error.h"
+#include "pipeline/geometry/registration_forest.h"
 
 namespace r3 {
 namespace {
-
-// D[i][j] = 1 - A[i][j] in the requested arithmetic, returned as double.
-Eigen::MatrixXd distances(const Eigen::MatrixXd& a, DistancePrecision precision) {
-  const Eigen::Index n = a.rows();
-  Eigen::MatrixXd d(n, n);
-  for (Eigen::Index i = 0; i < n; ++i)
-    for (Eigen::Index j = 0; j < n; ++j)
-      d(i, j) = precision == DistancePrecision::Float32 ? double(1.0f - static_cast<float>(a(i, j))) : 1.0 - a(i, j);
-  return d;
-}
 
 // Recomputes depth and levels from root/children.
 void finish(RegistrationTree& t) {
@@ -44,104 +35,6 @@ void finish(RegistrationTree& t) {
     level = std::move(next);
   }
   if (seen != n) throw Error("registration tree: internal error, the tree does not span all images");
-}
-
-// Kruskal with SciPy's order: ascending distance, ties by the row-major position
-// of the entry; an edge {i,j} counts with the smaller of its two directed entries.
-std::vector<int> mst_parents(const Eigen::MatrixXd& d, int root) {
-  const int n = static_cast<int>(d.rows());
-  struct Edge {
-    bool finite;
-    double w;
-    int64_t pos;  // row-major position of the entry that ranks the edge
-    int a, b;
-  };
-  std::vector<Edge> edges;
-  edges.reserve(static_cast<size_t>(n) * (n - 1) / 2);
-  auto key_less = [](bool fa, double wa, int64_t pa, bool fb, double wb, int64_t pb) {
-    if (fa != fb) return fa;  // finite edges first
-    if (fa && wa != wb) return wa < wb;
-    return pa < pb;
-  };
-  for (int i = 0; i < n; ++i)
-    for (int j = i + 1; j < n; ++j) {
-      const double wij = d(i, j), wji = d(j, i);
-      const int64_t pij = int64_t{i} * n + j, pji = int64_t{j} * n + i;
-      const bool fij = std::isfinite(wij), fji = std::isfinite(wji);
-      if (key_less(fij, wij, pij, fji, wji, pji))
-        edges.push_back({fij, wij, pij, i, j});
-      else
-        edges.push_back({fji, wji, pji, i, j});
-    }
-  std::sort(edges.begin(), edges.end(), [&](const Edge& x, const Edge& y) {
-    return key_less(x.finite, x.w, x.pos, y.finite, y.w, y.pos);
-  });
-  std::vector<int> uf(n);
-  std::iota(uf.begin(), uf.end(), 0);
-  auto find = [&](int v) {
-    while (uf[v] != v) v = uf[v] = uf[uf[v]];
-    return v;
-  };
-  std::vector<std::vector<int>> adj(n);
-  int taken = 0;
-  for (const Edge& e : edges) {
-    if (taken == n - 1) break;
-    const int ra = find(e.a), rb = find(e.b);
-    if (ra == rb) continue;
-    uf[ra] = rb;
-    adj[e.a].push_back(e.b);
-    adj[e.b].push_back(e.a);
-    ++taken;
-  }
-  // In a tree the BFS parent of a node is unique, whatever the visiting order.
-  std::vector<int> parent(n, -2);
-  parent[root] = -1;
-  std::deque<int> queue{root};
-  while (!queue.empty()) {
-    const int v = queue.front();
-    queue.pop_front();
-    for (int c : adj[v])
-      if (parent[c] == -2) {
-        parent[c] = v;
-        queue.push_back(c);
-      }
-  }
-  return parent;
-}
-
-// The official dense Dijkstra: pop (dist, node) in lexicographic order, relax
-// every v != u with a strict '<', lazily skip stale heap entries.
-template <class Real>
-std::vector<int> spt_parents(const Eigen::MatrixXd& d, int root) {
-  const int n = static_cast<int>(d.rows());
-  constexpr Real kUnknown = static_cast<Real>(1e30);
-  auto edge = [&](int u, int v) {
-    const Real w = static_cast<Real>(d(u, v));
-    if (!std::isfinite(w)) return kUnknown;
-    return w < Real(0) ? Real(0) : w;
-  };
-  std::vector<Real> dist(n, std::numeric_limits<Real>::infinity());
-  std::vector<int> prev(n, -1);
-  dist[root] = 0;
-  using Item = std::pair<Real, int>;
-  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> heap;
-  heap.push({Real(0), root});
-  while (!heap.empty()) {
-    const auto [du, u] = heap.top();
-    heap.pop();
-    if (du > dist[u]) continue;
-    for (int v = 0; v < n; ++v) {
-      if (v == u) continue;
-      const Real nd = static_cast<Real>(dist[u] + edge(u, v));
-      if (nd < dist[v]) {
-        dist[v] = nd;
-        prev[v] = u;
-        heap.push({nd, v});
-      }
-    }
-  }
-  prev[root] = -1;
-  return prev;
 }
 
 }  // namespace
@@ -230,14 +123,9 @@ RegistrationTree build_registration_tree(const Eigen::MatrixXd& affinity, TreeTy
   if (compress_passes < 0) throw Error("tree compression passes must be >= 0, got " + std::to_string(compress_passes));
   if (root < 0) root = select_root(affinity);
   if (root >= n) throw Error("root image " + std::to_string(root) + " out of range (" + std::to_string(n) + " images)");
-  const Eigen::MatrixXd d = distances(affinity, precision);
-  std::vector<int> parent;
-  if (type == TreeType::MST)
-    parent = mst_parents(d, root);
-  else if (precision == DistancePrecision::Float32)
-    parent = spt_parents<float>(d, root);
-  else
-    parent = spt_parents<double>(d, root);
+  // The spanning forest of a single root: the tree (registration_forest.h).
+  const std::vector<int> parent =
+      spanning_forest_parents(registration_distances(affinity, precision), {root}, type, precision);
   RegistrationTree t = tree_from_parents(parent);
   // After ceil(log2(max depth)) passes nothing moves any more.
   for (int k = 0; k < compress_passes; ++k) {

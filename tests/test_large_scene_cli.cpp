@@ -1,0 +1,176 @@
+// `regist3r reconstruct` with keyframes and with an ensemble, on the tiny
+// golden checkpoints and the 8 images of pipeline_tiny at 224: a single
+// keyframe named by --keyframe-list as the plain run's root gives the plain
+// run bit for bit, and so does --ensemble 1; several keyframes, keyframe
+// pointmaps from an earlier run's scene.safetensors and an ensemble of 3 run
+// and say so in the scene file and the stage table; bad options are refused
+// by flag before any network work.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "model/checkpoint/safetensors.h"
+#include "tests/support/cli_run.h"
+
+namespace fs = std::filesystem;
+using r3::test::run_reconstruct;
+
+namespace {
+
+std::string quote(const std::string& s) { return "'" + s + "'"; }
+
+class LargeSceneCli : public r3::test::ScratchDirTest {
+ protected:
+  LargeSceneCli() : ScratchDirTest("r3_large_scene_cli_") {}
+
+  // The reconstruct command line for the tiny case, writing into tmp_/out.
+  bool args(const std::string& out, const std::string& extra, std::string& line) {
+    dir_ = r3::test::golden_path("pipeline_tiny");
+    const auto dust3r = r3::test::golden_path("dust3r_tiny/model.pth");
+    const auto regist3r = r3::test::golden_path("regist3r_tiny/model.pth");
+    if (dir_.empty() || dust3r.empty() || regist3r.empty()) return false;
+    line = "--size 224 --dust3r " + quote(dust3r) + " --regist3r " + quote(regist3r) + " --output " +
+           quote((tmp_ / out).string()) + " --export json " + extra + " --images";
+    auto info = nlohmann::json::parse(std::ifstream(dir_ + "/case.json"));
+    for (auto& name : info["images"]) line += " " + quote(dir_ + "/" + name.get<std::string>());
+    return true;
+  }
+  r3::SafetensorsFile scene(const std::string& out) {
+    return r3::SafetensorsFile::open((tmp_ / out / "scene.safetensors").string());
+  }
+  std::string dir_;
+};
+
+#define R3_TINY_ARGS(line, out, extra)                                                   \
+  std::string line;                                                                      \
+  if (!args(out, extra, line)) {                                                         \
+    if (r3::test::in_ci()) FAIL() << "golden data missing under CI";                     \
+    GTEST_SKIP() << "golden data not found under " << r3::test::golden_dir();            \
+  }
+
+void expect_same_tensor(const r3::SafetensorsFile& a, const r3::SafetensorsFile& b, const std::string& key) {
+  const auto& x = a.at(key);
+  const auto& y = b.at(key);
+  ASSERT_EQ(x.shape, y.shape) << key;
+  ASSERT_EQ(x.nbytes, y.nbytes) << key;
+  EXPECT_EQ(std::memcmp(x.data, y.data, x.nbytes), 0) << key << " differs";
+}
+
+}  // namespace
+
+TEST_F(LargeSceneCli, SingleKeyframeAtThePlainRootAndEnsembleOfOneAreThePlainRun) {
+  R3_TINY_ARGS(plain, "plain", "");
+  auto r = run_reconstruct(plain);
+  ASSERT_EQ(r.status, 0) << r.output;
+  auto base = scene("plain");
+  const int root = std::stoi(base.metadata.at("root"));
+  auto names = nlohmann::json::parse(base.metadata.at("images"));
+  std::ofstream(tmp_ / "keyframes.txt") << "# the plain run's root\n" << names[size_t(root)].get<std::string>() << "\n";
+
+  R3_TINY_ARGS(single, "single", "--keyframe-list " + quote((tmp_ / "keyframes.txt").string()));
+  r = run_reconstruct(single);
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("forest"), std::string::npos) << "the stage table lists the forest:\n" << r.output;
+  auto kf = scene("single");
+  for (const char* key : {"pts3d", "conf", "parent", "depth", "world_from_cam", "focal", "pnp_ok", "keyframe", "tree_root"})
+    expect_same_tensor(base, kf, key);
+  EXPECT_EQ(kf.metadata.at("keyframe_source"), "bootstrap");
+  auto keyframe = kf.at("keyframe").view<uint8_t>();
+  EXPECT_EQ(std::count(keyframe.begin(), keyframe.end(), 1), 1);
+  EXPECT_EQ(keyframe[size_t(root)], 1);
+
+  R3_TINY_ARGS(one, "one", "--ensemble 1");
+  r = run_reconstruct(one);
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("ensemble"), std::string::npos) << r.output;
+  auto e1 = scene("one");
+  for (const char* key : {"pts3d", "conf", "parent", "depth", "world_from_cam", "focal", "pnp_ok"})
+    expect_same_tensor(base, e1, key);
+  EXPECT_EQ(e1.metadata.at("ensemble_iterations"), "0");
+}
+
+TEST_F(LargeSceneCli, ForestFromKeyframesAndFromAnEarlierScene) {
+  R3_TINY_ARGS(three, "three", "--keyframes 3 --compress 1");
+  auto r = run_reconstruct(three);
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("keyframe tree"), std::string::npos) << r.output;
+  auto s = scene("three");
+  auto keyframe = s.at("keyframe").view<uint8_t>();
+  auto tree_root = s.at("tree_root").view<int32_t>();
+  auto parent = s.at("parent").view<int32_t>();
+  // Keyframes at 224 of 8 images: positions 1, 4, 6.
+  const std::vector<int> expected{1, 4, 6};
+  for (int i = 0; i < 8; ++i) {
+    const bool is_kf = std::find(expected.begin(), expected.end(), i) != expected.end();
+    EXPECT_EQ(keyframe[size_t(i)], is_kf ? 1 : 0) << i;
+    EXPECT_EQ(parent[size_t(i)] == -1, is_kf) << i;
+    if (!is_kf) {
+      EXPECT_TRUE(std::find(expected.begin(), expected.end(), tree_root[size_t(i)]) != expected.end()) << i;
+      EXPECT_EQ(tree_root[size_t(i)], parent[size_t(i)] >= 0 && keyframe[size_t(parent[size_t(i)])]
+                                          ? parent[size_t(i)]
+                                          : tree_root[size_t(parent[size_t(i)])])
+          << i;
+    }
+  }
+  EXPECT_EQ(s.metadata.at("keyframe_source"), "keyframe tree");
+  const auto pts = s.at("pts3d").to_float();
+  for (float v : pts) ASSERT_TRUE(std::isfinite(v));
+
+  // The keyframes' pointmaps from that scene file: the keyframes keep them exactly.
+  R3_TINY_ARGS(from_file, "from_file",
+               "--keyframes 3 --keyframe-pointmaps " + quote((tmp_ / "three" / "scene.safetensors").string()));
+  r = run_reconstruct(from_file);
+  ASSERT_EQ(r.status, 0) << r.output;
+  auto f = scene("from_file");
+  EXPECT_EQ(f.metadata.at("keyframe_source"), "file");
+  EXPECT_EQ(f.metadata.at("focal_estimated"), "false");  // the file's focal
+  const auto fpts = f.at("pts3d").to_float();
+  const size_t per = fpts.size() / 8;
+  for (int k : expected)
+    for (size_t p = 0; p < per; ++p) ASSERT_EQ(fpts[size_t(k) * per + p], pts[size_t(k) * per + p]) << "keyframe " << k;
+}
+
+TEST_F(LargeSceneCli, EnsembleOfThree) {
+  R3_TINY_ARGS(three, "ens", "--ensemble 3 --ensemble-seed 5");
+  auto r = run_reconstruct(three);
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("ensemble roots"), std::string::npos) << r.output;
+  auto s = scene("ens");
+  EXPECT_EQ(s.at("ensemble_depth").shape, (std::vector<int64_t>{3, 8}));
+  auto keyframe = s.at("keyframe").view<uint8_t>();
+  EXPECT_EQ(std::count(keyframe.begin(), keyframe.end(), 1), 3);
+  EXPECT_EQ(nlohmann::json::parse(s.metadata.at("ensemble_roots")).size(), 3u);
+  EXPECT_EQ(s.metadata.at("ensemble_seed"), "5");
+  EXPECT_GE(std::stod(s.metadata.at("ensemble_initial_objective")), std::stod(s.metadata.at("ensemble_objective")));
+}
+
+TEST_F(LargeSceneCli, BadOptionsAreRefusedByFlag) {
+  struct Bad {
+    std::string extra, flag, words;
+  };
+  std::ofstream(tmp_ / "list.txt") << "left01.jpg\nnot_an_input.jpg\n";
+  std::ofstream(tmp_ / "dups.txt") << "left01.jpg\nleft01.jpg\n";
+  const std::vector<Bad> cases = {
+      {"--keyframes 0", "--keyframes", "must be >= 1"},
+      {"--keyframes 9", "--keyframes", "between 1 and the 8 images"},
+      {"--keyframe-list " + quote((tmp_ / "list.txt").string()), "--keyframe-list", "not_an_input.jpg"},
+      {"--keyframe-list " + quote((tmp_ / "dups.txt").string()), "--keyframe-list", "already a keyframe"},
+      {"--keyframes 2 --keyframe-pointmaps " + quote((tmp_ / "none.safetensors").string()), "--keyframe-pointmaps",
+       "none.safetensors"},
+      {"--keyframe-pointmaps x.safetensors", "--keyframe-pointmaps", "need keyframes"},
+      {"--ensemble 0", "--ensemble", "must be >= 1"},
+      {"--ensemble 9", "--ensemble", "between 1 and the 8 images"},
+      {"--ensemble 2 --keyframes 2", "--ensemble", "cannot be combined"},
+  };
+  for (const auto& c : cases) {
+    R3_TINY_ARGS(line, "bad", c.extra);
+    const auto r = run_reconstruct(line);
+    EXPECT_NE(r.status, 0) << c.extra;
+    EXPECT_NE(r.output.find(c.flag), std::string::npos) << c.extra << ":\n" << r.output;
+    EXPECT_NE(r.output.find(c.words), std::string::npos) << c.extra << ":\n" << r.output;
+    EXPECT_EQ(r.output.find("[encode]"), std::string::npos) << "refused after network work: " << c.extra;
+    EXPECT_FALSE(fs::exists(tmp_ / "bad"));
+  }
+}

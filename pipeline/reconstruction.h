@@ -81,7 +81,8 @@ struct EnsembleSummary {
   std::vector<int> roots;                  // run k's root (K-medoids; run 0 fixes the world)
   std::vector<std::vector<int>> depth;     // [K][N]: depth of each image in run k's tree
   std::vector<std::vector<char>> posed;    // [K][N]: PnP gave a pose in run k
-  std::vector<int> pointmap_run;           // [N]: the run each output pointmap came from (shallowest)
+  std::vector<char> used;                  // [K]: placed in the fusion (a run sharing no posed image is left out)
+  std::vector<int> pointmap_run;           // [N]: the run each output pointmap came from (shallowest used one)
   int iterations = 0;                      // alternations kept
   bool converged = false;                  // stopped by the tolerance, not the cap
   double initial_objective = 0, objective = 0;

@@ -80,6 +80,11 @@ void reconstruct_ensemble(Reconstruction& rec, PointmapRegistrar& registrar, con
   summary.converged = solved.converged;
   summary.initial_objective = solved.initial_objective;
   summary.objective = solved.objective;
+  summary.used = solved.used;
+  for (size_t k = 1; k < K; ++k)
+    if (!solved.used[k])
+      progress.note("ensemble: run " + std::to_string(k) + " (root " + rec.images[size_t(roots[k])].name +
+                    ") shares no posed image with the others and is left out");
 
   // Per image: the pointmap of the run where it is shallowest (the first such
   // run on ties), mapped into the ensemble's world; the ensemble's pose.
@@ -90,7 +95,7 @@ void reconstruct_ensemble(Reconstruction& rec, PointmapRegistrar& registrar, con
   for (int i = 0; i < n; ++i) {
     size_t best = 0;
     for (size_t k = 1; k < K; ++k)
-      if (trees[k].depth[size_t(i)] < trees[best].depth[size_t(i)]) best = k;
+      if (solved.used[k] && trees[k].depth[size_t(i)] < trees[best].depth[size_t(i)]) best = k;
     summary.pointmap_run.push_back(int(best));
     parent[size_t(i)] = trees[best].parent[size_t(i)];
     rec.pts3d[size_t(i)] = std::move(runs[best].pts3d[size_t(i)]);
@@ -111,10 +116,12 @@ void reconstruct_ensemble(Reconstruction& rec, PointmapRegistrar& registrar, con
   }
   progress.end();
   // Shallowest parents never form a cycle (each step lowers the depth in the
-  // chosen runs), so they make a forest rooted at the runs' roots.
-  std::vector<int> all(static_cast<size_t>(n));
+  // chosen runs), so they make a forest rooted at the used runs' roots.
+  std::vector<int> all(static_cast<size_t>(n)), used_roots;
   std::iota(all.begin(), all.end(), 0);
-  rec.forest = forest_from_parents(parent, roots, all);
+  for (size_t k = 0; k < K; ++k)
+    if (solved.used[k]) used_roots.push_back(roots[k]);
+  rec.forest = forest_from_parents(parent, used_roots, all);
   rec.tree = std::move(trees[0]);
   rec.world_image = roots[0];
   rec.ensemble = std::move(summary);

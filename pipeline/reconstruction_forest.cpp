@@ -1,5 +1,10 @@
 #include "pipeline/reconstruction_forest.h"
 
+#include <cmath>
+#include <sstream>
+
+#include "core/invalid_setting.h"
+
 #include "model/architecture/pointmap_normalization.h"
 #include "pipeline/large_scene/keyframes.h"
 
@@ -45,6 +50,19 @@ std::vector<int> choose_keyframes(const std::vector<PreprocessedImage>& images, 
     std::vector<std::string> names;
     for (int k : keyframes) names.push_back(images[size_t(k)].name);
     *pointmaps = read_keyframe_pointmaps(opt.keyframe_pointmaps, names, images[0].width, images[0].height);
+    // The file's world is no camera of ours, so the focal must come from the
+    // options or the file; refused here, before any network work.
+    const auto& file_focal = (*pointmaps)->focal_px;
+    if (!opt.focal_px && !file_focal)
+      throw InvalidSetting("focal_px", "keyframe pointmaps " + opt.keyframe_pointmaps +
+                                           " have no focal and no image's camera frame is their world: give the focal "
+                                           "length");
+    if (!opt.focal_px && !(*file_focal > 0 && std::isfinite(*file_focal))) {
+      std::ostringstream os;
+      os << *file_focal;
+      throw InvalidSetting("focal_px", "the focal of the keyframe pointmaps " + opt.keyframe_pointmaps + " is " +
+                                           os.str() + " px, not a positive number: give the focal length");
+    }
   }
   return keyframes;
 }

@@ -18,8 +18,10 @@ namespace r3 {
 
 // The keyframes options name (options.keyframes or options.keyframe_list),
 // as image indices; empty when neither is set. With options.keyframe_pointmaps
-// also reads and checks that file (`pointmaps`). Done before any network work;
-// throws InvalidSetting of keyframes, keyframe_list or keyframe_pointmaps.
+// also reads and checks that file (`pointmaps`), and that a focal is known
+// (options.focal_px, else a positive focal in the file). Done before any
+// network work; throws InvalidSetting of keyframes, keyframe_list,
+// keyframe_pointmaps or focal_px.
 std::vector<int> choose_keyframes(const std::vector<PreprocessedImage>& images, const ReconstructionOptions& options,
                                   std::optional<KeyframePointmaps>* pointmaps = nullptr);
 

@@ -81,6 +81,9 @@ void add_large_scene_metadata(const Reconstruction& rec, std::map<std::string, s
     for (int r : rec.ensemble->roots) roots.push_back(rec.images[size_t(r)].name);
     meta["ensemble_roots"] = roots.dump();
     meta["ensemble_iterations"] = std::to_string(rec.ensemble->iterations);
+    nlohmann::json used = nlohmann::json::array();
+    for (char u : rec.ensemble->used) used.push_back(bool(u));
+    meta["ensemble_runs_used"] = used.dump();
     meta["ensemble_converged"] = rec.ensemble->converged ? "true" : "false";
     std::ostringstream os;
     os.precision(17);

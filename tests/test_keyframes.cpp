@@ -170,6 +170,7 @@ TEST_F(KeyframeFiles, PointmapsRefusedByName) {
   auto junk_refusal = refusal([&] { read_keyframe_pointmaps(junk, {"k1.jpg"}, 5, 3); });
   EXPECT_EQ(junk_refusal.second, "keyframe_pointmaps");
   EXPECT_NE(junk_refusal.first.find("junk.safetensors"), std::string::npos) << junk_refusal.first;
-  auto bad_focal = refusal([&] { read_keyframe_pointmaps(write_maps("f.safetensors", {"k1.jpg"}, 5, 3, -2.0f), {"k1.jpg"}, 5, 3); });
-  EXPECT_NE(bad_focal.first.find("focal -2 px"), std::string::npos) << bad_focal.first;
+  // A focal as stored (an earlier run's estimate may be 0); whether it can be
+  // used is the pipeline's call (choose_keyframes).
+  EXPECT_EQ(*read_keyframe_pointmaps(write_maps("f.safetensors", {"k1.jpg"}, 5, 3, -2.0f), {"k1.jpg"}, 5, 3).focal_px, -2.0);
 }

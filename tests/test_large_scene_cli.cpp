@@ -26,10 +26,12 @@ class LargeSceneCli : public r3::test::ScratchDirTest {
   LargeSceneCli() : ScratchDirTest("r3_large_scene_cli_") {}
 
   // The reconstruct command line for the tiny case, writing into tmp_/out.
-  bool args(const std::string& out, const std::string& extra, std::string& line) {
+  // `lively`: the pipeline_lively networks, whose pointmaps keep their spread
+  // at every depth, so that PnP finds poses (with --min-conf 0 and a focal).
+  bool args(const std::string& out, const std::string& extra, std::string& line, bool lively = false) {
     dir_ = r3::test::golden_path("pipeline_tiny");
-    const auto dust3r = r3::test::golden_path("dust3r_tiny/model.pth");
-    const auto regist3r = r3::test::golden_path("regist3r_tiny/model.pth");
+    const auto dust3r = r3::test::golden_path(lively ? "pipeline_lively/dust3r.pth" : "dust3r_tiny/model.pth");
+    const auto regist3r = r3::test::golden_path(lively ? "pipeline_lively/regist3r.pth" : "regist3r_tiny/model.pth");
     if (dir_.empty() || dust3r.empty() || regist3r.empty()) return false;
     line = "--size 224 --dust3r " + quote(dust3r) + " --regist3r " + quote(regist3r) + " --output " +
            quote((tmp_ / out).string()) + " --export json " + extra + " --images";
@@ -43,9 +45,9 @@ class LargeSceneCli : public r3::test::ScratchDirTest {
   std::string dir_;
 };
 
-#define R3_TINY_ARGS(line, out, extra)                                                   \
+#define R3_TINY_ARGS(line, out, extra, ...)                                              \
   std::string line;                                                                      \
-  if (!args(out, extra, line)) {                                                         \
+  if (!args(out, extra, line, ##__VA_ARGS__)) {                                          \
     if (r3::test::in_ci()) FAIL() << "golden data missing under CI";                     \
     GTEST_SKIP() << "golden data not found under " << r3::test::golden_dir();            \
   }
@@ -119,13 +121,14 @@ TEST_F(LargeSceneCli, ForestFromKeyframesAndFromAnEarlierScene) {
   for (float v : pts) ASSERT_TRUE(std::isfinite(v));
 
   // The keyframes' pointmaps from that scene file: the keyframes keep them exactly.
+  // (The tiny networks' focal estimate is meaningless, so the focal is given.)
   R3_TINY_ARGS(from_file, "from_file",
-               "--keyframes 3 --keyframe-pointmaps " + quote((tmp_ / "three" / "scene.safetensors").string()));
+               "--focal 50 --keyframes 3 --keyframe-pointmaps " + quote((tmp_ / "three" / "scene.safetensors").string()));
   r = run_reconstruct(from_file);
   ASSERT_EQ(r.status, 0) << r.output;
   auto f = scene("from_file");
   EXPECT_EQ(f.metadata.at("keyframe_source"), "file");
-  EXPECT_EQ(f.metadata.at("focal_estimated"), "false");  // the file's focal
+  EXPECT_EQ(f.metadata.at("world_frame"), "the world of the keyframe pointmaps file");
   const auto fpts = f.at("pts3d").to_float();
   const size_t per = fpts.size() / 8;
   for (int k : expected)
@@ -133,7 +136,7 @@ TEST_F(LargeSceneCli, ForestFromKeyframesAndFromAnEarlierScene) {
 }
 
 TEST_F(LargeSceneCli, EnsembleOfThree) {
-  R3_TINY_ARGS(three, "ens", "--ensemble 3 --ensemble-seed 5");
+  R3_TINY_ARGS(three, "ens", "--ensemble 3 --ensemble-seed 5 --min-conf 0 --focal 100", true);
   auto r = run_reconstruct(three);
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("ensemble roots"), std::string::npos) << r.output;
@@ -144,6 +147,14 @@ TEST_F(LargeSceneCli, EnsembleOfThree) {
   EXPECT_EQ(nlohmann::json::parse(s.metadata.at("ensemble_roots")).size(), 3u);
   EXPECT_EQ(s.metadata.at("ensemble_seed"), "5");
   EXPECT_GE(std::stod(s.metadata.at("ensemble_initial_objective")), std::stod(s.metadata.at("ensemble_objective")));
+  EXPECT_EQ(s.metadata.at("ensemble_runs_used"), "[true,true,true]");
+  auto ok = s.at("pnp_ok").view<uint8_t>();
+  EXPECT_EQ(std::count(ok.begin(), ok.end(), 1), 8) << "every image posed in some run";
+  // Each pointmap comes from a run where its image is shallowest.
+  auto run = s.at("ensemble_run").view<int32_t>();
+  auto depth = s.at("ensemble_depth").view<int32_t>();
+  for (size_t i = 0; i < 8; ++i)
+    for (size_t k = 0; k < 3; ++k) EXPECT_LE(depth[size_t(run[i]) * 8 + i], depth[k * 8 + i]) << i;
 }
 
 TEST_F(LargeSceneCli, BadOptionsAreRefusedByFlag) {

@@ -183,6 +183,39 @@ TEST(LargeSceneOracle, KeyframePointmapsFromAFileInTheirOwnWorld) {
   }
 }
 
+TEST(LargeSceneOracle, KeyframePointmapsWithoutAUsableFocalAreRefusedEarly) {
+  OracleScene s = make_scene(5);
+  const auto file = (fs::temp_directory_path() / ("r3_kf_focal_" + std::to_string(::getpid()) + ".safetensors")).string();
+  auto write = [&](std::optional<float> focal) {
+    std::vector<std::pair<std::string, HostTensor>> t = {
+        {"pts3d", HostTensor::from_floats({1, kH, kW, 3}, s.views[2].xyz_world)},
+        {"conf", HostTensor::from_floats({1, kH, kW}, std::vector<float>(size_t(kW * kH), 3.f))}};
+    if (focal) t.push_back({"focal", HostTensor::from_floats({1}, {*focal})});
+    write_safetensors(file, t, {{"images", R"(["view2.jpg"])"}});
+  };
+  ReconstructionOptions opt;
+  opt.keyframes = 1;
+  opt.keyframe_pointmaps = file;
+  std::optional<KeyframePointmaps> maps;
+  for (std::optional<float> focal : {std::optional<float>(), std::optional<float>(0.0f)}) {
+    write(focal);
+    try {
+      choose_keyframes(s.rec.images, opt, &maps);
+      ADD_FAILURE() << "a keyframe file without a usable focal must be refused";
+    } catch (const InvalidSetting& e) {
+      EXPECT_EQ(e.setting(), "focal_px");
+      EXPECT_NE(std::string(e.what()).find(file), std::string::npos) << e.what();
+    }
+    opt.focal_px = 80.0;  // a given focal makes the file's irrelevant
+    EXPECT_EQ(choose_keyframes(s.rec.images, opt, &maps), std::vector<int>{2});
+    opt.focal_px.reset();
+  }
+  write(81.5f);
+  EXPECT_EQ(choose_keyframes(s.rec.images, opt, &maps), std::vector<int>{2});
+  EXPECT_EQ(*maps->focal_px, 81.5);
+  fs::remove(file);
+}
+
 TEST(LargeSceneOracle, SingleKeyframeIsThePlainBootstrap) {
   OracleScene s = make_scene(9);
   ReconstructionOptions opt;

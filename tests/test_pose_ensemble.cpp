@@ -249,11 +249,25 @@ TEST(PoseEnsemble, ImagesMissingInSomeRuns) {
     }
   const Similarity3d align = umeyama(src, dst);
   EXPECT_LT((align * e.world_from_cam[3].translation - s.truth[3].translation).norm(), 0.2);
-  // A run sharing no posed image with the others cannot be placed.
-  Scene lonely = make_scene(6, {0, 5}, 0.0, 0.0, 3);
+  // A run sharing no posed image with the others cannot be placed: it is left
+  // out, and its images have no pose unless another placed run has one.
+  Scene lonely = make_scene(9, {0, 4, 8}, 0.0, 0.0, 3);
   for (int i = 0; i < 3; ++i) lonely.runs[1].has_pose[size_t(i)] = 0;
-  for (int i = 3; i < 6; ++i) lonely.runs[0].has_pose[size_t(i)] = 0;
-  EXPECT_THROW(solve_pose_ensemble(lonely.runs), Error);
+  for (int i = 3; i < 9; ++i) lonely.runs[0].has_pose[size_t(i)] = 0;
+  for (int i = 0; i < 9; ++i) lonely.runs[2].has_pose[size_t(i)] = i == 8;  // only image 8, posed nowhere else... 
+  lonely.runs[2].has_pose[2] = 1;                                            // ... and image 2, shared with run 0
+  // Run 1 shares only image 8 with run 2, which run 0 places through image 2:
+  // run 1 is placed after run 2.
+  const PoseEnsemble chained = solve_pose_ensemble(lonely.runs);
+  EXPECT_EQ(chained.used, (std::vector<char>{1, 1, 1}));
+  for (int i = 0; i < 9; ++i) EXPECT_EQ(chained.has_pose[size_t(i)], 1) << i;
+  EXPECT_LT(chained.objective, 1e-16);
+  // Without image 8 run 1 shares nothing: left out, images 3..7 unposed.
+  lonely.runs[1].has_pose[8] = 0;
+  const PoseEnsemble l = solve_pose_ensemble(lonely.runs);
+  EXPECT_EQ(l.used, (std::vector<char>{1, 0, 1}));
+  for (int i = 0; i < 9; ++i) EXPECT_EQ(l.has_pose[size_t(i)], i < 3 || i == 8 ? 1 : 0) << i;
+  EXPECT_LT(l.objective, 1e-16);
 }
 
 TEST(PoseEnsemble, ExactCopiesAreFusedExactly) {

@@ -3,7 +3,6 @@
 #include <cmath>
 #include <map>
 #include <nlohmann/json.hpp>
-#include <sstream>
 
 #include "core/invalid_setting.h"
 #include "model/checkpoint/safetensors.h"
@@ -78,11 +77,6 @@ KeyframePointmaps read_keyframe_pointmaps(const std::string& file, const std::ve
     const HostTensor& focal = f.at("focal");
     if (focal.numel() != 1) fail("focal is " + shape_text(focal.shape) + ", expected [1]");
     const double v = focal.to_float()[0];
-    if (!(v > 0) || !std::isfinite(v)) {
-      std::ostringstream os;
-      os << v;
-      fail("focal " + os.str() + " px is not a positive number");
-    }
     out.focal_px = v;
   }
   return out;

@@ -16,15 +16,15 @@ namespace r3 {
 struct KeyframePointmaps {
   std::vector<std::vector<float>> pts3d;  // per keyframe (in the order asked) [H*W*3]
   std::vector<std::vector<float>> conf;   // [H*W]
-  std::optional<double> focal_px;         // the file's focal, if it has one
+  std::optional<double> focal_px;         // the file's focal, if it has one (as stored: an earlier run's may be 0 or NaN)
 };
 
 // Reads the pointmaps of the images `keyframe_names` at `width` x `height`.
 // Throws InvalidSetting of "keyframe_pointmaps" naming the file and what is
 // wrong: unreadable, no "images" list, a missing tensor, the keyframes that
 // are missing (all named), a shape other than [M,H,W,3] / [M,H,W] with M the
-// listed names, or a keyframe with non-finite points or confidences (named
-// with the count) or negative confidences, or a focal that is not positive.
+// listed names, a keyframe with non-finite points or confidences (named
+// with the count) or negative confidences, or a focal that is not one value.
 KeyframePointmaps read_keyframe_pointmaps(const std::string& file, const std::vector<std::string>& keyframe_names,
                                           int width, int height);
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <string>
 
 #include <Eigen/Eigenvalues>
@@ -46,9 +47,9 @@ Rigid3d mapped_pose(const Similarity3d& s, const Rigid3d& p) {
 // The similarity taking run k's cameras onto the global ones (images posed in
 // both), minimising the translation terms (weighted Umeyama) when at least 3
 // non-collinear centres are shared, else the rotation terms (weighted mean of
-// R_i R_ki^T) with the least-squares scale. Throws when nothing is shared.
-Similarity3d fit_sequence(const EnsembleRun& run, const std::vector<double>& w, const std::vector<char>& has_pose,
-                          const std::vector<Rigid3d>& global, int k) {
+// R_i R_ki^T) with the least-squares scale. Empty when nothing is shared.
+std::optional<Similarity3d> fit_sequence(const EnsembleRun& run, const std::vector<double>& w,
+                                         const std::vector<char>& has_pose, const std::vector<Rigid3d>& global) {
   std::vector<Eigen::Vector3d> src, dst;
   std::vector<Eigen::Matrix3d> rel;
   std::vector<double> ws;
@@ -59,7 +60,7 @@ Similarity3d fit_sequence(const EnsembleRun& run, const std::vector<double>& w, 
     rel.push_back(global[i].rotation * run.world_from_cam[i].rotation.transpose());
     ws.push_back(w[i]);
   }
-  if (src.empty()) throw Error("pose ensemble: run " + std::to_string(k) + " shares no posed image with the others");
+  if (src.empty()) return std::nullopt;
   double total = 0;
   Eigen::Vector3d ms = Eigen::Vector3d::Zero(), md = Eigen::Vector3d::Zero();
   for (size_t j = 0; j < src.size(); ++j) {
@@ -93,11 +94,12 @@ double ensemble_weight(int depth, int max_depth, double decay) {
 
 double pose_ensemble_objective(const std::vector<EnsembleRun>& runs, const std::vector<char>& has_pose,
                                const std::vector<Rigid3d>& global, const std::vector<Similarity3d>& sims,
-                               const PoseEnsembleOptions& opt) {
+                               const PoseEnsembleOptions& opt, const std::vector<char>& used) {
   const int max_depth = max_depth_of(runs);
   double f = 0;
   for (size_t k = 0; k < runs.size(); ++k)
     for (size_t i = 0; i < has_pose.size(); ++i) {
+      if (!used.empty() && !used[k]) continue;
       if (!has_pose[i] || !runs[k].has_pose[i]) continue;
       const double w = ensemble_weight(runs[k].depth[i], max_depth, opt.depth_decay);
       const Rigid3d m = mapped_pose(sims[k], runs[k].world_from_cam[i]);
@@ -112,6 +114,8 @@ PoseEnsemble solve_pose_ensemble(const std::vector<EnsembleRun>& runs, const Pos
   const size_t n = runs[0].has_pose.size(), K = runs.size();
   PoseEnsemble e;
   e.world_from_run.assign(K, Similarity3d{});
+  e.used.assign(K, 0);
+  e.used[0] = 1;
   if (K == 1) {
     e.has_pose = runs[0].has_pose;
     e.world_from_cam = runs[0].world_from_cam;
@@ -127,27 +131,37 @@ PoseEnsemble solve_pose_ensemble(const std::vector<EnsembleRun>& runs, const Pos
       if (runs[k].has_pose[i]) w[k][i] = ensemble_weight(runs[k].depth[i], max_depth, opt.depth_decay);
 
   // Initialisation: run 0's poses; every further run aligned to the poses so
-  // far, its images without a global pose yet taken from it.
+  // far, its images without a global pose yet taken from it; a run that shares
+  // nothing yet is tried again after the others.
   e.has_pose = runs[0].has_pose;
   e.world_from_cam.assign(n, Rigid3d{});
   for (size_t i = 0; i < n; ++i)
     if (e.has_pose[i]) e.world_from_cam[i] = runs[0].world_from_cam[i];
-  for (size_t k = 1; k < K; ++k) {
-    e.world_from_run[k] = fit_sequence(runs[k], w[k], e.has_pose, e.world_from_cam, int(k));
-    for (size_t i = 0; i < n; ++i)
-      if (!e.has_pose[i] && runs[k].has_pose[i]) {
-        e.world_from_cam[i] = mapped_pose(e.world_from_run[k], runs[k].world_from_cam[i]);
-        e.has_pose[i] = 1;
-      }
+  for (bool placed = true; placed;) {
+    placed = false;
+    for (size_t k = 1; k < K; ++k) {
+      if (e.used[k]) continue;
+      const auto sim = fit_sequence(runs[k], w[k], e.has_pose, e.world_from_cam);
+      if (!sim) continue;
+      e.world_from_run[k] = *sim;
+      e.used[k] = 1;
+      placed = true;
+      for (size_t i = 0; i < n; ++i)
+        if (!e.has_pose[i] && runs[k].has_pose[i]) {
+          e.world_from_cam[i] = mapped_pose(e.world_from_run[k], runs[k].world_from_cam[i]);
+          e.has_pose[i] = 1;
+        }
+    }
   }
-  e.initial_objective = e.objective = pose_ensemble_objective(runs, e.has_pose, e.world_from_cam, e.world_from_run, opt);
+  e.initial_objective = e.objective = pose_ensemble_objective(runs, e.has_pose, e.world_from_cam, e.world_from_run, opt, e.used);
 
   std::vector<Eigen::Matrix3d> rotations;
   std::vector<double> weights;
   for (int it = 0; it < opt.max_iterations; ++it) {
     // The sequences given the global poses (run 0 is the gauge).
     std::vector<Similarity3d> sims = e.world_from_run;
-    for (size_t k = 1; k < K; ++k) sims[k] = fit_sequence(runs[k], w[k], e.has_pose, e.world_from_cam, int(k));
+    for (size_t k = 1; k < K; ++k)
+      if (e.used[k]) sims[k] = *fit_sequence(runs[k], w[k], e.has_pose, e.world_from_cam);  // shares what it did
     // The images given the sequences.
     std::vector<Rigid3d> global = e.world_from_cam;
     for (size_t i = 0; i < n; ++i) {
@@ -157,7 +171,7 @@ PoseEnsemble solve_pose_ensemble(const std::vector<EnsembleRun>& runs, const Pos
       Eigen::Vector3d centre = Eigen::Vector3d::Zero();
       double total = 0;
       for (size_t k = 0; k < K; ++k) {
-        if (!runs[k].has_pose[i]) continue;
+        if (!e.used[k] || !runs[k].has_pose[i]) continue;
         const Rigid3d m = mapped_pose(sims[k], runs[k].world_from_cam[i]);
         rotations.push_back(m.rotation);
         weights.push_back(w[k][i]);
@@ -166,7 +180,7 @@ PoseEnsemble solve_pose_ensemble(const std::vector<EnsembleRun>& runs, const Pos
       }
       global[i] = {weighted_rotation_mean(rotations, weights), centre / total};
     }
-    const double f = pose_ensemble_objective(runs, e.has_pose, global, sims, opt);
+    const double f = pose_ensemble_objective(runs, e.has_pose, global, sims, opt, e.used);
     const bool lower = f <= e.objective;
     const bool small = !(e.objective - f > opt.relative_tolerance * e.objective);
     if (lower) {

@@ -16,6 +16,10 @@
 // (the weighted geodesic mean of R'_k R_ki and the weighted mean of the mapped
 // centres). Stops when a step no longer lowers the objective (the last step is
 // kept only if it did not raise it) or at the iteration cap.
+//
+// A run that shares no posed image with run 0 and the runs placed so far
+// (e.g. PnP failed for most of its images) cannot be placed: it is left out
+// (`used` false) and its images take part only through the other runs.
 #include <vector>
 
 #include "pipeline/geometry/camera.h"
@@ -41,6 +45,7 @@ struct PoseEnsemble {
   std::vector<char> has_pose;              // posed in at least one run
   std::vector<Rigid3d> world_from_cam;     // the global poses (identity where !has_pose)
   std::vector<Similarity3d> world_from_run;  // per run: its world into the ensemble's; [0] the identity
+  std::vector<char> used;                  // per run: placed (run 0 always); a run left out has the identity
   int iterations = 0;                      // alternations that were kept
   bool converged = false;                  // stopped by the tolerance, not the cap
   double initial_objective = 0;            // after the initialisation
@@ -51,15 +56,14 @@ struct PoseEnsemble {
 double ensemble_weight(int depth, int max_depth, double decay);
 
 // Throws r3::Error when there are no runs, the runs disagree on the image count,
-// a posed image has a negative depth or a non-finite pose, or a run shares no
-// posed image with the runs before it (its similarity cannot be initialised).
-// One run: its poses returned unchanged (the identity similarity, 0 iterations).
+// or a posed image has a negative depth or a non-finite pose. One run: its poses returned unchanged (the identity similarity, 0 iterations).
 PoseEnsemble solve_pose_ensemble(const std::vector<EnsembleRun>& runs, const PoseEnsembleOptions& options = {});
 
 // The objective at given global poses and similarities (only terms where both
-// the run and the global pose exist).
+// the run and the global pose exist, and only the runs `used` marks; empty: all).
 double pose_ensemble_objective(const std::vector<EnsembleRun>& runs, const std::vector<char>& has_pose,
                                const std::vector<Rigid3d>& world_from_cam,
-                               const std::vector<Similarity3d>& world_from_run, const PoseEnsembleOptions& options = {});
+                               const std::vector<Similarity3d>& world_from_run, const PoseEnsembleOptions& options = {},
+                               const std::vector<char>& used = {});
 
 }  // namespace r3

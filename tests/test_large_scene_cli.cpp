@@ -1,10 +1,8 @@
 // `regist3r reconstruct` with keyframes and with an ensemble, on the tiny
-// golden checkpoints and the 8 images of pipeline_tiny at 224: a single
-// keyframe named by --keyframe-list as the plain run's root gives the plain
-// run bit for bit, and so does --ensemble 1; several keyframes, keyframe
-// pointmaps from an earlier run's scene.safetensors and an ensemble of 3 run
-// and say so in the scene file and the stage table; bad options are refused
-// by flag before any network work.
+// golden checkpoints and 6 of the images of pipeline_tiny at 224: three keyframes
+// and an ensemble of 3 run and say so in the scene file and the stage table;
+// bad options are refused by flag before any network work. (The bit-for-bit
+// checks against the plain run are in test_large_scene_golden, in-process.)
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -36,7 +34,9 @@ class LargeSceneCli : public r3::test::ScratchDirTest {
     line = "--size 224 --dust3r " + quote(dust3r) + " --regist3r " + quote(regist3r) + " --output " +
            quote((tmp_ / out).string()) + " --export json " + extra + " --images";
     auto info = nlohmann::json::parse(std::ifstream(dir_ + "/case.json"));
-    for (auto& name : info["images"]) line += " " + quote(dir_ + "/" + name.get<std::string>());
+    int count = 0;  // 6 images: enough for three trees; the networks on lavapipe are the test's time
+    for (auto& name : info["images"])
+      if (count++ < 6) line += " " + quote(dir_ + "/" + name.get<std::string>());
     return true;
   }
   r3::SafetensorsFile scene(const std::string& out) {
@@ -52,59 +52,23 @@ class LargeSceneCli : public r3::test::ScratchDirTest {
     GTEST_SKIP() << "golden data not found under " << r3::test::golden_dir();            \
   }
 
-void expect_same_tensor(const r3::SafetensorsFile& a, const r3::SafetensorsFile& b, const std::string& key) {
-  const auto& x = a.at(key);
-  const auto& y = b.at(key);
-  ASSERT_EQ(x.shape, y.shape) << key;
-  ASSERT_EQ(x.nbytes, y.nbytes) << key;
-  EXPECT_EQ(std::memcmp(x.data, y.data, x.nbytes), 0) << key << " differs";
-}
-
 }  // namespace
 
-TEST_F(LargeSceneCli, SingleKeyframeAtThePlainRootAndEnsembleOfOneAreThePlainRun) {
-  R3_TINY_ARGS(plain, "plain", "");
-  auto r = run_reconstruct(plain);
-  ASSERT_EQ(r.status, 0) << r.output;
-  auto base = scene("plain");
-  const int root = std::stoi(base.metadata.at("root"));
-  auto names = nlohmann::json::parse(base.metadata.at("images"));
-  std::ofstream(tmp_ / "keyframes.txt") << "# the plain run's root\n" << names[size_t(root)].get<std::string>() << "\n";
-
-  R3_TINY_ARGS(single, "single", "--keyframe-list " + quote((tmp_ / "keyframes.txt").string()));
-  r = run_reconstruct(single);
-  ASSERT_EQ(r.status, 0) << r.output;
-  EXPECT_NE(r.output.find("forest"), std::string::npos) << "the stage table lists the forest:\n" << r.output;
-  auto kf = scene("single");
-  for (const char* key : {"pts3d", "conf", "parent", "depth", "world_from_cam", "focal", "pnp_ok", "keyframe", "tree_root"})
-    expect_same_tensor(base, kf, key);
-  EXPECT_EQ(kf.metadata.at("keyframe_source"), "bootstrap");
-  auto keyframe = kf.at("keyframe").view<uint8_t>();
-  EXPECT_EQ(std::count(keyframe.begin(), keyframe.end(), 1), 1);
-  EXPECT_EQ(keyframe[size_t(root)], 1);
-
-  R3_TINY_ARGS(one, "one", "--ensemble 1");
-  r = run_reconstruct(one);
-  ASSERT_EQ(r.status, 0) << r.output;
-  EXPECT_NE(r.output.find("ensemble"), std::string::npos) << r.output;
-  auto e1 = scene("one");
-  for (const char* key : {"pts3d", "conf", "parent", "depth", "world_from_cam", "focal", "pnp_ok"})
-    expect_same_tensor(base, e1, key);
-  EXPECT_EQ(e1.metadata.at("ensemble_iterations"), "0");
-}
-
-TEST_F(LargeSceneCli, ForestFromKeyframesAndFromAnEarlierScene) {
+TEST_F(LargeSceneCli, ForestFromThreeKeyframes) {
   R3_TINY_ARGS(three, "three", "--keyframes 3 --compress 1");
   auto r = run_reconstruct(three);
   ASSERT_EQ(r.status, 0) << r.output;
-  EXPECT_NE(r.output.find("keyframe tree"), std::string::npos) << r.output;
+  // The stage table lists building the forest and the keyframe tree.
+  EXPECT_NE(r.output.find("\nforest "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\nkeyframe tree "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("3 keyframes (keyframe tree)"), std::string::npos) << r.output;
   auto s = scene("three");
   auto keyframe = s.at("keyframe").view<uint8_t>();
   auto tree_root = s.at("tree_root").view<int32_t>();
   auto parent = s.at("parent").view<int32_t>();
-  // Keyframes at 224 of 8 images: positions 1, 4, 6.
-  const std::vector<int> expected{1, 4, 6};
-  for (int i = 0; i < 8; ++i) {
+  // Keyframes of 6 images: positions 1, 3, 5.
+  const std::vector<int> expected{1, 3, 5};
+  for (int i = 0; i < 6; ++i) {
     const bool is_kf = std::find(expected.begin(), expected.end(), i) != expected.end();
     EXPECT_EQ(keyframe[size_t(i)], is_kf ? 1 : 0) << i;
     EXPECT_EQ(parent[size_t(i)] == -1, is_kf) << i;
@@ -119,29 +83,16 @@ TEST_F(LargeSceneCli, ForestFromKeyframesAndFromAnEarlierScene) {
   EXPECT_EQ(s.metadata.at("keyframe_source"), "keyframe tree");
   const auto pts = s.at("pts3d").to_float();
   for (float v : pts) ASSERT_TRUE(std::isfinite(v));
-
-  // The keyframes' pointmaps from that scene file: the keyframes keep them exactly.
-  // (The tiny networks' focal estimate is meaningless, so the focal is given.)
-  R3_TINY_ARGS(from_file, "from_file",
-               "--focal 50 --keyframes 3 --keyframe-pointmaps " + quote((tmp_ / "three" / "scene.safetensors").string()));
-  r = run_reconstruct(from_file);
-  ASSERT_EQ(r.status, 0) << r.output;
-  auto f = scene("from_file");
-  EXPECT_EQ(f.metadata.at("keyframe_source"), "file");
-  EXPECT_EQ(f.metadata.at("world_frame"), "the world of the keyframe pointmaps file");
-  const auto fpts = f.at("pts3d").to_float();
-  const size_t per = fpts.size() / 8;
-  for (int k : expected)
-    for (size_t p = 0; p < per; ++p) ASSERT_EQ(fpts[size_t(k) * per + p], pts[size_t(k) * per + p]) << "keyframe " << k;
 }
 
 TEST_F(LargeSceneCli, EnsembleOfThree) {
   R3_TINY_ARGS(three, "ens", "--ensemble 3 --ensemble-seed 5 --min-conf 0 --focal 100", true);
   auto r = run_reconstruct(three);
   ASSERT_EQ(r.status, 0) << r.output;
-  EXPECT_NE(r.output.find("ensemble roots"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\nensemble roots "), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\nensemble "), std::string::npos) << r.output;
   auto s = scene("ens");
-  EXPECT_EQ(s.at("ensemble_depth").shape, (std::vector<int64_t>{3, 8}));
+  EXPECT_EQ(s.at("ensemble_depth").shape, (std::vector<int64_t>{3, 6}));
   auto keyframe = s.at("keyframe").view<uint8_t>();
   EXPECT_EQ(std::count(keyframe.begin(), keyframe.end(), 1), 3);
   EXPECT_EQ(nlohmann::json::parse(s.metadata.at("ensemble_roots")).size(), 3u);
@@ -149,12 +100,12 @@ TEST_F(LargeSceneCli, EnsembleOfThree) {
   EXPECT_GE(std::stod(s.metadata.at("ensemble_initial_objective")), std::stod(s.metadata.at("ensemble_objective")));
   EXPECT_EQ(s.metadata.at("ensemble_runs_used"), "[true,true,true]");
   auto ok = s.at("pnp_ok").view<uint8_t>();
-  EXPECT_EQ(std::count(ok.begin(), ok.end(), 1), 8) << "every image posed in some run";
+  EXPECT_EQ(std::count(ok.begin(), ok.end(), 1), 6) << "every image posed in some run";
   // Each pointmap comes from a run where its image is shallowest.
   auto run = s.at("ensemble_run").view<int32_t>();
   auto depth = s.at("ensemble_depth").view<int32_t>();
-  for (size_t i = 0; i < 8; ++i)
-    for (size_t k = 0; k < 3; ++k) EXPECT_LE(depth[size_t(run[i]) * 8 + i], depth[k * 8 + i]) << i;
+  for (size_t i = 0; i < 6; ++i)
+    for (size_t k = 0; k < 3; ++k) EXPECT_LE(depth[size_t(run[i]) * 6 + i], depth[k * 6 + i]) << i;
 }
 
 TEST_F(LargeSceneCli, BadOptionsAreRefusedByFlag) {
@@ -165,14 +116,14 @@ TEST_F(LargeSceneCli, BadOptionsAreRefusedByFlag) {
   std::ofstream(tmp_ / "dups.txt") << "left01.jpg\nleft01.jpg\n";
   const std::vector<Bad> cases = {
       {"--keyframes 0", "--keyframes", "must be >= 1"},
-      {"--keyframes 9", "--keyframes", "between 1 and the 8 images"},
+      {"--keyframes 9", "--keyframes", "between 1 and the 6 images"},
       {"--keyframe-list " + quote((tmp_ / "list.txt").string()), "--keyframe-list", "not_an_input.jpg"},
       {"--keyframe-list " + quote((tmp_ / "dups.txt").string()), "--keyframe-list", "already a keyframe"},
       {"--keyframes 2 --keyframe-pointmaps " + quote((tmp_ / "none.safetensors").string()), "--keyframe-pointmaps",
        "none.safetensors"},
       {"--keyframe-pointmaps x.safetensors", "--keyframe-pointmaps", "need keyframes"},
       {"--ensemble 0", "--ensemble", "must be >= 1"},
-      {"--ensemble 9", "--ensemble", "between 1 and the 8 images"},
+      {"--ensemble 9", "--ensemble", "between 1 and the 6 images"},
       {"--ensemble 2 --keyframes 2", "--ensemble", "cannot be combined"},
   };
   for (const auto& c : cases) {

@@ -2,7 +2,8 @@
 // The registration tree of Regist3R (regist3r/utils.py: MST / SPT and depth
 // compression): every image is registered from its parent, starting at the root.
 // Distance = 1 - affinity. MST = SciPy's Kruskal semantics, SPT = the official
-// dense Dijkstra; then K passes of depth compression.
+// dense Dijkstra; then K passes of depth compression. The spanning part is the
+// one-root case of the keyframe forest (registration_forest.h).
 //
 // Deviations from the official code, all chosen so that one tree always spans
 // every image:

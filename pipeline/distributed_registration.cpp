@@ -75,22 +75,23 @@ int RegistrationWorkers::count() const {
 }
 
 int register_distributed(RegistrationWorkers& workers, const std::vector<PreprocessedImage>& images,
-                         const EncodedImages& encoded, const RegistrationTree& tree, const ReconstructionOptions& opt,
+                         const EncodedImages& encoded, const RegistrationForest& tree, const ReconstructionOptions& opt,
                          int batch, const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved,
                          Progress& progress) {
   if (workers.devices.empty()) throw Error("register_distributed: no device");
   const int W = workers.count();
   size_t to_register = 0;
   for (size_t d = 1; d < tree.levels.size(); ++d) to_register += tree.levels[d].size();
-  workers.registered.assign(size_t(W), 0);
+  // Summed over every call of a run (a keyframe tree, then its forest; the runs of an ensemble).
+  if (workers.registered.size() != size_t(W)) workers.registered.assign(size_t(W), 0);
   if (W == 1) {
-    workers.registered[0] = int(to_register);
+    workers.registered[0] += int(to_register);
     return register_with_regist3r(*workers.devices[0], images, encoded, tree, opt, batch, flops, maps, flops_saved,
                                   progress);
   }
   progress.begin("Regist3R", to_register);
   const SubtreeSplit split = split_into_subtrees(tree.parent, tree.levels, W);
-  for (int w = 0; w < W; ++w) workers.registered[size_t(w)] = int(split.nodes[size_t(w)].size());
+  for (int w = 0; w < W; ++w) workers.registered[size_t(w)] += int(split.nodes[size_t(w)].size());
   workers.registered[0] += int(split.shared.size());
   int encodings = 0;
   // Down to the split on worker 0.

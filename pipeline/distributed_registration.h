@@ -24,7 +24,8 @@ struct RegistrationWorkers {
   // Devices here, then ranks 1.. of the job.
   int count() const;
   // Filled by register_distributed: the images each worker registered (in
-  // count() order; worker 0's include the levels above the split).
+  // count() order; worker 0's include the levels above the split), summed
+  // over the calls of a run.
   std::vector<int> registered;
 };
 
@@ -32,7 +33,7 @@ struct RegistrationWorkers {
 // exactly register_with_regist3r). A failure on any worker is rethrown here,
 // naming the device or rank.
 int register_distributed(RegistrationWorkers& workers, const std::vector<PreprocessedImage>& images,
-                         const EncodedImages& encoded, const RegistrationTree& tree,
+                         const EncodedImages& encoded, const RegistrationForest& tree,
                          const ReconstructionOptions& options, int batch, const StageFlops& flops,
                          RegisteredPointmaps& maps, double& flops_saved, Progress& progress);
 

@@ -63,6 +63,8 @@ r3_test(test_alignment LIBS regist3r_geometry regist3r_architecture regist3r_che
 r3_test(test_pnp LIBS regist3r_geometry regist3r_evaluation regist3r_checkpoint)
 r3_test(test_export LIBS regist3r_export regist3r_evaluation)
 r3_test(test_metrics LIBS regist3r_evaluation)
+r3_test(test_point_registration LIBS regist3r_geometry)
+r3_test(test_eval_readers LIBS regist3r_evaluation)
 r3_test(test_scene_exports LIBS regist3r_export regist3r_evaluation)
 
 # pipeline/: the reconstruction end to end.
@@ -72,6 +74,7 @@ r3_test(test_reconstruct_cli CLI LIBS regist3r_pipeline)
 r3_test(test_options LIBS regist3r_pipeline regist3r_test_vulkan)
 r3_test(test_progress LIBS regist3r_pipeline)
 r3_test(test_export_cli CLI LIBS regist3r_pipeline)
+r3_test(test_eval_cli CLI LIBS regist3r_pipeline regist3r_evaluation)
 r3_test(test_viewer_browser CLI LIBS regist3r_pipeline)
 
 # The scene exports' read-back checks (tests/support/scene_files.h) run the Khronos

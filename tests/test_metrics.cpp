@@ -74,9 +74,9 @@ TEST(PoseMetrics, OneCameraRotatedFiveDegrees) {
   for (size_t k = 0; k < e.size(); ++k) {
     const int i = e.first[k], j = e.second[k];
     ASSERT_LT(i, j);
-    // Naive reference on the relative rotations R_j R_i^T.
-    const Eigen::Matrix3d rg = gt[j].rotation * gt[i].rotation.transpose();
-    const Eigen::Matrix3d rp = pred[j].rotation * pred[i].rotation.transpose();
+    // Naive reference on the relative rotations of E_i E_j^-1: R_i R_j^T.
+    const Eigen::Matrix3d rg = gt[i].rotation * gt[j].rotation.transpose();
+    const Eigen::Matrix3d rp = pred[i].rotation * pred[j].rotation.transpose();
     EXPECT_NEAR(e.rotation_deg[k], trace_angle_deg(rg, rp), 1e-5);
     if (i == bad || j == bad) {
       ++affected;
@@ -85,12 +85,12 @@ TEST(PoseMetrics, OneCameraRotatedFiveDegrees) {
       EXPECT_LT(e.rotation_deg[k], 1e-6);
       EXPECT_LT(e.translation_deg[k], 1e-6);
     }
-    // t_ij = R_j (c_i - c_j): unchanged when i is the rotated one, rotated by Rd when j is.
-    if (i == bad) {
+    // t_ij = R_i (c_j - c_i): unchanged when j is the rotated one, rotated by Rd when i is.
+    if (j == bad) {
       EXPECT_LT(e.translation_deg[k], 1e-6);
     }
-    if (j == bad) {
-      const Eigen::Vector3d tg = gt[j].rotation * (camera_center(gt[i]) - camera_center(gt[j]));
+    if (i == bad) {
+      const Eigen::Vector3d tg = gt[i].rotation * (camera_center(gt[j]) - camera_center(gt[i]));
       const double ang = std::acos(std::clamp(std::abs(tg.normalized().dot((Rd * tg).normalized())), 0.0, 1.0)) * 180 / kPi;
       EXPECT_NEAR(e.translation_deg[k], ang, 1e-5);
       EXPECT_LE(e.translation_deg[k], 5.0 + 1e-9);
@@ -163,6 +163,120 @@ TEST(PoseMetrics, TranslationSignAmbiguityAndInvalid) {
   EXPECT_EQ(f.rotation_deg[2], 180.0);  // (1,2)
   EXPECT_LT(f.rotation_deg[1], 1e-9);   // (0,2)
   EXPECT_THROW(relative_pose_errors(std::span<const Rigid3d>(gt).first(2), gt), Error);
+}
+
+// Independent reference of every pose metric: 4x4 matrices, E_i * E_j^-1 by a
+// general inverse, errors by acos, accuracies by counting.
+struct NaivePose {
+  std::vector<double> rot, trans;
+};
+NaivePose naive_pose_errors(const std::vector<Rigid3d>& pred, const std::vector<Rigid3d>& gt, const std::vector<bool>& ok) {
+  NaivePose out;
+  for (size_t i = 0; i < gt.size(); ++i)
+    for (size_t j = i + 1; j < gt.size(); ++j) {
+      if (!ok[i] || !ok[j] || !pred[i].matrix().allFinite() || !pred[j].matrix().allFinite()) {
+        out.rot.push_back(180);
+        out.trans.push_back(180);
+        continue;
+      }
+      const Eigen::Matrix4d g = gt[i].matrix() * gt[j].matrix().inverse();
+      const Eigen::Matrix4d p = pred[i].matrix() * pred[j].matrix().inverse();
+      out.rot.push_back(trace_angle_deg(g.topLeftCorner<3, 3>(), p.topLeftCorner<3, 3>()));
+      const Eigen::Vector3d tg = g.topRightCorner<3, 1>(), tp = p.topRightCorner<3, 1>();
+      const double th = std::acos(std::clamp(tg.dot(tp) / (tg.norm() * tp.norm()), -1.0, 1.0)) * 180 / kPi;
+      out.trans.push_back(std::min(th, 180 - th));
+    }
+  return out;
+}
+double naive_fraction(const std::vector<double>& v, double tau) {
+  double k = 0;
+  for (double x : v) k += x < tau;
+  return k / double(v.size());
+}
+
+TEST(PoseMetrics, EveryThresholdMatchesNaiveReferenceOnPerturbedPoses) {
+  // 7 cameras (21 pairs, odd), each perturbed by a different rotation (0..40 deg)
+  // and centre offset (6.3 k deg: no error lands on an integer mAA threshold),
+  // one with a NaN pose and one marked invalid.
+  const int n = 7;
+  const auto gt = gt_cams(n);
+  std::vector<Rigid3d> pred = gt;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g(0, 1);
+  for (int k = 0; k < n; ++k) {
+    const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    const Eigen::Matrix3d Rd = Eigen::AngleAxisd((6.3 * k) * kPi / 180, axis).toRotationMatrix();
+    const Eigen::Vector3d c = camera_center(gt[size_t(k)]) + 0.05 * k * Eigen::Vector3d(g(rng), g(rng), g(rng));
+    pred[size_t(k)].rotation = Rd * gt[size_t(k)].rotation;
+    pred[size_t(k)].translation = -(pred[size_t(k)].rotation * c);
+  }
+  pred[3].rotation(1, 1) = NAN;  // a NaN pose: a failure even without a mask
+  std::vector<bool> ok(size_t(n), true);
+  ok[5] = false;
+  const bool mask[n] = {true, true, true, true, true, false, true};
+  const NaivePose ref = naive_pose_errors(pred, gt, ok);
+  const RelativePoseErrors e = relative_pose_errors(pred, gt, mask);
+  ASSERT_EQ(e.size(), ref.rot.size());
+  for (size_t k = 0; k < e.size(); ++k) {
+    EXPECT_NEAR(e.rotation_deg[k], ref.rot[k], 1e-6) << "pair " << k;
+    EXPECT_NEAR(e.translation_deg[k], ref.trans[k], 1e-6) << "pair " << k;
+  }
+  EXPECT_EQ(e.num_failed, size_t(6 + 5));  // pairs with camera 3 or 5: 6 + 6 - 1
+  const PoseMetrics m = compute_pose_metrics(pred, gt, mask);
+  EXPECT_EQ(m.num_failed_pairs, 11u);
+  EXPECT_DOUBLE_EQ(m.rra5, naive_fraction(ref.rot, 5));
+  EXPECT_DOUBLE_EQ(m.rra10, naive_fraction(ref.rot, 10));
+  EXPECT_DOUBLE_EQ(m.rra15, naive_fraction(ref.rot, 15));
+  EXPECT_DOUBLE_EQ(m.rra30, naive_fraction(ref.rot, 30));
+  EXPECT_DOUBLE_EQ(m.rta5, naive_fraction(ref.trans, 5));
+  EXPECT_DOUBLE_EQ(m.rta10, naive_fraction(ref.trans, 10));
+  EXPECT_DOUBLE_EQ(m.rta15, naive_fraction(ref.trans, 15));
+  EXPECT_DOUBLE_EQ(m.rta30, naive_fraction(ref.trans, 30));
+  EXPECT_NEAR(m.maa30, numpy_style_maa(ref.rot, ref.trans, 30), 1e-12);
+  // The perturbations spread the errors over the thresholds: the metrics differ.
+  EXPECT_LT(m.rra5, m.rra30);
+  EXPECT_GT(m.rra30, 0.0);
+  EXPECT_LT(m.rra30, 1.0);
+}
+
+TEST(PoseMetrics, PureScalePredictionPassesAfterAlignment) {
+  const auto gt = gt_cams(5);
+  std::vector<Rigid3d> pred = gt;
+  for (auto& p : pred) p.translation *= 4.0;  // world scaled by 4 about the origin
+  const PoseMetrics m = compute_pose_metrics(pred, gt);
+  EXPECT_EQ(m.rra5, 1.0);
+  EXPECT_EQ(m.rta5, 1.0);
+  EXPECT_EQ(m.maa30, 1.0);
+  const AbsoluteTrajectoryError ate = absolute_trajectory_error(pred, gt);
+  EXPECT_LT(ate.rmse, 1e-9);
+  EXPECT_NEAR(ate.gt_from_pred.scale, 0.25, 1e-12);
+  EXPECT_EQ(ate.num_cameras, 5u);
+}
+
+TEST(PoseMetrics, AteOfAnOffsetNoSimilarityCanExplain) {
+  // Square of centres in z = 0; offsets +d, +d, -d, -d along z on (+-1, 0), (0, +-1):
+  // the cross-covariance gains nothing from them (rotation I, translation 0),
+  // while the predicted spread grows to 1 + d^2: Umeyama's scale is 1 / (1 + d^2)
+  // and the RMSE sqrt((s - 1)^2 + s^2 d^2) = d / sqrt(1 + d^2), exactly.
+  const double d = 0.125;
+  const Eigen::Vector3d centres[4] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}};
+  const double sign[4] = {1, 1, -1, -1};
+  std::vector<Rigid3d> gt(4), pred(4);
+  for (int k = 0; k < 4; ++k) {
+    gt[size_t(k)].translation = -centres[k];
+    pred[size_t(k)].translation = -(centres[k] + Eigen::Vector3d(0, 0, sign[k] * d));
+  }
+  const AbsoluteTrajectoryError ate = absolute_trajectory_error(pred, gt);
+  EXPECT_NEAR(ate.rmse, d / std::sqrt(1 + d * d), 1e-12);
+  EXPECT_NEAR(ate.gt_from_pred.scale, 1 / (1 + d * d), 1e-12);
+  EXPECT_LT((ate.gt_from_pred.rotation - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+  // A missing camera is left out of the RMSE and counted.
+  const bool mask[4] = {true, true, true, false};
+  const AbsoluteTrajectoryError part = absolute_trajectory_error(pred, gt, mask);
+  EXPECT_EQ(part.num_cameras, 3u);
+  EXPECT_EQ(part.num_invalid, 1u);
+  const bool one[4] = {true, false, false, false};
+  EXPECT_THROW(absolute_trajectory_error(pred, gt, one), Error);
 }
 
 // ---------------- point clouds ----------------

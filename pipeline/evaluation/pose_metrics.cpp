@@ -42,14 +42,20 @@ RelativePoseErrors relative_pose_errors(std::span<const Rigid3d> pred, std::span
     for (int j = i + 1; j < n; ++j) {
       e.first.push_back(i);
       e.second.push_back(j);
-      const bool valid = pred_valid.empty() || (pred_valid[size_t(i)] && pred_valid[size_t(j)]);
+      // A non-finite pose is a failure too, never a NaN that slips through a comparison.
+      auto ok = [&](int k) {
+        return (pred_valid.empty() || pred_valid[size_t(k)]) && pred[size_t(k)].rotation.allFinite() &&
+               pred[size_t(k)].translation.allFinite();
+      };
+      const bool valid = ok(i) && ok(j);
       if (!valid) {
         e.rotation_deg.push_back(180.0);
         e.translation_deg.push_back(180.0);
+        ++e.num_failed;
         continue;
       }
-      const Rigid3d rel_gt = gt[size_t(j)] * gt[size_t(i)].inverse();
-      const Rigid3d rel_pred = pred[size_t(j)] * pred[size_t(i)].inverse();
+      const Rigid3d rel_gt = gt[size_t(i)] * gt[size_t(j)].inverse();
+      const Rigid3d rel_pred = pred[size_t(i)] * pred[size_t(j)].inverse();
       e.rotation_deg.push_back(rotation_angle_deg(rel_gt.rotation, rel_pred.rotation));
       e.translation_deg.push_back(translation_angle_deg(rel_gt.translation, rel_pred.translation));
     }
@@ -92,14 +98,46 @@ PoseMetrics compute_pose_metrics(std::span<const Rigid3d> pred, std::span<const 
   const RelativePoseErrors e = relative_pose_errors(pred, gt, pred_valid);
   PoseMetrics m;
   m.num_pairs = e.size();
+  m.num_failed_pairs = e.num_failed;
   m.rra5 = relative_rotation_accuracy(e, 5);
+  m.rra10 = relative_rotation_accuracy(e, 10);
   m.rra15 = relative_rotation_accuracy(e, 15);
   m.rra30 = relative_rotation_accuracy(e, 30);
   m.rta5 = relative_translation_accuracy(e, 5);
+  m.rta10 = relative_translation_accuracy(e, 10);
   m.rta15 = relative_translation_accuracy(e, 15);
   m.rta30 = relative_translation_accuracy(e, 30);
   m.maa30 = mean_average_accuracy(e, 30);
   return m;
+}
+
+AbsoluteTrajectoryError absolute_trajectory_error(std::span<const Rigid3d> pred, std::span<const Rigid3d> gt,
+                                                  std::span<const bool> pred_valid) {
+  if (pred.size() != gt.size())
+    throw Error("absolute_trajectory_error: " + std::to_string(pred.size()) + " predicted vs " +
+                std::to_string(gt.size()) + " ground-truth poses");
+  if (!pred_valid.empty() && pred_valid.size() != pred.size())
+    throw Error("absolute_trajectory_error: validity mask size " + std::to_string(pred_valid.size()));
+  AbsoluteTrajectoryError ate;
+  std::vector<Eigen::Vector3d> src, dst;
+  for (size_t i = 0; i < pred.size(); ++i) {
+    const Eigen::Vector3d c = camera_center(pred[i]);
+    if ((!pred_valid.empty() && !pred_valid[i]) || !c.allFinite() || !pred[i].rotation.allFinite()) {
+      ++ate.num_invalid;
+      continue;
+    }
+    src.push_back(c);
+    dst.push_back(camera_center(gt[i]));
+  }
+  ate.num_cameras = src.size();
+  if (src.size() < 2)
+    throw Error("absolute_trajectory_error: " + std::to_string(src.size()) +
+                " valid predicted camera(s); the alignment needs at least 2");
+  ate.gt_from_pred = umeyama(src, dst);
+  double sum = 0;
+  for (size_t k = 0; k < src.size(); ++k) sum += (ate.gt_from_pred * src[k] - dst[k]).squaredNorm();
+  ate.rmse = std::sqrt(sum / double(src.size()));
+  return ate;
 }
 
 }  // namespace r3

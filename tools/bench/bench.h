@@ -7,4 +7,6 @@ namespace r3::bench {
 int run_kernel_bench(const std::vector<std::string>& argv);
 // `regist3r bench model ...`.
 int run_model_bench(const std::vector<std::string>& argv);
+// `regist3r bench eval ...`: point-cloud metrics at scale, k-d trees compared.
+int run_eval_bench(const std::vector<std::string>& argv);
 }  // namespace r3::bench

@@ -20,6 +20,9 @@ find_package(JPEG REQUIRED)  # libjpeg-turbo: strict JPEG decoding (pipeline/ima
 find_package(PNG REQUIRED)   # libpng: strict PNG decoding (pipeline/image)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(Threads REQUIRED)
+# nanoflann (header only, libnanoflann-dev): only `regist3r bench eval` uses it, to
+# time it against our k-d tree (pipeline/geometry/kd_tree3.h), which the metrics use.
+find_path(NANOFLANN_INCLUDE_DIR nanoflann.hpp REQUIRED)
 find_program(GLSLC glslc REQUIRED)
 
 # Golden data default: ../shared/golden beside the checkout (REGIST3R_GOLDEN_DIR overrides at run time).

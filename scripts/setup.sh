@@ -22,6 +22,7 @@ PACKAGES=(
   libpng-dev                       # PNG decoding through libpng directly, likewise
   libopencv-dev                    # WebP/TIFF/BMP decoding, image writing, PnP (SQPnP RANSAC)
   libstb-dev                       # stb_image_write for small image outputs
+  libnanoflann-dev                 # nanoflann (header only): `bench eval` times it against our k-d tree
   nlohmann-json3-dev               # JSON (safetensors headers, configs, cameras.json)
   libgtest-dev googletest          # unit tests
   colmap                           # tests read our COLMAP export back with `colmap model_analyzer`

@@ -124,6 +124,11 @@ TEST_F(EvalCli, OracleReconstructionScoresNearPerfectAgainstColmapGroundTruth) {
   EXPECT_LT(exact["point_cloud"]["completion_median"]["value"].get<double>(), 1e-5 * scene_.extent);
   EXPECT_EQ(exact["point_cloud"]["prediction_points"], 5 * 96 * 64);
 
+  // The exported points.ply as the predicted cloud (--pred-points): the same surface.
+  const auto ply = eval_json("--pred " + q("out") + " --gt " + q("gt_colmap") + " --pred-points " + q("out/points.ply"));
+  EXPECT_NE(ply["point_cloud"]["prediction_source"].get<std::string>().find("points.ply"), std::string::npos);
+  EXPECT_LT(ply["point_cloud"]["accuracy"]["value"].get<double>(), 1e-5 * scene_.extent);
+
   // Our COLMAP export as the prediction (another tool's model), cameras.json + PLY as the ground truth.
   const auto colmap = eval_json("--pred " + q("out/sparse/0") + " --gt " + q("gt.json") + " --points " + q("gt.ply"));
   expect_perfect_poses(colmap, 5, scene_.extent);

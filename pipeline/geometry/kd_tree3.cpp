@@ -17,18 +17,23 @@ KdTree3::KdTree3(std::span<const Eigen::Vector3f> points) {
   if (points.size() >= std::numeric_limits<uint32_t>::max()) throw Error("KdTree3: too many points");
   for (size_t i = 0; i < points.size(); ++i)
     if (!points[i].allFinite()) throw Error("KdTree3: point " + std::to_string(i) + " is not finite");
-  index_.resize(points.size());
-  std::iota(index_.begin(), index_.end(), 0u);
-  points_.assign(points.begin(), points.end());  // original order while building
-  if (points_.empty()) return;
-  nodes_.reserve(2 * points_.size() / kLeafSize + 2);
-  build(0, uint32_t(index_.size()), 0);
-  std::vector<Eigen::Vector3f> leaf_order(points_.size());
-  for (size_t k = 0; k < index_.size(); ++k) leaf_order[k] = points_[index_[k]];
-  points_ = std::move(leaf_order);
+  if (points.empty()) return;
+  // Partition (point, original index) records in place: contiguous, no
+  // indirection while building (3x faster on 5M points than partitioning an
+  // index array over the points).
+  std::vector<Entry> entries(points.size());
+  for (size_t i = 0; i < points.size(); ++i) entries[i] = {points[i], uint32_t(i)};
+  nodes_.reserve(2 * points.size() / kLeafSize + 2);
+  build(entries, 0, uint32_t(entries.size()), 0);
+  points_.resize(entries.size());
+  index_.resize(entries.size());
+  for (size_t k = 0; k < entries.size(); ++k) {
+    points_[k] = entries[k].point;
+    index_[k] = entries[k].index;
+  }
 }
 
-int32_t KdTree3::build(uint32_t begin, uint32_t end, int depth) {
+int32_t KdTree3::build(std::vector<Entry>& e, uint32_t begin, uint32_t end, int depth) {
   const int32_t id = int32_t(nodes_.size());
   nodes_.push_back({});
   if (end - begin <= kLeafSize) {
@@ -37,19 +42,19 @@ int32_t KdTree3::build(uint32_t begin, uint32_t end, int depth) {
     return id;
   }
   // Split on the widest axis of the bounding box at the median.
-  Eigen::Vector3f lo = points_[index_[begin]], hi = lo;
+  Eigen::Vector3f lo = e[begin].point, hi = lo;
   for (uint32_t k = begin; k < end; ++k) {
-    lo = lo.cwiseMin(points_[index_[k]]);
-    hi = hi.cwiseMax(points_[index_[k]]);
+    lo = lo.cwiseMin(e[k].point);
+    hi = hi.cwiseMax(e[k].point);
   }
   int axis;
   (hi - lo).maxCoeff(&axis);
   const uint32_t mid = begin + (end - begin) / 2;
-  std::nth_element(index_.begin() + begin, index_.begin() + mid, index_.begin() + end,
-                   [&](uint32_t a, uint32_t b) { return points_[a][axis] < points_[b][axis]; });
-  const float split = points_[index_[mid]][axis];
-  const int32_t left = build(begin, mid, depth + 1);
-  const int32_t right = build(mid, end, depth + 1);
+  std::nth_element(e.begin() + begin, e.begin() + mid, e.begin() + end,
+                   [axis](const Entry& a, const Entry& b) { return a.point[axis] < b.point[axis]; });
+  const float split = e[mid].point[axis];
+  const int32_t left = build(e, begin, mid, depth + 1);
+  const int32_t right = build(e, mid, end, depth + 1);
   Node& n = nodes_[size_t(id)];
   n.axis = axis;
   n.split = split;

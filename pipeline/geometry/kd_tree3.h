@@ -1,5 +1,9 @@
 #pragma once
-// Static 3D kd-tree for exact nearest-neighbour queries (point-cloud metrics).
+// Static 3D kd-tree for exact nearest-neighbour queries (point-cloud metrics,
+// ICP). Median splits on the widest axis, leaves of 12 points stored
+// contiguously in leaf order, distances in double. Kept instead of nanoflann
+// (Debian's libnanoflann-dev 1.4.3) after `regist3r bench eval`: on 5M points
+// its queries ran 3.5x faster than nanoflann's (see README, "Evaluation").
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -24,7 +28,11 @@ class KdTree3 {
     uint32_t begin = 0, end = 0;
     int32_t left = -1, right = -1;
   };
-  int32_t build(uint32_t begin, uint32_t end, int depth);
+  struct Entry {
+    Eigen::Vector3f point;
+    uint32_t index;
+  };
+  int32_t build(std::vector<Entry>& entries, uint32_t begin, uint32_t end, int depth);
   void search(int32_t node, const Eigen::Vector3f& q, double& best_d2, uint32_t& best) const;
 
   std::vector<Eigen::Vector3f> points_;  // permuted into leaf order

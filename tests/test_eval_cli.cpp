@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "pipeline/evaluation/seven_scenes_reader.h"
+#include "pipeline/evaluation/synthetic_scene.h"
 #include "pipeline/export/export_cameras_json.h"
 #include "pipeline/export/export_colmap.h"
 #include "pipeline/export/export_ply.h"
@@ -33,8 +34,8 @@ class EvalCli : public test::ScratchDirTest {
   // The oracle reconstruction in tmp_/out, its ground truth (the scene's own
   // world, not the root camera's frame) as COLMAP text in tmp_/gt_colmap
   // (points3D: the exact surface points of every pixel), as tmp_/gt.json + tmp_/gt.ply.
-  void write_scene(int n, int failing = -1) {
-    scene_ = test::make_oracle_scene(n, 96, 64, 80.0);
+  void write_scene(int n, int failing = -1, double focal = 80.0) {
+    scene_ = test::make_oracle_scene(n, 96, 64, focal);
     Progress progress(true);
     ReconstructionOptions opt;
     if (failing >= 0) scene_.rec.conf[size_t(failing)].assign(scene_.rec.conf[size_t(failing)].size(), 1.5f);
@@ -49,7 +50,7 @@ class EvalCli : public test::ScratchDirTest {
     for (int i = 0; i < n; ++i) {
       RegisteredImage im;
       im.name = "VIEW" + std::to_string(i) + ".JPG";  // other case and extension than ours: matched by stem
-      im.camera = PinholeCamera::from_focal(96, 64, 80.0);
+      im.camera = PinholeCamera::from_focal(96, 64, focal);
       im.cam_from_world = scene_.world_from_cam[size_t(i)].inverse();
       images.push_back(im);
       const auto& pts = scene_.rec.pts3d[size_t(i)];
@@ -154,15 +155,27 @@ TEST_F(EvalCli, PnpFailureIsAFailureInEveryMetric) {
 }
 
 TEST_F(EvalCli, SevenScenesSequenceGroundTruth) {
-  // The oracle cameras as a 7-Scenes sequence: poses, and depth maps of a
-  // fronto-parallel wall are not needed for poses (--no-points).
-  write_scene(4);
+  // The oracle cameras as a 7-Scenes sequence: their poses, and depth maps
+  // rendered exactly at 640x480 with the dataset's nominal intrinsics, in
+  // millimetres (the back-projection's units are metres, the scene's units).
+  // Focal 100 at 96x64 sees less than the Kinect's 585 at 640x480 (half-angle
+  // tangents 0.48 < 0.55 and 0.32 < 0.41): every predicted point has reference
+  // points around it.
+  write_scene(4, -1, 100.0);
   fs::create_directories(tmp_ / "seq");
-  for (int i = 0; i < 4; ++i)
-    write_seven_scenes_pose((tmp_ / "seq" / ("frame-00000" + std::to_string(i) + ".pose.txt")).string(),
-                            scene_.world_from_cam[size_t(i)]);
-  // Our prediction is named view<i>; rename the predicted images to the
-  // dataset's colour names by giving the COLMAP model's names: rewrite images.txt.
+  const SyntheticScene room = SyntheticScene::make_default();
+  const PinholeCamera kinect{640, 480, 585, 585, 320, 240};
+  for (int i = 0; i < 4; ++i) {
+    const std::string stem = (tmp_ / "seq" / ("frame-00000" + std::to_string(i))).string();
+    write_seven_scenes_pose(stem + ".pose.txt", scene_.world_from_cam[size_t(i)]);
+    const SyntheticView view = render_synthetic_view(room, kinect, scene_.world_from_cam[size_t(i)]);
+    cv::Mat depth(480, 640, CV_16UC1);
+    for (int p = 0; p < 640 * 480; ++p) depth.at<uint16_t>(p / 640, p % 640) = uint16_t(std::lround(view.depth[size_t(p)] * 1000));
+    depth.at<uint16_t>(0, 0) = kSevenScenesInvalidDepth;
+    ASSERT_TRUE(cv::imwrite(stem + ".depth.png", depth));
+  }
+  // Our prediction is named view<i>: the same model under the dataset's colour
+  // names (as another tool's COLMAP model would be): rewrite images.txt.
   const std::string images_txt = (tmp_ / "out/sparse/0/images.txt").string();
   std::ifstream in(images_txt);
   std::string text((std::istreambuf_iterator<char>(in)), {});
@@ -175,9 +188,25 @@ TEST_F(EvalCli, SevenScenesSequenceGroundTruth) {
   std::ofstream(tmp_ / "pred_colmap/images.txt") << text;
   fs::copy_file(tmp_ / "out/sparse/0/cameras.txt", tmp_ / "pred_colmap/cameras.txt");
   fs::copy_file(tmp_ / "out/sparse/0/points3D.txt", tmp_ / "pred_colmap/points3D.txt");
-  const auto j = eval_json("--pred " + q("pred_colmap") + " --gt " + q("seq") + " --gt-format 7scenes --no-points");
+  const auto j = eval_json("--pred " + q("pred_colmap") + " --gt " + q("seq") + " --depth-stride 4");
   expect_perfect_poses(j, 4, scene_.extent);
   EXPECT_EQ(j["ground_truth"]["format"], "7scenes");
+  const auto& pc = j["point_cloud"];
+  ASSERT_FALSE(pc.contains("skipped")) << pc.dump();
+  EXPECT_EQ(pc["depth_stride"], 4);
+  EXPECT_EQ(pc["ground_truth_points_raw"], 4 * (160 * 120 - 1));
+  // The predicted points (96x64 per view) lie on the depth cloud's surfaces
+  // up to its millimetre rounding and the two voxel grids' centroids (measured
+  // Acc 4.3 mm, median 3.2 mm; a unit slip, mm for m, would be metres). The
+  // reference sees more than the prediction (wider field of view): Comp is
+  // large in the mean (measured 0.136) but small in the median (0.020).
+  EXPECT_LT(pc["accuracy"]["value"].get<double>(), 0.01);
+  EXPECT_LT(pc["accuracy_median"]["value"].get<double>(), 0.01);
+  EXPECT_LT(pc["completion_median"]["value"].get<double>(), 0.04);
+  EXPECT_GT(pc["completion"]["value"].get<double>(), 3 * pc["accuracy"]["value"].get<double>());
+  // ICP, started from the exact camera alignment, stays within a few millimetres of it.
+  for (int k = 0; k < 3; ++k)
+    EXPECT_NEAR(pc["alignment"]["translation"][k].get<double>(), pc["camera_alignment"]["translation"][k].get<double>(), 0.01);
 }
 
 TEST_F(EvalCli, HelpAndBadCommandLines) {

@@ -79,7 +79,13 @@ class EvalCli : public test::ScratchDirTest {
     return nlohmann::json::parse(in);
   }
 
-  std::string q(const std::string& rel) const { return "'" + (tmp_ / rel).string() + "'"; }
+  // The quoted path of `rel` (appended, not "'" + path: GCC 12 warns falsely, -Wrestrict, on that form).
+  std::string q(const std::string& rel) const {
+    std::string quoted = "'";
+    quoted += (tmp_ / rel).string();
+    quoted += "'";
+    return quoted;
+  }
   test::OracleScene scene_;
 };
 

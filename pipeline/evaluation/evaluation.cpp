@@ -117,6 +117,10 @@ void evaluate_cloud(const Prediction& pred, const GroundTruth& gt, const Evaluat
   for (size_t i = 0; i < gt_points.size(); ++i)
     if (!gt_points[i].allFinite()) throw Error(gt.cloud.description + ": point " + std::to_string(i) + " is not finite");
   c.gt_diagonal = bbox_diagonal(gt_points);
+  if (!(c.gt_diagonal > 0)) {
+    c.skipped = "the ground-truth cloud has no extent (all its points are equal)";
+    return;
+  }
   c.voxel_size = opt.voxel_size < 0 ? 0 : opt.voxel_size > 0 ? opt.voxel_size : c.gt_diagonal / 500;
   c.camera_alignment = r.ate->gt_from_pred;
   // The prediction in the ground-truth frame, so that one voxel size fits both.
@@ -131,7 +135,6 @@ void evaluate_cloud(const Prediction& pred, const GroundTruth& gt, const Evaluat
   c.icp_options.max_iterations = opt.icp_iterations;
   c.icp_options.tolerance = opt.icp_tolerance;
   c.icp_options.estimate_scale = false;
-  if (!(c.icp_options.max_distance > 0)) c.icp_options.max_distance = 1;  // a single-point cloud
   c.icp = icp_point_to_point(pred_points, gt_points, Similarity3d{}, c.icp_options);
   for (auto& p : pred_points) p = (c.icp.target_from_source * p.cast<double>()).cast<float>();
   // Report the whole transform: refinement after the camera alignment.

@@ -12,8 +12,9 @@
 //   translation err angle between t_ij_gt and t_ij_pred, degrees; with the
 //                   reference's sign ambiguity (acos |cos|, so in [0, 90]);
 //                   a zero-length translation gives 90 (the reference's
-//                   0/(0+eps) normalisation); a failed (invalid) prediction
-//                   gives 180 for both errors.
+//                   0/(0+eps) normalisation); a failed prediction (marked
+//                   invalid, or a pose with a NaN or infinity) gives 180 for
+//                   both errors.
 // These are invariant to a similarity transform of the predicted world.
 //   ATE     = RMSE of the camera centres after the similarity (Umeyama with
 //             scale) that best maps the predicted centres onto the ground

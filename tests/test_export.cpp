@@ -187,6 +187,31 @@ TEST(Ply, RoundTrip) {
   EXPECT_THROW(write_ply(tmp / "no_such_dir/x.ply", cloud), Error);
 }
 
+// Reference scans (DTU STL, laser scans) come with double coordinates, normals
+// and a face element after the vertices: read as float, the rest skipped.
+TEST(Ply, DoubleCoordinatesAndExtraPropertiesOfReferenceScans) {
+  TempDir tmp;
+  const double xyz[3][3] = {{1.25, -2.5, 1e3 + 0.125}, {0.1, 0.2, 0.3}, {-7, 8, 9.5}};
+  std::ofstream f(tmp / "scan.ply", std::ios::binary);
+  f << "ply\nformat binary_little_endian 1.0\ncomment scan\nelement vertex 3\nproperty double x\nproperty double y\n"
+       "property double z\nproperty float nx\nproperty float ny\nproperty float nz\nproperty uchar red\n"
+       "property uchar green\nproperty uchar blue\nproperty uchar alpha\nelement face 0\n"
+       "property list uchar int vertex_indices\nend_header\n";
+  for (const auto& p : xyz) {
+    f.write(reinterpret_cast<const char*>(p), 24);
+    const float n[3] = {0, 0, 1};
+    f.write(reinterpret_cast<const char*>(n), 12);
+    const uint8_t c[4] = {10, 20, 30, 255};
+    f.write(reinterpret_cast<const char*>(c), 4);
+  }
+  f.close();
+  const PointCloud back = read_ply(tmp / "scan.ply");
+  ASSERT_EQ(back.size(), 3u);
+  for (int i = 0; i < 3; ++i)
+    for (int k = 0; k < 3; ++k) EXPECT_EQ(back.xyz[size_t(i)][k], float(xyz[i][k]));
+  EXPECT_EQ(back.rgb[2], (std::array<uint8_t, 3>{10, 20, 30}));
+}
+
 // ---------------- COLMAP ----------------
 
 void expect_models_equal(const ColmapModel& a, const ColmapModel& b) {

@@ -40,7 +40,7 @@ const FlagSet<EvalSettings>& eval_flags() {
        Flag{"gt-format", "F", "auto", "the ground truth's format: auto, colmap, cameras-json, 7scenes or dtu",
             [](EvalSettings& s, const std::string& v) { s.gt_format = v; }, "gt_format"},
        Flag{"points", "GT_CLOUD.ply", "",
-            "reference point cloud (binary little-endian PLY) instead of the ground truth's own (COLMAP points3D, "
+            "reference point cloud (binary little-endian PLY, float or double x, y, z) instead of the ground truth's own (COLMAP points3D, "
             "DTU STL, 7-Scenes depth maps)",
             [](EvalSettings& s, const std::string& v) { s.points = v; }},
        Flag{"pred-points", "CLOUD.ply", "",

@@ -109,8 +109,17 @@ PointCloud read_ply(const std::string& path) {
       }
     return nullptr;
   };
-  const Prop *px = find("x", "float"), *py = find("y", "float"), *pz = find("z", "float");
-  if (!px || !py || !pz) throw Error(path + ": vertex needs float x, y, z");
+  // Coordinates may be float or double (reference scans often are double); read as float.
+  auto find_coord = [&](const std::string& name) -> const Prop* {
+    for (auto& p : props)
+      if (p.name == name) {
+        if (p.type == "double" || p.type == "float64") return &p;
+        return find(name, "float");
+      }
+    return nullptr;
+  };
+  const Prop *px = find_coord("x"), *py = find_coord("y"), *pz = find_coord("z");
+  if (!px || !py || !pz) throw Error(path + ": vertex needs float or double x, y, z");
   const Prop *pr = find("red", "uchar"), *pg = find("green", "uchar"), *pb = find("blue", "uchar");
   const Prop* pc = find("confidence", "float");
 
@@ -127,7 +136,16 @@ PointCloud read_ply(const std::string& path) {
   cloud.rgb.resize(count);
   if (pc) cloud.conf.resize(count);
   std::vector<char> rec(stride);
-  auto get_f = [&](const Prop* p) { float v; std::memcpy(&v, rec.data() + p->offset, 4); return v; };
+  auto get_f = [&](const Prop* p) {
+    if (p->type == "double" || p->type == "float64") {
+      double d;
+      std::memcpy(&d, rec.data() + p->offset, 8);
+      return float(d);
+    }
+    float v;
+    std::memcpy(&v, rec.data() + p->offset, 4);
+    return v;
+  };
   auto get_u8 = [&](const Prop* p) { return uint8_t(rec[p->offset]); };
   for (size_t i = 0; i < count; ++i) {
     if (!f.read(rec.data(), std::streamsize(stride))) throw Error(path + ": truncated vertex data");

@@ -9,4 +9,6 @@ int run_kernel_bench(const std::vector<std::string>& argv);
 int run_model_bench(const std::vector<std::string>& argv);
 // `regist3r bench scale ...`: reconstruct on growing collections, time and peak RSS.
 int run_scale_bench(const std::vector<std::string>& argv);
+// `regist3r bench eval ...`: point-cloud metrics at scale, k-d trees compared.
+int run_eval_bench(const std::vector<std::string>& argv);
 }  // namespace r3::bench

@@ -93,11 +93,19 @@ class DistributedCli : public r3::test::ScratchDirTest {
 }  // namespace
 
 TEST_F(DistributedCli, TwoDevicesGiveTheOneDeviceOutput) {
-  for (const auto& [golden, regist3r] : {std::pair<std::string, std::string>{"pipeline_tiny", "regist3r_tiny/model.pth"},
-                                         {"pipeline_shared_encoder", "pipeline_shared_encoder/regist3r.pth"}}) {
-    SCOPED_TRACE(golden);
-    R3_REQUIRE_CASE(args, golden, regist3r);
-    const auto one = tmp_ / (golden + "_one"), two = tmp_ / (golden + "_two");
+  struct Case {
+    std::string golden, regist3r, extra;
+  };
+  // The plain tree, the target encoder shared with DUSt3R (its features cross
+  // to the second device), and a keyframe forest (its trees split at depth 0).
+  for (const Case& c : {Case{"pipeline_tiny", "regist3r_tiny/model.pth", ""},
+                        Case{"pipeline_shared_encoder", "pipeline_shared_encoder/regist3r.pth", ""},
+                        Case{"pipeline_tiny", "regist3r_tiny/model.pth", " --keyframes 2"}}) {
+    const std::string name = c.golden + (c.extra.empty() ? "" : "_keyframes");
+    SCOPED_TRACE(name);
+    R3_REQUIRE_CASE(case_args_only, c.golden, c.regist3r);
+    const std::string args = case_args_only + c.extra;
+    const auto one = tmp_ / (name + "_one"), two = tmp_ / (name + "_two");
     auto r = r3::test::run_reconstruct(args + " --device 0 --output '" + one.string() + "'");
     ASSERT_EQ(r.status, 0) << r.output;
     r = r3::test::run_reconstruct(args + " --device 0,0 --output '" + two.string() + "'");

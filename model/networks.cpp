@@ -59,6 +59,13 @@ NetworkBase::NetworkBase(Context& ctx, const ModelDescription& cfg, WeightLookup
   weights_.add(weight_schema(cfg));
 }
 
+NetworkBase::NetworkBase(Context& ctx, const ModelDescription& cfg, WeightLookup lookup, WeightStorage storage,
+                         const std::vector<WeightSpec>& rows)
+    : ctx_(ctx), cfg_(cfg), weights_(ctx, std::move(lookup), storage), ws_(ctx) {
+  require_runnable(cfg);
+  weights_.add(rows);
+}
+
 TokenGrid NetworkBase::grid(int64_t batch, int64_t H, int64_t W) const {
   const int P = cfg_.patch_size;
   if (H <= 0 || W <= 0 || H % P || W % P)

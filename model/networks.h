@@ -63,6 +63,11 @@ class NetworkBase {
   std::vector<DispatchTiming>& profile() { return profile_; }
 
  protected:
+  // A network of only some of the architecture's tensors (the MASt3R encoder
+  // of retrieval): `rows` are registered instead of the whole weight table.
+  NetworkBase(Context& ctx, const ModelDescription& cfg, WeightLookup lookup, WeightStorage storage,
+              const std::vector<WeightSpec>& rows);
+
   // One timed part of a stage, recorded on the stage's command stream.
   struct StagePart {
     std::string timing_name;  // its entry in stage_ms()

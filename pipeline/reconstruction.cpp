@@ -166,7 +166,16 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
   try {
     const StageFlops flops = stage_flops(dust3r.config(), H, W);
     const EncodedImages encoded = encode_images(dust3r, rec.images, rec.batch, progress);
-    rec.affinity = image_affinity(encoded, int(dust3r.config().enc_embed_dim), progress);
+    if (opt.affinity_source) {
+      std::vector<std::string> loaded;
+      for (const auto& im : rec.images) loaded.push_back(im.path);
+      rec.affinity = opt.affinity_source(loaded, progress);
+      if (rec.affinity.rows() != n || rec.affinity.cols() != n)
+        throw Error("the affinity source gave a " + std::to_string(rec.affinity.rows()) + "x" +
+                    std::to_string(rec.affinity.cols()) + " matrix for " + std::to_string(n) + " images");
+    } else {
+      rec.affinity = image_affinity(encoded, int(dust3r.config().enc_embed_dim), progress);
+    }
     rec.tree = choose_tree(rec.affinity, opt, progress);
     RegisteredPointmaps maps(static_cast<size_t>(n));
     bootstrap_root(dust3r, encoded, rec.tree, flops, maps, rec.flops_saved, progress);

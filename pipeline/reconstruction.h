@@ -10,6 +10,7 @@
 //      infer-then-align with a weighted similarity);
 //   6. focal from the root pointmap (Weiszfeld) unless given;
 //   7. PnP (SQPnP + RANSAC) for every image.
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -51,6 +52,12 @@ struct ReconstructionOptions {
   // left out and listed (Reconstruction::skipped_images); otherwise they fail
   // the run, all named in one InvalidSetting of skip_bad_images.
   bool skip_bad_images = false;
+  // The image affinity. Unset: the official normdist of the DUSt3R encoder
+  // features. Set (ASMK retrieval, make_asmk_affinity in
+  // pipeline/image_retrieval.h): called with the paths of the loaded images,
+  // it returns their [N, N] affinity, and the tree's distances run in float64
+  // as the official code runs them for ASMK scores.
+  std::function<Eigen::MatrixXd(const std::vector<std::string>& image_paths, Progress& progress)> affinity_source;
 
   // Throws InvalidSetting naming the first setting whose value cannot work
   // (the root's range needs the image count and is checked when it is known).

@@ -133,7 +133,10 @@ RegistrationTree choose_tree(const Eigen::MatrixXd& affinity, const Reconstructi
   if (opt.root >= n)
     throw InvalidSetting("root", "root image " + std::to_string(opt.root) + " out of range: " + std::to_string(n) +
                                      " images");
-  RegistrationTree tree = build_registration_tree(affinity, opt.tree, opt.compress, opt.root);
+  // ASMK scores (an affinity source) are float64 in the official code, normdist float32.
+  RegistrationTree tree = build_registration_tree(affinity, opt.tree, opt.compress, opt.root,
+                                                  opt.affinity_source ? DistancePrecision::Float64
+                                                                      : DistancePrecision::Float32);
   progress.end();
   return tree;
 }

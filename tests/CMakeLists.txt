@@ -74,6 +74,12 @@ r3_test(test_progress LIBS regist3r_pipeline)
 r3_test(test_export_cli CLI LIBS regist3r_pipeline)
 r3_test(test_viewer_browser CLI LIBS regist3r_pipeline)
 
+# ASMK retrieval: numpy pickles and the head and ASMK on the host, then against the official Retriever.
+r3_test(test_numpy_pickle LIBS regist3r_checkpoint)
+r3_test(test_asmk LIBS regist3r_retrieval regist3r_retrieval_head)
+r3_test(test_retrieval_golden LIBS regist3r_pipeline regist3r_test_vulkan)
+r3_test(test_retrieve_cli CLI LIBS regist3r_pipeline)
+
 # The scene exports' read-back checks (tests/support/scene_files.h) run the Khronos
 # glTF validator that scripts/setup.sh installs with npm into the build folder.
 foreach(t test_scene_exports test_export_cli)

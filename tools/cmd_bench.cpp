@@ -9,16 +9,17 @@ namespace {
 
 int run_bench(const std::vector<std::string>& argv) {
   if (argv.empty() || argv[0] == "--help" || argv[0] == "-h") {
-    std::printf("usage: regist3r bench kernels|model [options]   (see `regist3r bench kernels --help`, `regist3r bench model --help`)\n");
+    std::printf("usage: regist3r bench kernels|model|retrieval [options]   (see `regist3r bench kernels --help`, `regist3r bench model --help`)\n");
     return argv.empty() ? 2 : 0;
   }
   std::vector<std::string> rest(argv.begin() + 1, argv.end());
   if (argv[0] == "kernels") return r3::bench::run_kernel_bench(rest);
   if (argv[0] == "model") return r3::bench::run_model_bench(rest);
+  if (argv[0] == "retrieval") return r3::bench::run_retrieval_bench(rest);
   std::fprintf(stderr, "regist3r bench: unknown suite '%s'\n", argv[0].c_str());
   return 2;
 }
 
 }  // namespace
 
-R3_COMMAND("bench", "benchmarks: kernels (per-op GFLOP/s), model (whole forward)", run_bench);
+R3_COMMAND("bench", "benchmarks: kernels (per-op GFLOP/s), model (whole forward), retrieval (ASMK at scale)", run_bench);

@@ -6,6 +6,7 @@
 
 #include "model/network_from_checkpoint.h"
 #include "pipeline/image/image_io.h"
+#include "pipeline/image_retrieval.h"
 #include "pipeline/reconstruction.h"
 #include "pipeline/reconstruction_output.h"
 #include "runtime/context.h"
@@ -27,6 +28,9 @@ struct ReconstructSettings {
   bool exports_given = false;  // --export given; else all, the viewer left out without three.js
   ReconstructionOptions reconstruction;
   OutputOptions export_options;
+  // ASMK retrieval (--affinity asmk): unset affinity = asmk with --retrieval, else normdist.
+  std::string affinity;
+  RetrievalFiles retrieval;
 };
 
 using Flag = FlagSpec<ReconstructSettings>;
@@ -101,6 +105,23 @@ const FlagSet<ReconstructSettings>& reconstruct_flags() {
                "skip_bad_images", false, false, false, "pass --skip-bad-images to leave them out"},
           Flag{"quiet", "", "", "no progress and no summary (warnings are still printed)",
                [](ReconstructSettings& s, const std::string&) { s.quiet = true; }},
+          Flag{"affinity", "normdist|asmk", "asmk with --retrieval, else normdist",
+               "the image affinity the tree is built from: normdist (pooled DUSt3R encoder features) or asmk "
+               "(MASt3R retrieval: the official pipeline's default, needs --retrieval)",
+               [](ReconstructSettings& s, const std::string& v) {
+                 if (v != "normdist" && v != "asmk") throw Error("'" + v + "' is not normdist or asmk");
+                 s.affinity = v;
+               },
+               "affinity"},
+          Flag{"retrieval", "RETRIEVAL.pth", "",
+               "MASt3R retrieval checkpoint (RetrievalModel); its codebook <name up to the last _>_codebook.pkl "
+               "is read from beside it",
+               [](ReconstructSettings& s, const std::string& v) { s.retrieval.retrieval = v; }},
+          Flag{"retrieval-backbone", "MAST3R.pth", "args.pretrained of the retrieval checkpoint, beside it",
+               "the MASt3R checkpoint whose encoder the retrieval head reads",
+               [](ReconstructSettings& s, const std::string& v) { s.retrieval.backbone = v; }},
+          Flag{"codebook", "FILE.pkl", "beside the retrieval checkpoint", "the ASMK codebook (asmk's pickle)",
+               [](ReconstructSettings& s, const std::string& v) { s.retrieval.codebook = v; }},
           device_flag(&ReconstructSettings::device),
           Flag{"weights", "auto|f32|f16", "auto: f16 where the device reads float16 texel buffers",
                "device storage of the weight matrices: f32 (the reference computation) or f16 (half the memory); "
@@ -142,6 +163,11 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   const std::string viewer_skipped = s.exports_given ? "" : s.export_options.skip_viewer_without_three_js();
   s.export_options.check();
   check_output_dir(s.output, s.overwrite);
+  if (s.affinity.empty()) s.affinity = s.retrieval.retrieval.empty() ? "normdist" : "asmk";
+  if (s.affinity == "asmk" && s.retrieval.retrieval.empty())
+    throw InvalidSetting("affinity", "the asmk affinity needs a retrieval checkpoint (--retrieval RETRIEVAL.pth)");
+  if (s.affinity == "normdist" && !s.retrieval.retrieval.empty())
+    throw InvalidSetting("affinity", "--retrieval is only used by the asmk affinity");
   const std::string& output = s.output;
 
   ProgressOptions progress_options;
@@ -177,6 +203,11 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   const char* dust3r_weights = std::getenv("R3_DW");
   Dust3rNetwork dust3r(ctx, dust3r_model.config, dust3r_model.lookup(),
                        dust3r_weights ? parse_weight_storage(dust3r_weights, ctx) : storage);
+  if (s.affinity == "asmk") {
+    progress.begin("retrieval checkpoints");
+    opt.affinity_source = make_asmk_affinity(std::make_shared<ImageRetrieval>(ctx, s.retrieval, storage));
+    progress.end();
+  }
   std::unique_ptr<Regist3RNetwork> regist3r;
   if (regist3r_model)
     regist3r = std::make_unique<Regist3RNetwork>(ctx, regist3r_model->config, regist3r_model->lookup(), storage);
@@ -205,6 +236,8 @@ int reconstruct_command(const std::vector<std::string>& argv) {
                  {"min_conf", s.min_conf_text},
                  {"skip_bad_images", opt.skip_bad_images ? "true" : "false"},
                  {"weights", weight_storage_name(storage)},
+                 {"affinity", s.affinity},
+                 {"retrieval", s.retrieval.retrieval},
                  {"device", ctx.info().name}};
   write_reconstruction(rec, output, oo);
   progress.end();

@@ -51,7 +51,8 @@ void append_utf8(std::string& s, uint32_t cp) {
 
 class Machine {
  public:
-  Machine(std::span<const std::byte> data, const std::string& name) : d_(data), name_(name) {}
+  Machine(std::span<const std::byte> data, const std::string& name, Vocabulary vocabulary)
+      : d_(data), name_(name), vocabulary_(vocabulary) {}
 
   Unpickled run() {
     out_.values.reserve(std::min<size_t>(d_.size() / 4 + 16, size_t(1) << 22));  // about one value per 4-8 bytes
@@ -69,6 +70,7 @@ class Machine {
  private:
   std::span<const std::byte> d_;
   const std::string& name_;
+  Vocabulary vocabulary_;
   size_t pos_ = 0, op_pos_ = 0;
   Unpickled out_;
   std::vector<Ref> stack_;
@@ -172,9 +174,13 @@ class Machine {
 
   // ---- globals: only names on the whitelist ever become values
   Ref global(const std::string& module, const std::string& name) {
-    if (!global_allowed(module, name))
+    if (!global_allowed(module, name, vocabulary_)) {
+      if (vocabulary_ == Vocabulary::NumpyArrays)
+        fail("refusing global '" + module + "." + name + "': only numpy arrays (numpy.core.multiarray._reconstruct, "
+             "numpy.ndarray, numpy.dtype, numpy.core.multiarray.scalar) may appear in this pickle; nothing is executed");
       fail("refusing global '" + module + "." + name + "': only state-dict types (OrderedDict, torch tensors and "
            "storages, argparse.Namespace) may appear in a checkpoint; nothing is executed");
+    }
     return make_text(Kind::Global, module + "." + name);
   }
 
@@ -253,12 +259,62 @@ class Machine {
       expect(args[0], Kind::Tensor, "_rebuild_parameter data");
       return args[0];
     }
-    fail("'" + fn + "' cannot be called here (it only names a storage type)");
+    if (fn == "numpy.core.multiarray._reconstruct" || fn == "numpy._core.multiarray._reconstruct") {
+      // _reconstruct(numpy.ndarray, (0,), b'b'): an empty array that BUILD fills.
+      if (args.size() != 3) fail("_reconstruct needs 3 arguments");
+      const Value& cls = val(args[0]);
+      if (cls.kind != Kind::Global || cls.text != "numpy.ndarray")
+        fail("_reconstruct of " + out_.describe(args[0]) + " (only numpy.ndarray is accepted)");
+      return make_text(Kind::Object, "numpy.ndarray");
+    }
+    if (fn == "numpy.dtype") {  // dtype('f4', False, True), byte order set by BUILD
+      if (args.empty() || args.size() > 3) fail("numpy.dtype needs 1 to 3 arguments");
+      Ref d = make_text(Kind::Object, "numpy.dtype");
+      val(d).text2 = expect(args[0], Kind::String, "numpy.dtype type string").text;
+      return d;
+    }
+    if (fn == "numpy.core.multiarray.scalar" || fn == "numpy._core.multiarray.scalar") {
+      return numpy_scalar(args);
+    }
+    fail("'" + fn + "' cannot be called here (it only names a type)");
+  }
+
+  // numpy.core.multiarray.scalar(dtype, raw bytes): an int or float value.
+  Ref numpy_scalar(const std::vector<Ref>& args) {
+    if (args.size() != 2) fail("numpy scalar needs 2 arguments");
+    const Value& dt = val(args[0]);
+    if (dt.kind != Kind::Object || dt.text != "numpy.dtype") fail("numpy scalar of " + out_.describe(args[0]));
+    const Value& raw = val(args[1]);
+    if (raw.kind != Kind::Bytes && raw.kind != Kind::String) fail("numpy scalar data must be bytes");
+    const std::string& t = dt.text2;
+    const std::string& b = raw.text;
+    auto read = [&](auto sample) {
+      using T = decltype(sample);
+      if (b.size() != sizeof(T)) fail("numpy scalar of type '" + t + "' has " + std::to_string(b.size()) + " bytes");
+      T v;
+      std::memcpy(&v, b.data(), sizeof(T));
+      return v;
+    };
+    Value v;
+    if (t == "f8") { v.kind = Kind::Float; v.f = read(double()); }
+    else if (t == "f4") { v.kind = Kind::Float; v.f = read(float()); }
+    else if (t == "i8") { v.kind = Kind::Int; v.i = read(int64_t()); }
+    else if (t == "i4") { v.kind = Kind::Int; v.i = read(int32_t()); }
+    else if (t == "u4") { v.kind = Kind::Int; v.i = read(uint32_t()); }
+    else if (t == "b1") { v.kind = Kind::Bool; v.i = read(uint8_t()) != 0; }
+    else fail("numpy scalar of type '" + t + "' is not supported");
+    return make(std::move(v));
   }
 
   // BUILD: instance state, set as attributes (Namespace fields, OrderedDict._metadata).
   void build(Ref obj, Ref state) {
     Value& o = val(obj);
+    if (o.kind == Kind::Object && (o.text == "numpy.ndarray" || o.text == "numpy.dtype")) {
+      if (o.state >= 0) fail("BUILD applied twice to a " + o.text);
+      if (val(state).kind != Kind::Tuple) fail(o.text + " state must be a tuple, not " + out_.describe(state));
+      o.state = state;
+      return;
+    }
     if (o.kind != Kind::Object && o.kind != Kind::Dict) fail("BUILD on " + out_.describe(obj));
     auto add = [&](Ref dict) {
       if (val(dict).kind == Kind::None) return;
@@ -580,7 +636,13 @@ const char* kind_name(Kind k) {
   return "?";
 }
 
-bool global_allowed(std::string_view module, std::string_view name) {
+bool global_allowed(std::string_view module, std::string_view name, Vocabulary vocabulary) {
+  if (vocabulary == Vocabulary::NumpyArrays) {
+    if (module == "numpy.core.multiarray" || module == "numpy._core.multiarray")
+      return name == "_reconstruct" || name == "scalar";
+    if (module == "numpy") return name == "ndarray" || name == "dtype";
+    return false;
+  }
   if (storage_class(module, name)) return true;
   if (module == "collections") return name == "OrderedDict";
   if (module == "torch._utils") return name == "_rebuild_tensor_v2" || name == "_rebuild_parameter";
@@ -621,8 +683,8 @@ std::string Unpickled::describe(Ref r) const {
   }
 }
 
-Unpickled unpickle(std::span<const std::byte> data, const std::string& name) {
-  return Machine(data, name).run();
+Unpickled unpickle(std::span<const std::byte> data, const std::string& name, Vocabulary vocabulary) {
+  return Machine(data, name, vocabulary).run();
 }
 
 }  // namespace r3::pickle

@@ -8,6 +8,12 @@
 //
 // The result is a flat arena of values referenced by index, so shared and even
 // cyclic references (legal in pickle) cost nothing and cannot recurse.
+//
+// A second vocabulary reads plain pickles of numpy arrays (the asmk codebook):
+// there the only globals are numpy's own reduce protocol
+// (numpy.core.multiarray._reconstruct, numpy.ndarray, numpy.dtype,
+// numpy.core.multiarray.scalar); arrays come out as objects whose BUILD state
+// is kept as data (model/checkpoint/numpy_pickle.h interprets it).
 #include <cstddef>
 #include <cstdint>
 #include <span>
@@ -24,7 +30,8 @@ using Ref = int32_t;  // index into Unpickled::values
 enum class Kind : uint8_t {
   None, Bool, Int, Float, String, Bytes, Tuple, List, Dict, Set,
   Global,   // a whitelisted class or function, `text` = "module.name"
-  Object,   // an instance (argparse.Namespace): class in `text`, attributes in `attrs`
+  Object,   // an instance (argparse.Namespace, numpy.ndarray, numpy.dtype): class in `text`,
+            // attributes in `attrs`; numpy objects keep their BUILD state in `state`
   Storage,  // a torch storage from a persistent id: key in `text`
   Tensor,   // the result of torch._utils._rebuild_tensor_v2
 };
@@ -45,6 +52,16 @@ struct Value {
   Ref storage = -1;
   int64_t storage_offset = 0;    // in elements
   std::vector<int64_t> shape, stride;
+  // numpy.ndarray / numpy.dtype objects: the tuple BUILD gave them (-1 before);
+  // numpy.dtype also keeps its type string ('f4') in `text2`.
+  Ref state = -1;
+  std::string text2;
+};
+
+// Which globals a pickle may name.
+enum class Vocabulary {
+  TorchCheckpoint,  // state dicts: OrderedDict, torch tensors and storages, argparse.Namespace
+  NumpyArrays,      // plain pickles of numpy arrays (numpy's reduce protocol only)
 };
 
 struct Unpickled {
@@ -60,9 +77,11 @@ struct Unpickled {
 
 // Throws r3::Error("<name>: ...") on malformed input or a refused global.
 // `name` only labels messages (for example "model.pth:archive/data.pkl").
-Unpickled unpickle(std::span<const std::byte> data, const std::string& name);
+Unpickled unpickle(std::span<const std::byte> data, const std::string& name,
+                   Vocabulary vocabulary = Vocabulary::TorchCheckpoint);
 
 // Whether a "module.name" global is on the whitelist (exposed for tests).
-bool global_allowed(std::string_view module, std::string_view name);
+bool global_allowed(std::string_view module, std::string_view name,
+                    Vocabulary vocabulary = Vocabulary::TorchCheckpoint);
 
 }  // namespace r3::pickle

@@ -82,6 +82,31 @@ struct Resolver {
   }
 };
 
+// A pickled literal as a ConfigValue; false for anything else (objects, dicts, tensors).
+bool literal(const pickle::Unpickled& u, pickle::Ref r, ConfigValue& out, int depth = 0) {
+  const pickle::Value& v = u.at(r);
+  switch (v.kind) {
+    case pickle::Kind::None: out.type = ConfigValue::Type::None; return true;
+    case pickle::Kind::Bool: out = config_bool(v.i != 0); return true;
+    case pickle::Kind::Int: out = config_int(v.i); return true;
+    case pickle::Kind::Float: out = config_float(v.f); return true;
+    case pickle::Kind::String: out = config_string(v.text); return true;
+    case pickle::Kind::Tuple:
+    case pickle::Kind::List: {
+      if (depth > 4) return false;
+      out.type = v.kind == pickle::Kind::Tuple ? ConfigValue::Type::Tuple : ConfigValue::Type::List;
+      out.items.clear();
+      for (pickle::Ref item : v.items) {
+        ConfigValue c;
+        if (!literal(u, item, c, depth + 1)) return false;
+        out.items.push_back(std::move(c));
+      }
+      return true;
+    }
+    default: return false;
+  }
+}
+
 }  // namespace
 
 PthContents read_pth(const std::string& path) { return read_pth(ZipArchive::open(path)); }
@@ -135,6 +160,13 @@ PthContents read_pth(const ZipArchive& zip) {
   if (args >= 0) {
     pickle::Ref m = u.at(args).kind == pickle::Kind::Dict ? u.dict_get(args, "model") : u.attr_get(args, "model");
     if (m >= 0 && u.at(m).kind == pickle::Kind::String) c.constructor = u.at(m).text;
+    const pickle::Value& a = u.at(args);
+    const std::vector<pickle::Ref>& fields = a.kind == pickle::Kind::Dict ? a.items : a.attrs;
+    for (size_t k = 0; k + 1 < fields.size(); k += 2) {
+      ConfigValue v;
+      if (u.at(fields[k]).kind == pickle::Kind::String && literal(u, fields[k + 1], v))
+        c.args.emplace_back(u.at(fields[k]).text, std::move(v));
+    }
   }
   return c;
 }

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/host_tensor.h"
+#include "model/architecture/model_config.h"
 #include "model/checkpoint/pth_zip.h"
 
 namespace r3 {
@@ -17,6 +18,10 @@ struct PthContents {
   std::string constructor;                    // ckpt['args'].model, empty if absent
   std::vector<std::string> top_level_keys;    // 'model', 'args', 'epoch', 'optimizer', ...
   std::string archive_name;                   // the zip's top folder ("archive" in newer PyTorch)
+  // ckpt['args'] (an argparse.Namespace or a dict): its fields whose values are
+  // Python literals (None, bool, int, float, str, tuples/lists of these), in
+  // pickle order; other fields are left out. Empty without 'args'.
+  std::vector<std::pair<std::string, ConfigValue>> args;
 };
 
 PthContents read_pth(const std::string& path);

@@ -7,4 +7,6 @@ namespace r3::bench {
 int run_kernel_bench(const std::vector<std::string>& argv);
 // `regist3r bench model ...`.
 int run_model_bench(const std::vector<std::string>& argv);
+// `regist3r bench retrieval ...`: ASMK at the official scale on random features.
+int run_retrieval_bench(const std::vector<std::string>& argv);
 }  // namespace r3::bench

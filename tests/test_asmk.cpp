@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <tuple>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -17,6 +19,7 @@
 #include "pipeline/retrieval/asmk_codebook.h"
 #include "pipeline/retrieval/asmk_kernel.h"
 #include "pipeline/retrieval/asmk_retrieval.h"
+#include "pipeline/retrieval/dot_products.h"
 #include "pipeline/retrieval/nearest_centroids.h"
 #include "tests/numpy_pickle_fixtures.h"
 #include "tests/support/golden.h"
@@ -287,6 +290,29 @@ TEST(RetrievalHead, GoldenCheckpointLoadsAndRefusesAnotherBackboneWidth) {
     EXPECT_NE(msg.find("prewhiten.m"), std::string::npos) << msg;
     EXPECT_NE(msg.find("dimension mismatch"), std::string::npos) << msg;
   }
+}
+
+}  // namespace
+}  // namespace r3
+
+namespace r3 {
+namespace {
+
+// The dot products (the AVX2 kernel where the CPU has it) against double sums,
+// on sizes that leave partial row and centroid tiles and dimension blocks.
+TEST(DotProducts, MatchDoubleSumsOnOddSizes) {
+  for (auto [n, m, dim] : {std::tuple{1, 1, 1}, std::tuple{7, 19, 37}, std::tuple{13, 33, 600}}) {
+    const auto x = gaussian(size_t(n) * size_t(dim), 11), c = gaussian(size_t(m) * size_t(dim), 12);
+    std::vector<float> out(size_t(n) * size_t(m), NAN);
+    dot_products(x.data(), n, c.data(), m, dim, out.data());
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < m; ++j) {
+        double s = 0;
+        for (int d = 0; d < dim; ++d) s += double(x[size_t(i * dim + d)]) * c[size_t(j * dim + d)];
+        EXPECT_NEAR(out[size_t(i * m + j)], s, 1e-5 * std::sqrt(double(dim)) + 1e-6) << n << "x" << m << "x" << dim;
+      }
+  }
+  std::printf("[ dot ] AVX2+FMA kernel: %s\n", dot_products_vectorised() ? "yes" : "no (Eigen)");
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/parallel.h"
+#include "pipeline/retrieval/dot_products.h"
 
 namespace r3 {
 namespace {
@@ -40,7 +41,6 @@ std::vector<int32_t> nearest_centroids(const AsmkCodebook& cb, const float* x, i
   if (n <= 0) return {};
   const Eigen::Map<const RowMatrix> X(x, n, cb.dim);
   const Eigen::VectorXf xnorm = X.rowwise().squaredNorm();
-  const Eigen::Map<const RowMatrix> C(cb.centroids.data(), cb.size, cb.dim);
   const int blocks = (cb.size + kBlock - 1) / kBlock;
   if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
   threads = std::min<unsigned>(threads, unsigned(blocks));
@@ -52,13 +52,14 @@ std::vector<int32_t> nearest_centroids(const AsmkCodebook& cb, const float* x, i
   auto work = [&] {
     std::vector<TopK> local(static_cast<size_t>(n));
     for (auto& t : local) t.k = k;
-    Eigen::MatrixXf dots;  // [n, block]
+    std::vector<float> dots(size_t(n) * kBlock);  // [n, block] row-major
     for (int b; (b = next.fetch_add(1)) < blocks;) {
       const int c0 = b * kBlock, nc = std::min(kBlock, cb.size - c0);
-      dots.noalias() = X * C.middleRows(c0, nc).transpose();
-      for (int j = 0; j < nc; ++j) {
-        const float cn = cb.sq_norms[size_t(c0 + j)];
-        for (int i = 0; i < n; ++i) local[size_t(i)].offer(xnorm[i] + cn - 2 * dots(i, j), c0 + j);
+      dot_products(x, n, cb.centroid(c0), nc, cb.dim, dots.data());
+      for (int i = 0; i < n; ++i) {
+        TopK& best = local[size_t(i)];
+        const float* row = dots.data() + size_t(i) * size_t(nc);
+        for (int j = 0; j < nc; ++j) best.offer(xnorm[i] + cb.sq_norms[size_t(c0 + j)] - 2 * row[j], c0 + j);
       }
     }
     std::lock_guard<std::mutex> lock(merge_mutex);

@@ -1,8 +1,9 @@
 #pragma once
 // Exact k nearest centroids in squared L2 distance, as faiss's IndexFlatL2
 // returns them (the quantisation step of ASMK): a blocked brute force,
-// d(x, c) = ||x||^2 + ||c||^2 - 2 <x, c> with the dot products as float32
-// GEMMs over blocks of centroids, split over threads. At 65,536 x 1024 a
+// d(x, c) = ||x||^2 + ||c||^2 - 2 <x, c> with the dot products in float32
+// (pipeline/retrieval/dot_products.h) over blocks of 1024 centroids, the
+// blocks split over threads, a running top-k per row. At 65,536 x 1024 a
 // k-d tree prunes nothing (the dimension is far above log2 K), so the brute
 // force is both exact and the fastest.
 #include <cstdint>

@@ -260,3 +260,32 @@ TEST_F(Hostile, Zip64EndRecordsAreRead) {
   test::write_bytes(dir + "/z64b.pth", broken);
   EXPECT_NE(load_error(dir + "/z64b.pth").find("zip64"), std::string::npos) << load_error(dir + "/z64b.pth");
 }
+
+// The numpy vocabulary of the unpickler (the ASMK codebook) stays out of
+// torch checkpoints: a .pth whose pickle names numpy's reconstruct is refused,
+// and a retrieval checkpoint's args fields that are not literals are dropped,
+// never interpreted.
+TEST_F(Hostile, NumpyGlobalsAreRefusedInACheckpoint) {
+  PickleEmitter p;
+  p.proto(2).empty_dict().str("model").global("numpy.core.multiarray", "_reconstruct").global("numpy", "ndarray");
+  p.integer(0).tuple1().str("b").tuple3().reduce().setitem().stop();
+  const std::string path = write_pth_with_pickle(dir + "/numpy.pth", p);
+  const std::string msg = load_error(path);
+  EXPECT_NE(msg.find("refusing global 'numpy.core.multiarray._reconstruct'"), std::string::npos) << msg;
+  EXPECT_NE(msg.find(path), std::string::npos) << msg;
+}
+
+TEST_F(Hostile, ArgsKeepOnlyLiterals) {
+  PickleEmitter p;
+  p.proto(2).empty_dict().str("model").empty_dict().setitem();
+  p.str("args").global("argparse", "Namespace").empty_tuple().newobj().empty_dict();
+  p.str("nfeat").integer(300).setitem();
+  p.str("hdims").str("1024").setitem();
+  p.str("nested").empty_dict().setitem();  // not a literal: left out
+  p.build().setitem().stop();
+  const PthContents c = read_pth(write_pth_with_pickle(dir + "/args.pth", p));
+  ASSERT_EQ(c.args.size(), 2u);
+  EXPECT_EQ(c.args[0].first, "nfeat");
+  EXPECT_EQ(c.args[0].second.i, 300);
+  EXPECT_EQ(c.args[1].second.s, "1024");
+}

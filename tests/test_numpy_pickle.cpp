@@ -115,7 +115,11 @@ TEST(NumpyPickle, EveryTruncationIsAnErrorNamingTheFile) {
   e.proto(4).empty_dict().str("centroids");
   emit_ndarray(e, {2, 2}, "f4", float_bytes({1, 2, 3, 4}));
   e.setitem().stop();
-  ASSERT_EQ(error_of(e.bytes), "");
+  {
+    auto whole = numpy_unpickle(e.bytes);
+    ASSERT_EQ(ndarray_tensor(whole, whole.dict_get(whole.root, "centroids"), "x").to_float(),
+              (std::vector<float>{1, 2, 3, 4}));
+  }
   for (size_t n = 0; n < e.bytes.size(); ++n) {
     std::vector<std::byte> cut(e.bytes.begin(), e.bytes.begin() + std::ptrdiff_t(n));
     std::string msg;

@@ -205,7 +205,8 @@ int reconstruct_command(const std::vector<std::string>& argv) {
                        dust3r_weights ? parse_weight_storage(dust3r_weights, ctx) : storage);
   if (s.affinity == "asmk") {
     progress.begin("retrieval checkpoints");
-    opt.affinity_source = make_asmk_affinity(std::make_shared<ImageRetrieval>(ctx, s.retrieval, storage));
+    // float32 weights: the retrieval ranks are sensitive to the encoder's rounding and it runs once per image.
+    opt.affinity_source = make_asmk_affinity(std::make_shared<ImageRetrieval>(ctx, s.retrieval, WeightStorage::F32));
     progress.end();
   }
   std::unique_ptr<Regist3RNetwork> regist3r;

@@ -118,6 +118,14 @@ TEST_F(RetrieveCli, BrokenInputsAreClearErrors) {
   const std::string no_encoder = (tmp_ / "no_encoder.pth").string();
   write_pth(no_encoder, backbone.constructor, {{"downstream_head1.dpt.head.0.bias", HostTensor::from_floats({2}, {1, 2})}});
   expect_error("--retrieval " + retrieval + " --retrieval-backbone " + no_encoder, {no_encoder, "no encoder tensors"});
+  // A backbone that has the tensors retrieval does not use (heads, decoders) is fine.
+  std::vector<std::pair<std::string, HostTensor>> fuller(backbone.weights.begin(), backbone.weights.end());
+  fuller.emplace_back("downstream_head1.dpt.head.4.weight", HostTensor::from_floats({1, 1, 1, 1}, {1}));
+  const std::string full = (tmp_ / "full.pth").string();
+  write_pth(full, backbone.constructor, fuller);
+  const auto ok = run_retrieve("--quiet" + out + " --retrieval " + retrieval + " --retrieval-backbone " + full + one);
+  EXPECT_EQ(ok.status, 0) << ok.output;
+  fs::remove(tmp_ / "s.safetensors");
   std::vector<std::pair<std::string, HostTensor>> partial;
   for (auto& [k, t] : backbone.weights)
     if (k != "enc_norm.weight") partial.emplace_back(k, t);

@@ -55,7 +55,12 @@ AsmkCodebook load_asmk_codebook(const std::string& path, int expected_size, int 
   if (!std::filesystem::is_regular_file(path))
     throw Error(path + ": codebook file not found (the official layout puts <name>_codebook.pkl beside the retrieval "
                 "checkpoint; --codebook names another)");
-  const pickle::Unpickled u = read_numpy_pickle(path);
+  pickle::Unpickled u;
+  try {
+    u = read_numpy_pickle(path);
+  } catch (const Error& e) {
+    throw Error(std::string(e.what()) + " (reading it as the ASMK codebook pickle)");
+  }
   const pickle::Value& root = u.at(u.root);
   if (root.kind != pickle::Kind::Dict) throw Error(path + ": codebook pickle is a " + u.describe(u.root) + ", not a dict");
   const pickle::Ref type = u.dict_get(u.root, "type");

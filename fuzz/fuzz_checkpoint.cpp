@@ -10,6 +10,7 @@
 
 #include "model/architecture/model_config.h"
 #include "model/checkpoint/checkpoint.h"
+#include "model/checkpoint/numpy_pickle.h"
 #include "model/checkpoint/pickle.h"
 #include "model/checkpoint/pth_file.h"
 #include "model/checkpoint/pth_zip.h"
@@ -17,7 +18,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 1) return 0;
-  const uint8_t which = data[0] % 5;
+  const uint8_t which = data[0] % 6;
   auto bytes = std::make_shared<std::vector<std::byte>>(reinterpret_cast<const std::byte*>(data + 1),
                                                         reinterpret_cast<const std::byte*>(data + size));
   const std::string text(reinterpret_cast<const char*>(data + 1), size - 1);
@@ -41,6 +42,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       }
       case 3: r3::describe_config(r3::parse_constructor(text)); break;
       case 4: r3::parse_hf_config(text, "fuzz"); break;
+      case 5: {  // a numpy pickle (the ASMK codebook): every array it builds is read
+        const auto u = r3::pickle::unpickle(*bytes, "fuzz", r3::pickle::Vocabulary::NumpyArrays);
+        for (size_t r = 0; r < u.values.size(); ++r)
+          if (u.values[r].kind == r3::pickle::Kind::Object && u.values[r].text == "numpy.ndarray")
+            r3::ndarray_tensor(u, r3::pickle::Ref(r), "fuzz");
+        break;
+      }
     }
   } catch (const r3::Error&) {
   }

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <unistd.h>
 
 #include "model/checkpoint/numpy_pickle.h"
@@ -132,6 +133,28 @@ TEST(NumpyPickle, EveryTruncationIsAnErrorNamingTheFile) {
     }
     EXPECT_NE(msg.find("test.pkl"), std::string::npos) << "prefix " << n << ": " << msg;
   }
+}
+
+// Seeded mutations of a codebook pickle (the CI counterpart of fuzz_checkpoint's
+// numpy case): every outcome is a result or an r3::Error.
+TEST(NumpyPickle, MutatedCodebooksAreResultsOrErrors) {
+  const auto seed = test::codebook_pickle(4, 4, 3, std::vector<float>(12, 0.5f));
+  std::mt19937 rng(14);
+  int errors = 0;
+  for (int it = 0; it < 3000; ++it) {
+    auto b = seed;
+    const int flips = 1 + int(rng() % 4);
+    for (int f = 0; f < flips; ++f) b[rng() % b.size()] = std::byte(rng() & 0xff);
+    try {
+      const auto u = numpy_unpickle(b);
+      for (size_t r = 0; r < u.values.size(); ++r)
+        if (u.values[r].kind == pickle::Kind::Object && u.values[r].text == "numpy.ndarray")
+          (void)ndarray_tensor(u, pickle::Ref(r), "test.pkl");
+    } catch (const Error&) {
+      ++errors;
+    }
+  }
+  EXPECT_GT(errors, 100);  // the mutations do reach the checks
 }
 
 TEST(NumpyPickle, ReadsAFile) {

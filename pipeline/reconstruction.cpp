@@ -211,7 +211,16 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
   }
   try {
     const EncodedImages encoded = encode_images(dust3r, rec.images, rec.batch, progress);
-    rec.affinity = image_affinity(encoded, int(dust3r.config().enc_embed_dim), progress);
+    if (opt.affinity_source) {
+      std::vector<std::string> loaded;
+      for (const auto& im : rec.images) loaded.push_back(im.path);
+      rec.affinity = opt.affinity_source(loaded, progress);
+      if (rec.affinity.rows() != n || rec.affinity.cols() != n)
+        throw Error("the affinity source gave a " + std::to_string(rec.affinity.rows()) + "x" +
+                    std::to_string(rec.affinity.cols()) + " matrix for " + std::to_string(n) + " images");
+    } else {
+      rec.affinity = image_affinity(encoded, int(dust3r.config().enc_embed_dim), progress);
+    }
     NetworkRegistrar registrar(dust3r, regist3r, rec.images, encoded, opt, rec.batch, rec, progress, workers);
     if (opt.ensemble) {
       reconstruct_ensemble(rec, registrar, opt, progress);  // cameras included

@@ -15,6 +15,7 @@
 // keyframes (or their pointmaps from a file) and a forest of trees rooted at
 // them; with an ensemble, steps 3-7 run from K roots and the poses are fused.
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -59,6 +60,12 @@ struct ReconstructionOptions {
   // left out and listed (Reconstruction::skipped_images); otherwise they fail
   // the run, all named in one InvalidSetting of skip_bad_images.
   bool skip_bad_images = false;
+  // The image affinity. Unset: the official normdist of the DUSt3R encoder
+  // features. Set (ASMK retrieval, make_asmk_affinity in
+  // pipeline/image_retrieval.h): called with the paths of the loaded images,
+  // it returns their [N, N] affinity, and the tree's distances run in float64
+  // as the official code runs them for ASMK scores.
+  std::function<Eigen::MatrixXd(const std::vector<std::string>& image_paths, Progress& progress)> affinity_source;
 
   // Hierarchical forest: the keyframe count (equidistant in the input order)
   // or a file naming them; unset and empty: the plain single tree.

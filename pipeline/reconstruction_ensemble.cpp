@@ -10,7 +10,7 @@
 
 namespace r3 {
 
-std::vector<int> ensemble_roots(const Eigen::MatrixXd& affinity, int k, uint64_t seed) {
+std::vector<int> ensemble_roots(const Eigen::MatrixXd& affinity, int k, uint64_t seed, DistancePrecision precision) {
   const int n = int(affinity.rows());
   if (k < 1 || k > n)
     throw InvalidSetting("ensemble", "ensemble size " + std::to_string(k) + " must be between 1 and the " +
@@ -18,7 +18,7 @@ std::vector<int> ensemble_roots(const Eigen::MatrixXd& affinity, int k, uint64_t
   if (k == 1) return {select_root(affinity)};
   KMedoidsOptions ko;
   ko.seed = seed;
-  std::vector<int> roots = faster_pam(registration_distances(affinity, DistancePrecision::Float32), k, ko).medoids;
+  std::vector<int> roots = faster_pam(registration_distances(affinity, precision), k, ko).medoids;
   const Eigen::VectorXd sums = affinity.colwise().sum().transpose();
   std::sort(roots.begin(), roots.end(), [&](int a, int b) { return sums(a) != sums(b) ? sums(a) > sums(b) : a < b; });
   return roots;
@@ -29,7 +29,7 @@ void reconstruct_ensemble(Reconstruction& rec, PointmapRegistrar& registrar, con
   const int n = int(rec.images.size());
   const int H = rec.images[0].height, W = rec.images[0].width;
   progress.begin("ensemble roots");
-  const std::vector<int> roots = ensemble_roots(rec.affinity, *opt.ensemble, opt.ensemble_seed);
+  const std::vector<int> roots = ensemble_roots(rec.affinity, *opt.ensemble, opt.ensemble_seed, distance_precision(opt));
   progress.end();
   const size_t K = roots.size();
 
@@ -37,7 +37,7 @@ void reconstruct_ensemble(Reconstruction& rec, PointmapRegistrar& registrar, con
   std::vector<RegistrationTree> trees;
   std::vector<RegisteredPointmaps> runs;
   for (size_t k = 0; k < K; ++k) {
-    trees.push_back(build_registration_tree(rec.affinity, opt.tree, opt.compress, roots[k]));
+    trees.push_back(build_registration_tree(rec.affinity, opt.tree, opt.compress, roots[k], distance_precision(opt)));
     const RegistrationForest forest = forest_from_tree(trees[k]);
     runs.emplace_back(size_t(n));
     registrar.bootstrap(roots[k], bootstrap_partner(forest, roots[k]), runs[k]);

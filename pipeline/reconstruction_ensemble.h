@@ -16,10 +16,11 @@
 namespace r3 {
 
 // The K roots: select_root for K = 1 (the usual root), else the FasterPAM
-// medoids of 1 - affinity (float32 like the trees) from options.ensemble_seed,
+// medoids of 1 - affinity (in the trees' arithmetic, `precision`) from the seed,
 // ordered by descending affinity column sum (ties by index), so run 0 is the
 // most central. Throws InvalidSetting of "ensemble" when K exceeds the images.
-std::vector<int> ensemble_roots(const Eigen::MatrixXd& affinity, int k, uint64_t seed);
+std::vector<int> ensemble_roots(const Eigen::MatrixXd& affinity, int k, uint64_t seed,
+                                DistancePrecision precision = DistancePrecision::Float32);
 
 // Fills rec.tree (run 0's), forest, world_image, pts3d, conf, focal, poses and
 // ensemble from rec.images and rec.affinity. Stages: "ensemble roots", the

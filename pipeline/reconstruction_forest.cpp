@@ -73,7 +73,7 @@ KeyframeForest register_keyframe_forest(const Eigen::MatrixXd& affinity, const s
   const int n = int(affinity.rows());
   KeyframeForest kf;
   progress.begin("forest");
-  kf.forest = build_registration_forest(affinity, keyframes, opt.tree, opt.compress);
+  kf.forest = build_registration_forest(affinity, keyframes, opt.tree, opt.compress, distance_precision(opt));
   progress.end();
 
   if (given) {
@@ -97,7 +97,8 @@ KeyframeForest register_keyframe_forest(const Eigen::MatrixXd& affinity, const s
     Eigen::MatrixXd sub(Eigen::Index(keyframes.size()), Eigen::Index(keyframes.size()));
     for (size_t a = 0; a < keyframes.size(); ++a)
       for (size_t b = 0; b < keyframes.size(); ++b) sub(Eigen::Index(a), Eigen::Index(b)) = affinity(keyframes[a], keyframes[b]);
-    kf.keyframe_tree = subset_forest(build_registration_tree(sub, opt.tree, opt.compress), keyframes, n);
+    kf.keyframe_tree =
+        subset_forest(build_registration_tree(sub, opt.tree, opt.compress, -1, distance_precision(opt)), keyframes, n);
     progress.end();
     kf.world_image = kf.keyframe_tree.roots[0];
     registrar.bootstrap(kf.world_image, bootstrap_partner(kf.keyframe_tree, kf.world_image), maps);

@@ -127,13 +127,18 @@ Eigen::MatrixXd image_affinity(const EncodedImages& encoded, int enc_dim, Progre
   return a;
 }
 
+DistancePrecision distance_precision(const ReconstructionOptions& opt) {
+  // ASMK scores (an affinity source) are float64 in the official code, normdist float32.
+  return opt.affinity_source ? DistancePrecision::Float64 : DistancePrecision::Float32;
+}
+
 RegistrationTree choose_tree(const Eigen::MatrixXd& affinity, const ReconstructionOptions& opt, Progress& progress) {
   const int n = int(affinity.rows());
   progress.begin("tree");
   if (opt.root >= n)
     throw InvalidSetting("root", "root image " + std::to_string(opt.root) + " out of range: " + std::to_string(n) +
                                      " images");
-  RegistrationTree tree = build_registration_tree(affinity, opt.tree, opt.compress, opt.root);
+  RegistrationTree tree = build_registration_tree(affinity, opt.tree, opt.compress, opt.root, distance_precision(opt));
   progress.end();
   return tree;
 }

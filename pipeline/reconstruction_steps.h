@@ -49,6 +49,10 @@ EncodedImages encode_images(Dust3rNetwork& dust3r, const std::vector<Preprocesse
 // The normdist affinity of the encoded images.
 Eigen::MatrixXd image_affinity(const EncodedImages& encoded, int enc_dim, Progress& progress);
 
+// The arithmetic of the distances 1 - affinity, as the official code has it for
+// the affinity in use: float64 for ASMK scores (an affinity source), else float32.
+DistancePrecision distance_precision(const ReconstructionOptions& options);
+
 // The registration tree of options.tree, options.compress and options.root
 // (InvalidSetting of root when it is not an image index).
 RegistrationTree choose_tree(const Eigen::MatrixXd& affinity, const ReconstructionOptions& options,

@@ -11,4 +11,6 @@ int run_model_bench(const std::vector<std::string>& argv);
 int run_scale_bench(const std::vector<std::string>& argv);
 // `regist3r bench eval ...`: point-cloud metrics at scale, k-d trees compared.
 int run_eval_bench(const std::vector<std::string>& argv);
+// `regist3r bench retrieval ...`: ASMK at the official scale on random features.
+int run_retrieval_bench(const std::vector<std::string>& argv);
 }  // namespace r3::bench

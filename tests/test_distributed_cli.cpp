@@ -17,6 +17,7 @@
 #include "pipeline/distribution/mpi_session.h"
 #include "tests/support/cli_run.h"
 #include "tests/support/golden.h"
+#include "tests/support/mpi_run.h"
 
 namespace fs = std::filesystem;
 using namespace r3;
@@ -60,20 +61,13 @@ class DistributedCli : public r3::test::ScratchDirTest {
     return out;
   }
 
-  // `mpirun -n 2` on `regist3r reconstruct ARGS` (rank-specific `rank1_env` for rank 1).
+  // `mpirun -n 2` on `regist3r reconstruct ARGS` under the fatal validation
+  // layer (rank-specific `rank1_env` for rank 1).
   static r3::test::RunResult run_mpi(const std::string& args, const std::string& rank1_env = "") {
-    const std::string log = ::testing::TempDir() + "/r3_mpi_cli_" + std::to_string(::getpid()) + ".log";
-    const std::string base = "'" + std::string(REGIST3R_MPIEXEC) + "' --oversubscribe -x REGIST3R_VALIDATION";
     const std::string bin = std::string(REGIST3R_BINARY) + " reconstruct " + args;
-    const std::string cmd = "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 REGIST3R_VALIDATION=fatal " +
-                            base + " -n 1 " + bin + " : -n 1 " + (rank1_env.empty() ? "" : "-x " + rank1_env + " ") +
-                            bin + " > '" + log + "' 2>&1";
-    r3::test::RunResult r;
-    r.status = std::system(cmd.c_str());
-    std::ifstream in(log);
-    r.output.assign(std::istreambuf_iterator<char>(in), {});
-    fs::remove(log);
-    return r;
+    return r3::test::run_command("REGIST3R_VALIDATION=fatal " + r3::test::mpirun_prefix() +
+                                 " -x REGIST3R_VALIDATION -n 1 " + bin + " : -n 1 " +
+                                 (rank1_env.empty() ? "" : "-x " + rank1_env + " ") + bin);
   }
 };
 
@@ -82,12 +76,6 @@ class DistributedCli : public r3::test::ScratchDirTest {
   if (args.empty()) {                                                                      \
     if (r3::test::in_ci()) FAIL() << "golden data missing under CI: " << golden;           \
     GTEST_SKIP() << "golden data not found: " << golden << " (set REGIST3R_GOLDEN_DIR)";   \
-  }
-
-#define R3_REQUIRE_MPIRUN()                                                                              \
-  if (!MpiSession::built_with_mpi() || std::string(REGIST3R_MPIEXEC).empty()) {                          \
-    if (r3::test::in_ci()) FAIL() << "built without MPI under CI (scripts/setup.sh installs Open MPI)";   \
-    GTEST_SKIP() << "built without MPI (install libopenmpi-dev openmpi-bin and reconfigure)";            \
   }
 
 }  // namespace

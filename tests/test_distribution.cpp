@@ -15,7 +15,9 @@
 #include "core/error.h"
 #include "pipeline/distribution/mpi_session.h"
 #include "pipeline/distribution/work_packet.h"
-#include "tests/support/golden.h"
+#include "tests/support/cli_run.h"
+#include "tests/support/errors.h"
+#include "tests/support/mpi_run.h"
 
 using namespace r3;
 
@@ -33,36 +35,17 @@ WorkPacket sample_packet() {
   return p;
 }
 
-std::string error_of(std::span<const uint8_t> bytes) {
-  try {
-    decode_packet(bytes, "rank 1");
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "(no error)";
+// What decoding `bytes` throws ("" when it decodes).
+std::string decode_error(std::span<const uint8_t> bytes) {
+  return r3::test::error_of([&] { decode_packet(bytes, "rank 1"); });
 }
 
-bool under_mpirun() { return std::getenv("OMPI_COMM_WORLD_SIZE") != nullptr; }
-
-// `mpirun -n 2` on this test binary with `filter`; the output and exit status.
-std::pair<int, std::string> run_two_ranks(const std::string& filter) {
-  const std::string log = ::testing::TempDir() + "/r3_mpi_" + std::to_string(::getpid()) + ".log";
+// `mpirun -n 2` on this test binary with `filter`.
+r3::test::RunResult run_two_ranks(const std::string& filter) {
   const std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
-  // As root (CI containers) Open MPI needs both variables; --oversubscribe: 2 ranks on any core count.
-  const std::string cmd = "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 '" + std::string(REGIST3R_MPIEXEC) +
-                          "' -n 2 --oversubscribe '" + self + "' --gtest_color=no --gtest_filter='" + filter + "' > '" + log + "' 2>&1";
-  const int status = std::system(cmd.c_str());
-  std::ifstream in(log);
-  std::string out{std::istreambuf_iterator<char>(in), {}};
-  std::remove(log.c_str());
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+  return r3::test::run_command(r3::test::mpirun_prefix() + " -n 2 '" + self + "' --gtest_color=no --gtest_filter='" +
+                               filter + "'");
 }
-
-#define R3_REQUIRE_MPI()                                                                             \
-  if (!MpiSession::built_with_mpi() || std::string(REGIST3R_MPIEXEC).empty()) {                      \
-    if (::r3::test::in_ci()) FAIL() << "built without MPI under CI (scripts/setup.sh installs it)";   \
-    GTEST_SKIP() << "built without MPI (install libopenmpi-dev openmpi-bin and reconfigure)";        \
-  }
 
 }  // namespace
 
@@ -86,23 +69,23 @@ TEST(WorkPacket, RoundTripsEveryEntry) {
 TEST(WorkPacket, RefusesCutGarbledAndForeignBuffers) {
   const auto bytes = encode_packet(sample_packet());
   for (size_t cut = 0; cut < bytes.size(); ++cut) {
-    const std::string e = error_of({bytes.data(), cut});
+    const std::string e = decode_error({bytes.data(), cut});
     EXPECT_EQ(e.rfind("rank 1: ", 0), 0u) << "cut at " << cut << ": " << e;
   }
   auto longer = bytes;
   longer.push_back(0);
-  EXPECT_EQ(error_of(longer), "rank 1: work packet has 1 bytes after its last entry");
+  EXPECT_EQ(decode_error(longer), "rank 1: work packet has 1 bytes after its last entry");
   auto foreign = bytes;
   foreign[0] = 'X';
-  EXPECT_EQ(error_of(foreign), "rank 1: not a regist3r-vk work packet");
+  EXPECT_EQ(decode_error(foreign), "rank 1: not a regist3r-vk work packet");
   auto version = bytes;
   version[8] = 9;
-  EXPECT_EQ(error_of(version), "rank 1: work packet version 9, this build reads version 1");
+  EXPECT_EQ(decode_error(version), "rank 1: work packet version 9, this build reads version 1");
 }
 
 // Child side of the two-rank tests: runs only under mpirun.
 TEST(MpiChild, Exchange) {
-  if (!under_mpirun()) GTEST_SKIP() << "runs under mpirun (MpiSession.TwoRanksExchangePackets starts it)";
+  if (!r3::test::under_mpirun()) GTEST_SKIP() << "runs under mpirun (MpiSession.TwoRanksExchangePackets starts it)";
   MpiSession& mpi = MpiSession::get();
   ASSERT_EQ(mpi.size(), 2);
   if (mpi.rank() == 0) {
@@ -119,7 +102,7 @@ TEST(MpiChild, Exchange) {
 }
 
 TEST(MpiChild, RankOneFails) {
-  if (!under_mpirun()) GTEST_SKIP() << "runs under mpirun (MpiSession.AFailingRankEndsTheJob starts it)";
+  if (!r3::test::under_mpirun()) GTEST_SKIP() << "runs under mpirun (MpiSession.AFailingRankEndsTheJob starts it)";
   MpiSession& mpi = MpiSession::get();
   if (mpi.rank() == 1) mpi.abort("the registration failed: out of device memory");
   mpi.receive(1, 9);  // never comes: the abort ends rank 0 too
@@ -127,7 +110,7 @@ TEST(MpiChild, RankOneFails) {
 }
 
 TEST(MpiSession, OneProcessIsAJobOfOne) {
-  if (under_mpirun()) GTEST_SKIP();
+  if (r3::test::under_mpirun()) GTEST_SKIP();
   MpiSession& mpi = MpiSession::get();
   EXPECT_EQ(mpi.rank(), 0);
   EXPECT_EQ(mpi.size(), 1);
@@ -136,18 +119,18 @@ TEST(MpiSession, OneProcessIsAJobOfOne) {
 }
 
 TEST(MpiSession, TwoRanksExchangePackets) {
-  if (under_mpirun()) GTEST_SKIP();
-  R3_REQUIRE_MPI();
-  const auto [code, out] = run_two_ranks("MpiChild.Exchange");
-  EXPECT_EQ(code, 0) << out;
-  EXPECT_NE(out.find("[  PASSED  ] 1 test."), std::string::npos) << out;
+  if (r3::test::under_mpirun()) GTEST_SKIP();
+  R3_REQUIRE_MPIRUN();
+  const auto r = run_two_ranks("MpiChild.Exchange");
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("[  PASSED  ] 1 test."), std::string::npos) << r.output;
 }
 
 TEST(MpiSession, AFailingRankEndsTheJob) {
-  if (under_mpirun()) GTEST_SKIP();
-  R3_REQUIRE_MPI();
-  const auto [code, out] = run_two_ranks("MpiChild.RankOneFails");
-  EXPECT_NE(code, 0) << out;
-  EXPECT_NE(out.find("rank 1: the registration failed: out of device memory"), std::string::npos) << out;
-  EXPECT_EQ(out.find("rank 0 survived"), std::string::npos) << out;
+  if (r3::test::under_mpirun()) GTEST_SKIP();
+  R3_REQUIRE_MPIRUN();
+  const auto r = run_two_ranks("MpiChild.RankOneFails");
+  EXPECT_NE(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("rank 1: the registration failed: out of device memory"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("rank 0 survived"), std::string::npos) << r.output;
 }

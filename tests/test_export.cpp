@@ -26,31 +26,13 @@
 #include "pipeline/export/export_ply.h"
 #include "pipeline/geometry/point_cloud.h"
 #include "tests/support/golden.h"
+#include "tests/support/scratch_dir.h"
 
 namespace r3 {
 namespace {
 
 namespace fs = std::filesystem;
 
-class TempDir {
- public:
-  TempDir() {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ = fs::temp_directory_path() /
-            ("r3_export_" + std::to_string(::getpid()) + "_" + info->test_suite_name() + "_" + info->name());
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string operator/(const std::string& name) const { return (path_ / name).string(); }
-  std::string str() const { return path_.string(); }
-
- private:
-  fs::path path_;
-};
 
 struct Scene {
   std::vector<SyntheticView> views;
@@ -143,7 +125,7 @@ TEST(PointCloud, SubsampleIsDeterministicUniformSubset) {
 }
 
 TEST(Ply, RoundTrip) {
-  TempDir tmp;
+  r3::test::ScratchDir tmp("r3_export_");
   const Scene s = make_scene();
   PointCloudOptions opts;
   opts.min_conf = 3.0;
@@ -190,7 +172,7 @@ TEST(Ply, RoundTrip) {
 // Reference scans (DTU STL, laser scans) come with double coordinates, normals
 // and a face element after the vertices: read as float, the rest skipped.
 TEST(Ply, DoubleCoordinatesAndExtraPropertiesOfReferenceScans) {
-  TempDir tmp;
+  r3::test::ScratchDir tmp("r3_export_");
   const double xyz[3][3] = {{1.25, -2.5, 1e3 + 0.125}, {0.1, 0.2, 0.3}, {-7, 8, 9.5}};
   std::ofstream f(tmp / "scan.ply", std::ios::binary);
   f << "ply\nformat binary_little_endian 1.0\ncomment scan\nelement vertex 3\nproperty double x\nproperty double y\n"
@@ -298,7 +280,7 @@ TEST(Colmap, BuildModelIsConsistent) {
 }
 
 TEST(Colmap, TextAndBinaryRoundTrip) {
-  TempDir tmp;
+  r3::test::ScratchDir tmp("r3_export_");
   const Scene s = make_scene();
   PointCloudOptions opts;
   opts.min_conf = 4.0;
@@ -315,7 +297,7 @@ TEST(Colmap, TextAndBinaryRoundTrip) {
 }
 
 TEST(Colmap, CorruptBinaryIsAnError) {
-  TempDir tmp;
+  r3::test::ScratchDir tmp("r3_export_");
   const Scene s = make_scene(2, 16, 12);
   const ColmapModel model = build_colmap_model(s.images, gather_point_cloud(s.pointmaps()));
   write_colmap_binary(model, tmp / "bin");
@@ -340,7 +322,7 @@ TEST(Colmap, CorruptBinaryIsAnError) {
 }
 
 TEST(Colmap, ImageFolderRoundTrip) {
-  TempDir tmp;
+  r3::test::ScratchDir tmp("r3_export_");
   const Scene s = make_scene(2);
   write_image_folder(tmp / "images", s.images, s.pointmaps());
   for (size_t i = 0; i < s.images.size(); ++i) {
@@ -384,7 +366,7 @@ TEST(Colmap, ModelAnalyzerAcceptsExport) {
     if (test::in_ci()) FAIL() << "colmap is not installed (apt-get install colmap) but CI=true";
     GTEST_SKIP() << "colmap binary not found; install the Debian package `colmap` to run this check";
   }
-  TempDir tmp;
+  r3::test::ScratchDir tmp("r3_export_");
   const Scene s = make_scene(4);
   PointCloudOptions opts;
   opts.min_conf = 6.0;
@@ -438,7 +420,7 @@ TEST(Colmap, ModelAnalyzerAcceptsExport) {
 // ---------------- cameras.json ----------------
 
 TEST(CamerasJson, RoundTripAndPixelMapping) {
-  TempDir tmp;
+  r3::test::ScratchDir tmp("r3_export_");
   const Scene s = make_scene(3);
   write_cameras_json(tmp / "cameras.json", s.images);
   const auto back = read_cameras_json(tmp / "cameras.json");

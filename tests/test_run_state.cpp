@@ -35,15 +35,6 @@ class RunState : public r3::test::ScratchDirTest {
   }
 };
 
-std::string message_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "(no error)";
-}
-
 // Host memory this process has resident (kB), from /proc/self/status.
 long resident_kb() {
   std::ifstream in("/proc/self/status");
@@ -77,7 +68,7 @@ TEST_F(RunState, Sha256MatchesKnownDigestsAndSha256sum) {
   std::ifstream(tmp_ / "sum.txt") >> expected;
   EXPECT_EQ(sha256_file_hex(path), expected);
   EXPECT_EQ(sha256_hex({reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()}), expected);
-  EXPECT_NE(message_of([&] { sha256_file_hex((tmp_ / "missing.jpg").string()); }).find("missing.jpg"),
+  EXPECT_NE(r3::test::error_of([&] { sha256_file_hex((tmp_ / "missing.jpg").string()); }).find("missing.jpg"),
             std::string::npos);
 }
 
@@ -135,16 +126,16 @@ TEST_F(RunState, MalformedManifestsNameTheFileAndKey) {
     j.replace(at, key.size() + 2, "\"x" + key + "\"");
     return j;
   };
-  EXPECT_EQ(message_of([&] { parse_manifest(without("settings"), "m.json"); }), "m.json: the manifest has no key 'settings'");
-  EXPECT_EQ(message_of([&] { parse_manifest(without("sha256"), "m.json"); }), "m.json: images[0] has no key 'sha256'");
-  EXPECT_NE(message_of([&] { parse_manifest("{\"images\": ", "m.json"); }).find("m.json: not a run manifest"),
+  EXPECT_EQ(r3::test::error_of([&] { parse_manifest(without("settings"), "m.json"); }), "m.json: the manifest has no key 'settings'");
+  EXPECT_EQ(r3::test::error_of([&] { parse_manifest(without("sha256"), "m.json"); }), "m.json: images[0] has no key 'sha256'");
+  EXPECT_NE(r3::test::error_of([&] { parse_manifest("{\"images\": ", "m.json"); }).find("m.json: not a run manifest"),
             std::string::npos);
-  EXPECT_EQ(message_of([&] { parse_manifest("{}", "m.json"); }), "m.json: not a regist3r-vk run manifest");
+  EXPECT_EQ(r3::test::error_of([&] { parse_manifest("{}", "m.json"); }), "m.json: not a regist3r-vk run manifest");
   auto v2 = good;
   v2.replace(v2.find("\"format_version\": 1"), 19, "\"format_version\": 2");
-  EXPECT_EQ(message_of([&] { parse_manifest(v2, "m.json"); }),
+  EXPECT_EQ(r3::test::error_of([&] { parse_manifest(v2, "m.json"); }),
             "m.json: manifest format version 2, this build reads version 1");
-  EXPECT_NE(message_of([&] { read_manifest((tmp_ / "none.json").string()); }).find("none.json: cannot be read"),
+  EXPECT_NE(r3::test::error_of([&] { read_manifest((tmp_ / "none.json").string()); }).find("none.json: cannot be read"),
             std::string::npos);
 }
 
@@ -173,8 +164,8 @@ TEST_F(RunState, StoreKeepsCompleteRecordsAcrossReopening) {
       EXPECT_EQ(v[182], float(i * 1000 + 182));
     }
   }
-  EXPECT_NE(message_of([&] { store.complete(1, 3); }).find("the conf of image 3 is not complete"), std::string::npos);
-  EXPECT_NE(message_of([&] { store.field("features"); }).find("no field features"), std::string::npos);
+  EXPECT_NE(r3::test::error_of([&] { store.complete(1, 3); }).find("the conf of image 3 is not complete"), std::string::npos);
+  EXPECT_NE(r3::test::error_of([&] { store.field("features"); }).find("no field features"), std::string::npos);
   // Released: marked so, and writable again afterwards.
   store.release(0, 4);
   EXPECT_EQ(store.state(0, 4), RecordState::Released);
@@ -188,21 +179,21 @@ TEST_F(RunState, StoreRefusesWhatDoesNotFitTheRun) {
   const std::string path = (tmp_ / "results.bin").string();
   const std::vector<StoreField> fields = {{"pts3d", 12}, {"conf", 4}};
   ImageResultStore::create(path, 5, fields);
-  EXPECT_NE(message_of([&] { ImageResultStore::open(path, 6, fields); })
+  EXPECT_NE(r3::test::error_of([&] { ImageResultStore::open(path, 6, fields); })
                 .find("made for 5 images with fields pts3d [12], conf [4]; this run has 6 images"),
             std::string::npos);
-  EXPECT_NE(message_of([&] { ImageResultStore::open(path, 5, {{"pts3d", 12}}); }).find("made for 5 images"),
+  EXPECT_NE(r3::test::error_of([&] { ImageResultStore::open(path, 5, {{"pts3d", 12}}); }).find("made for 5 images"),
             std::string::npos);
   fs::resize_file(path, fs::file_size(path) - 100);
-  EXPECT_NE(message_of([&] { ImageResultStore::open(path, 5, fields); }).find("results.bin: truncated"),
+  EXPECT_NE(r3::test::error_of([&] { ImageResultStore::open(path, 5, fields); }).find("results.bin: truncated"),
             std::string::npos);
   const std::string other = write("other.bin", std::string(200, 'x'));
-  EXPECT_EQ(message_of([&] { ImageResultStore::open(other, 5, fields); }), other + ": not a regist3r-vk result store");
-  EXPECT_NE(message_of([&] { ImageResultStore::open((tmp_ / "none.bin").string(), 5, fields); }).find("none.bin: cannot be opened"),
+  EXPECT_EQ(r3::test::error_of([&] { ImageResultStore::open(other, 5, fields); }), other + ": not a regist3r-vk result store");
+  EXPECT_NE(r3::test::error_of([&] { ImageResultStore::open((tmp_ / "none.bin").string(), 5, fields); }).find("none.bin: cannot be opened"),
             std::string::npos);
   // A folder that does not exist (as a read-only place, whoever runs the test).
   const std::string nowhere = (tmp_ / "no_such_dir" / "results.bin").string();
-  EXPECT_NE(message_of([&] { ImageResultStore::create(nowhere, 5, fields); }).find(nowhere + ": cannot be created"),
+  EXPECT_NE(r3::test::error_of([&] { ImageResultStore::create(nowhere, 5, fields); }).find(nowhere + ": cannot be created"),
             std::string::npos);
 }
 

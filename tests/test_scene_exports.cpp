@@ -19,29 +19,13 @@
 #include "pipeline/export/scene_cameras.h"
 #include "pipeline/geometry/opengl_camera.h"
 #include "tests/support/scene_files.h"
+#include "tests/support/scratch_dir.h"
 
 namespace r3 {
 namespace {
 
 namespace fs = std::filesystem;
 
-class TempDir {
- public:
-  TempDir() {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ = fs::temp_directory_path() / ("r3_scene_" + std::to_string(::getpid()) + "_" + info->name());
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string operator/(const std::string& name) const { return (path_ / name).string(); }
-
- private:
-  fs::path path_;
-};
 
 // A few cameras on a ring in the synthetic room, their views' points as the cloud,
 // and a registration tree over them (a chain: 0 the root, i's parent i-1).
@@ -120,7 +104,7 @@ TEST(SceneCameras, FrustumDepthAndCorners) {
 }
 
 TEST(Glb, ReadBackMatchesTheCloudAndCameras) {
-  TempDir tmp;
+  r3::test::ScratchDir tmp("r3_scene_");
   Scene s = make_scene(4);
   // An unregistered image has no frustum.
   SceneCamera failed = s.cameras[3];
@@ -152,7 +136,7 @@ TEST(Glb, ReadBackMatchesTheCloudAndCameras) {
 }
 
 TEST(TransformsJson, ReadBackMatchesTheCameras) {
-  TempDir tmp;
+  r3::test::ScratchDir tmp("r3_scene_");
   const Scene s = make_scene(3);
   write_transforms_json(tmp / "transforms.json", s.images, "images", "points.ply");
   r3::test::expect_transforms_match(tmp / "transforms.json", s.images, "points.ply");
@@ -176,7 +160,7 @@ TEST(TransformsJson, ReadBackMatchesTheCameras) {
 }
 
 TEST(Viewer, InlinesThreeJsAndTheScene) {
-  TempDir tmp;
+  r3::test::ScratchDir tmp("r3_scene_");
   Scene s = make_scene(3);
   s.cameras[0].name = "a</script>b.jpg";  // names are data, never markup
   const std::string three = default_three_js_dir();

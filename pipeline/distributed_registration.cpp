@@ -75,43 +75,42 @@ int RegistrationWorkers::count() const {
 }
 
 int register_distributed(RegistrationWorkers& workers, const std::vector<PreprocessedImage>& images,
-                         const EncodedImages& encoded, const RegistrationForest& tree, const ReconstructionOptions& opt,
+                         const EncodedImages& encoded, const RegistrationForest& forest, const ReconstructionOptions& opt,
                          int batch, const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved,
                          Progress& progress) {
   if (workers.devices.empty()) throw Error("register_distributed: no device");
   const int W = workers.count();
-  size_t to_register = 0;
-  for (size_t d = 1; d < tree.levels.size(); ++d) to_register += tree.levels[d].size();
+  const size_t to_register = registrations_in(forest.levels);
   // Summed over every call of a run (a keyframe tree, then its forest; the runs of an ensemble).
   if (workers.registered.size() != size_t(W)) workers.registered.assign(size_t(W), 0);
   if (W == 1) {
     workers.registered[0] += int(to_register);
-    return register_with_regist3r(*workers.devices[0], images, encoded, tree, opt, batch, flops, maps, flops_saved,
+    return register_with_regist3r(*workers.devices[0], images, encoded, forest, opt, batch, flops, maps, flops_saved,
                                   progress);
   }
   progress.begin("Regist3R", to_register);
-  const SubtreeSplit split = split_into_subtrees(tree.parent, tree.levels, W);
+  const SubtreeSplit split = split_into_subtrees(forest.parent, forest.levels, W);
   for (int w = 0; w < W; ++w) workers.registered[size_t(w)] += int(split.nodes[size_t(w)].size());
   workers.registered[0] += int(split.shared.size());
   int encodings = 0;
   // Down to the split on worker 0.
-  encodings += register_levels(*workers.devices[0], images, encoded, true, tree.parent, levels_of(split.shared, tree.depth),
+  encodings += register_levels(*workers.devices[0], images, encoded, true, forest.parent, levels_of(split.shared, forest.depth),
                                opt, batch, flops, maps, flops_saved, progress);
   // Ranks first (they work while the devices here do), then the devices in threads.
   const int D = int(workers.devices.size());
   MpiSession& mpi = MpiSession::get();
   for (int w = D; w < W; ++w)
     mpi.send(w - D + 1, kWorkTag,
-             encode_packet(work_for_rank(split.nodes[size_t(w)], split.subtree_roots[size_t(w)], tree.depth,
-                                         tree.parent, images, encoded, opt, batch, maps)));
+             encode_packet(work_for_rank(split.nodes[size_t(w)], split.subtree_roots[size_t(w)], forest.depth,
+                                         forest.parent, images, encoded, opt, batch, maps)));
   std::vector<std::exception_ptr> failed(static_cast<size_t>(D));
   std::vector<double> saved(static_cast<size_t>(D), 0.0);
   std::vector<int> encoded_here(static_cast<size_t>(D), 0);
   auto run_device = [&](int w) {
     try {
       encoded_here[size_t(w)] =
-          register_levels(*workers.devices[size_t(w)], images, encoded, w == 0, tree.parent,
-                          levels_of(split.nodes[size_t(w)], tree.depth), opt, batch, flops, maps, saved[size_t(w)], progress);
+          register_levels(*workers.devices[size_t(w)], images, encoded, w == 0, forest.parent,
+                          levels_of(split.nodes[size_t(w)], forest.depth), opt, batch, flops, maps, saved[size_t(w)], progress);
     } catch (...) {
       failed[size_t(w)] = std::current_exception();
     }

@@ -164,13 +164,17 @@ int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedI
                             const EncodedImages& encoded, const RegistrationForest& forest,
                             const ReconstructionOptions& opt, int batch, const StageFlops& flops,
                             RegisteredPointmaps& maps, double& flops_saved, Progress& progress) {
-  size_t to_register = 0;
-  for (size_t d = 1; d < forest.levels.size(); ++d) to_register += forest.levels[d].size();
-  progress.begin("Regist3R", to_register);
+  progress.begin("Regist3R", size_t(forest.num_nodes()) - forest.roots.size());
   const int encodings = register_levels(net, images, encoded, /*features_on_this_device=*/true, forest.parent,
                                         forest.levels, opt, batch, flops, maps, flops_saved, progress);
   progress.end();
   return encodings;
+}
+
+size_t registrations_in(const std::vector<std::vector<int>>& levels) {
+  size_t n = 0;
+  for (size_t d = 1; d < levels.size(); ++d) n += levels[d].size();
+  return n;
 }
 
 int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& images, const EncodedImages& encoded,
@@ -179,8 +183,7 @@ int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& 
                     const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved, Progress& progress) {
   const int n = int(images.size());
   const int H = images[0].height, W = images[0].width;
-  size_t to_register = 0;
-  for (size_t d = 1; d < levels.size(); ++d) to_register += levels[d].size();
+  const size_t to_register = registrations_in(levels);
   std::map<int, ReferenceSide> sides;      // parent -> its reference side
   std::map<int, int> children_left;        // parent -> children not yet registered
   std::vector<DeviceTensor> reg_features(static_cast<size_t>(n));

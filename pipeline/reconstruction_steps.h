@@ -88,6 +88,9 @@ int register_with_regist3r(Regist3RNetwork& regist3r, const std::vector<Preproce
                             const ReconstructionOptions& options, int batch, const StageFlops& flops,
                             RegisteredPointmaps& maps, double& flops_saved, Progress& progress);
 
+// The registrations `levels` asks for: the nodes below level 0.
+size_t registrations_in(const std::vector<std::vector<int>>& levels);
+
 // The loop of register_with_regist3r over some of the nodes, for a worker of a
 // distributed registration (distributed_registration.h): levels[d] (d >= 1)
 // lists the nodes to register at depth d, each registered from parent[v],

@@ -185,12 +185,16 @@ std::vector<std::string> device_list(const std::string& text) {
   return out;
 }
 
+// Every rank says the same when an MPI job has no Regist3R checkpoint.
+constexpr const char* kMpiNeedsRegist3r =
+    "several MPI ranks need --regist3r (the DUSt3R-dagger baseline runs in one process)";
+
 // MPI ranks > 0: the Regist3R network on this rank's device, registering the
 // subtrees rank 0 sends until it says the run is over.
 int serve_as_registration_rank(const ReconstructSettings& s) {
   MpiSession& mpi = MpiSession::get();
   try {
-    if (!s.regist3r) throw Error("several MPI ranks need --regist3r (the DUSt3R-dagger baseline runs in one process)");
+    if (!s.regist3r) throw Error(kMpiNeedsRegist3r);
     if (device_list(s.device).size() > 1) throw InvalidSetting("device", "one device per MPI rank");
     auto model = load_model(*s.regist3r);
     ContextOptions copt;
@@ -266,7 +270,7 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   if (devices.size() > 1 && !s.regist3r)
     throw InvalidSetting("device", "several devices need --regist3r (the DUSt3R-dagger baseline runs on one device)");
   if (mpi.distributed() && !s.regist3r)
-    throw Error("several MPI ranks need --regist3r (the DUSt3R-dagger baseline runs in one process)");
+    throw Error(kMpiNeedsRegist3r);
   ContextOptions copt;
   copt.device = devices[0];
   Context ctx(copt);

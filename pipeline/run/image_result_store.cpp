@@ -225,9 +225,11 @@ uint8_t* ImageResultStore::state_byte(int field, int64_t image) const {
   return base_ + states_offset_ + uint64_t(image) * fields_.size() + uint64_t(field);
 }
 
-uint8_t* ImageResultStore::record(int field, int64_t image) const {
-  return base_ + offsets_[size_t(field)] + uint64_t(image) * record_bytes_[size_t(field)];
+uint64_t ImageResultStore::record_offset(int field, int64_t image) const {
+  return offsets_[size_t(field)] + uint64_t(image) * record_bytes_[size_t(field)];
 }
+
+uint8_t* ImageResultStore::record(int field, int64_t image) const { return base_ + record_offset(field, image); }
 
 RecordState ImageResultStore::state(int field, int64_t image) const {
   check(field, image);
@@ -236,7 +238,7 @@ RecordState ImageResultStore::state(int field, int64_t image) const {
 
 std::span<float> ImageResultStore::writable(int field, int64_t image) {
   check(field, image);
-  const uint64_t off = offsets_[size_t(field)] + uint64_t(image) * record_bytes_[size_t(field)];
+  const uint64_t off = record_offset(field, image);
   // Cheap where the blocks exist; a released record gets them back here, with
   // a clear error rather than a SIGBUS when the disk is full.
   if (const int rc = ::posix_fallocate(fd_, off_t(off), off_t(record_bytes_[size_t(field)])); rc != 0)
@@ -272,7 +274,7 @@ void ImageResultStore::mark_complete(int field, int64_t image) {
 void ImageResultStore::release(int field, int64_t image) {
   check(field, image);
   *state_byte(field, image) = uint8_t(RecordState::Released);
-  const uint64_t off = offsets_[size_t(field)] + uint64_t(image) * record_bytes_[size_t(field)];
+  const uint64_t off = record_offset(field, image);
   const uint64_t len = record_bytes_[size_t(field)];
   // Frees the blocks where the file system can punch holes; the pages leave
   // this process's memory either way.

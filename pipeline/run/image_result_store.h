@@ -74,6 +74,7 @@ class ImageResultStore {
   void map(int fd, int64_t images, const std::vector<StoreField>& fields, const std::vector<uint64_t>& record_bytes,
            const std::vector<uint64_t>& offsets, uint64_t states_offset, uint64_t bytes);
   uint8_t* state_byte(int field, int64_t image) const;
+  uint64_t record_offset(int field, int64_t image) const;  // in the file
   uint8_t* record(int field, int64_t image) const;
   void check(int field, int64_t image) const;
 

@@ -15,6 +15,7 @@
 #include "tools/command.h"
 #include "tools/flag_set.h"
 #include "tools/host_memory.h"
+#include "tools/retrieval_flags.h"
 
 namespace r3::tools {
 namespace {
@@ -145,15 +146,9 @@ const FlagSet<ReconstructSettings>& reconstruct_flags() {
                  s.affinity = v;
                },
                "affinity"},
-          Flag{"retrieval", "RETRIEVAL.pth", "",
-               "MASt3R retrieval checkpoint (RetrievalModel); its codebook <name up to the last _>_codebook.pkl "
-               "is read from beside it",
-               [](ReconstructSettings& s, const std::string& v) { s.retrieval.retrieval = v; }},
-          Flag{"retrieval-backbone", "MAST3R.pth", "args.pretrained of the retrieval checkpoint, beside it",
-               "the MASt3R checkpoint whose encoder the retrieval head reads",
-               [](ReconstructSettings& s, const std::string& v) { s.retrieval.backbone = v; }},
-          Flag{"codebook", "FILE.pkl", "beside the retrieval checkpoint", "the ASMK codebook (asmk's pickle)",
-               [](ReconstructSettings& s, const std::string& v) { s.retrieval.codebook = v; }},
+          retrieval_checkpoint_flag(&ReconstructSettings::retrieval, /*required=*/false),
+          retrieval_backbone_flag(&ReconstructSettings::retrieval),
+          codebook_flag(&ReconstructSettings::retrieval),
           Flag{"weights", "auto|f32|f16", "auto: f16 where the device reads float16 texel buffers",
                "device storage of the weight matrices: f32 (the reference computation) or f16 (half the memory); "
                "accumulation is fp32",

@@ -11,6 +11,7 @@
 #include "tools/command.h"
 #include "tools/flag_set.h"
 #include "tools/host_memory.h"
+#include "tools/retrieval_flags.h"
 
 namespace r3::tools {
 namespace {
@@ -30,15 +31,9 @@ const FlagSet<RetrieveSettings>& retrieve_flags() {
       {
           Flag{"images", "DIR|FILE...", "", "a folder (files in code-point order) or image files; paths may also follow the flags",
                [](RetrieveSettings& s, const std::string& v) { s.images.push_back(v); }, "", true, true, true},
-          Flag{"retrieval", "RETRIEVAL.pth", "",
-               "MASt3R retrieval checkpoint (RetrievalModel); its codebook <name up to the last _>_codebook.pkl is "
-               "read from beside it",
-               [](RetrieveSettings& s, const std::string& v) { s.files.retrieval = v; }, "", true},
-          Flag{"retrieval-backbone", "MAST3R.pth", "args.pretrained of the retrieval checkpoint, beside it",
-               "the MASt3R checkpoint whose encoder the retrieval head reads",
-               [](RetrieveSettings& s, const std::string& v) { s.files.backbone = v; }},
-          Flag{"codebook", "FILE.pkl", "beside the retrieval checkpoint", "the ASMK codebook (asmk's pickle)",
-               [](RetrieveSettings& s, const std::string& v) { s.files.codebook = v; }},
+          retrieval_checkpoint_flag(&RetrieveSettings::files, /*required=*/true),
+          retrieval_backbone_flag(&RetrieveSettings::files),
+          codebook_flag(&RetrieveSettings::files),
           Flag{"output", "FILE.safetensors", "",
                "where to write `scores` [N, N] float64 (query i against image j), `affinity` (the diagonal set "
                "to 1) and the image names (metadata `images`)",

@@ -1,5 +1,7 @@
 #include "pipeline/distributed_registration.h"
 
+#include "model/architecture/pointmap_normalization.h"
+
 #include <cstring>
 #include <exception>
 #include <thread>
@@ -57,13 +59,13 @@ WorkPacket work_for_rank(const std::vector<int>& nodes, const std::vector<int>& 
   p.add_ints("depths", -1, d);
   p.add_ints("roots", -1, std::vector<int32_t>(roots.begin(), roots.end()));
   for (int r : roots) {
-    p.add_floats("image", r, images[size_t(r)].chw);
+    p.add_floats("image", r, network_input(images[size_t(r)]));
     p.add_floats("pts3d", r, maps.pts3d[size_t(r)]);
     p.add_floats("conf_in", r, maps.conf_in[size_t(r)]);
   }
   for (int v : nodes) {
-    p.add_floats("image", v, images[size_t(v)].chw);
-    if (opt.shared_target_encoder) p.add_floats("features", v, encoded.host[size_t(v)]);
+    p.add_floats("image", v, network_input(images[size_t(v)]));
+    if (opt.shared_target_encoder) p.add_floats("features", v, encoded.features[size_t(v)]);
   }
   return p;
 }
@@ -75,7 +77,7 @@ int RegistrationWorkers::count() const {
 }
 
 int register_distributed(RegistrationWorkers& workers, const std::vector<PreprocessedImage>& images,
-                         const EncodedImages& encoded, const RegistrationForest& forest, const ReconstructionOptions& opt,
+                         EncodedImages& encoded, const RegistrationForest& forest, const ReconstructionOptions& opt,
                          int batch, const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved,
                          Progress& progress) {
   if (workers.devices.empty()) throw Error("register_distributed: no device");
@@ -94,7 +96,7 @@ int register_distributed(RegistrationWorkers& workers, const std::vector<Preproc
   workers.registered[0] += int(split.shared.size());
   int encodings = 0;
   // Down to the split on worker 0.
-  encodings += register_levels(*workers.devices[0], images, encoded, true, forest.parent, levels_of(split.shared, forest.depth),
+  encodings += register_levels(*workers.devices[0], images, encoded, forest.parent, levels_of(split.shared, forest.depth),
                                opt, batch, flops, maps, flops_saved, progress);
   // Ranks first (they work while the devices here do), then the devices in threads.
   const int D = int(workers.devices.size());
@@ -109,7 +111,7 @@ int register_distributed(RegistrationWorkers& workers, const std::vector<Preproc
   auto run_device = [&](int w) {
     try {
       encoded_here[size_t(w)] =
-          register_levels(*workers.devices[size_t(w)], images, encoded, w == 0, forest.parent,
+          register_levels(*workers.devices[size_t(w)], images, encoded, forest.parent,
                           levels_of(split.nodes[size_t(w)], forest.depth), opt, batch, flops, maps, saved[size_t(w)], progress);
     } catch (...) {
       failed[size_t(w)] = std::current_exception();
@@ -128,9 +130,15 @@ int register_distributed(RegistrationWorkers& workers, const std::vector<Preproc
         const auto& e = r.at("error").ints;
         throw Error(std::string(e.begin(), e.end()));
       }
+      // A resumed run's subtrees are registered whole again by the ranks (the
+      // same numbers); what is already in `maps` is kept. The fed-back
+      // confidence is made here, so a resumed run can use any image as a parent.
       for (int v : split.nodes[size_t(w)]) {
-        maps.pts3d[size_t(v)] = r.at("pts3d", v).floats;
-        maps.conf[size_t(v)] = r.at("conf", v).floats;
+        if (maps.has(size_t(v))) continue;
+        const std::vector<float>& conf = r.at("conf", v).floats;
+        maps.set(size_t(v), r.at("pts3d", v).floats, conf,
+                 opt.conf_feedback == ConfFeedback::Aware ? confidence_feedback(conf)
+                                                          : std::vector<float>(conf.size(), 1.0f));
       }
       encodings += r.at("encodings").ints.at(0);
       flops_saved += double_of_ints(r.at("flops_saved").ints);
@@ -187,21 +195,21 @@ void serve_registration_rank(Regist3RNetwork& net) {
       encoded.width = W;
       encoded.height = H;
       encoded.grid = TokenGrid{1, s[6], s[7]};
-      encoded.features.resize(size_t(n));
-      encoded.host.resize(size_t(n));
+      encoded.channels = net.config().enc_embed_dim;
+      encoded.features = ImageRecords(size_t(n));
       RegisteredPointmaps maps(static_cast<size_t>(n));
       for (int r : work.at("roots").ints) {
         images[size_t(r)].chw = work.at("image", r).floats;
-        maps.pts3d[size_t(r)] = work.at("pts3d", r).floats;
-        maps.conf_in[size_t(r)] = work.at("conf_in", r).floats;
+        maps.conf_in.set(size_t(r), work.at("conf_in", r).floats);
+        maps.pts3d.set(size_t(r), work.at("pts3d", r).floats);
       }
       for (int v : nodes) {
         images[size_t(v)].chw = work.at("image", v).floats;
-        if (opt.shared_target_encoder) encoded.host[size_t(v)] = work.at("features", v).floats;
+        if (opt.shared_target_encoder) encoded.features.set(size_t(v), work.at("features", v).floats);
       }
       Progress quiet(true);
       double saved = 0;
-      const int encodings = register_levels(net, images, encoded, /*features_on_this_device=*/false, parent,
+      const int encodings = register_levels(net, images, encoded, parent,
                                             levels_of(nodes, depth), opt, batch, flops, maps, saved, quiet);
       for (int v : nodes) {
         result.add_floats("pts3d", v, maps.pts3d[size_t(v)]);

@@ -33,7 +33,7 @@ struct RegistrationWorkers {
 // exactly register_with_regist3r). A failure on any worker is rethrown here,
 // naming the device or rank.
 int register_distributed(RegistrationWorkers& workers, const std::vector<PreprocessedImage>& images,
-                         const EncodedImages& encoded, const RegistrationForest& forest,
+                         EncodedImages& encoded, const RegistrationForest& forest,
                          const ReconstructionOptions& options, int batch, const StageFlops& flops,
                          RegisteredPointmaps& maps, double& flops_saved, Progress& progress);
 

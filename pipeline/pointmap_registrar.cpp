@@ -5,7 +5,7 @@
 namespace r3 {
 
 NetworkRegistrar::NetworkRegistrar(Dust3rNetwork& dust3r, Regist3RNetwork* regist3r,
-                                   const std::vector<PreprocessedImage>& images, const EncodedImages& encoded,
+                                   const std::vector<PreprocessedImage>& images, EncodedImages& encoded,
                                    const ReconstructionOptions& options, int batch, Reconstruction& stats,
                                    Progress& progress, RegistrationWorkers* workers)
     : dust3r_(dust3r),

@@ -34,7 +34,7 @@ class NetworkRegistrar : public PointmapRegistrar {
   // `workers`, when given, spread the Regist3R registrations over several
   // devices and MPI ranks (distributed_registration.h; devices[0] is `regist3r`).
   NetworkRegistrar(Dust3rNetwork& dust3r, Regist3RNetwork* regist3r, const std::vector<PreprocessedImage>& images,
-                   const EncodedImages& encoded, const ReconstructionOptions& options, int batch,
+                   EncodedImages& encoded, const ReconstructionOptions& options, int batch,
                    Reconstruction& stats, Progress& progress, RegistrationWorkers* workers = nullptr);
   void bootstrap(int root, int partner, RegisteredPointmaps& maps) override;
   void register_down(const RegistrationForest& forest, RegisteredPointmaps& maps) override;
@@ -43,7 +43,7 @@ class NetworkRegistrar : public PointmapRegistrar {
   Dust3rNetwork& dust3r_;
   Regist3RNetwork* regist3r_;
   const std::vector<PreprocessedImage>& images_;
-  const EncodedImages& encoded_;
+  EncodedImages& encoded_;
   const ReconstructionOptions& options_;
   int batch_;
   Reconstruction& stats_;

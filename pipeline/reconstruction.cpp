@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <sstream>
 
 #include "model/architecture/flops.h"
@@ -13,6 +14,8 @@
 #include "pipeline/reconstruction_ensemble.h"
 #include "pipeline/reconstruction_forest.h"
 #include "pipeline/reconstruction_steps.h"
+#include "pipeline/run/affinity_file.h"
+#include "pipeline/run/partial_run.h"
 #include "runtime/context.h"
 
 namespace r3 {
@@ -23,6 +26,18 @@ std::string number_text(double v) {
   std::ostringstream os;
   os << v;
   return os.str();
+}
+
+// The folder's result store for `n` images of `pixels` pixels and `feature_values`
+// encoder values: continued when it exists (an interrupted run), else created.
+std::shared_ptr<ImageResultStore> open_result_store(const std::string& folder, int n, int64_t pixels,
+                                                    int64_t feature_values) {
+  const std::string path = folder + "/" + kResultStoreFile;
+  const std::vector<StoreField> fields = {
+      {"features", feature_values}, {"pts3d", pixels * 3}, {"conf", pixels}, {"conf_in", pixels}};
+  std::error_code ec;
+  return std::make_shared<ImageResultStore>(std::filesystem::exists(path, ec) ? ImageResultStore::open(path, n, fields)
+                                                                              : ImageResultStore::create(path, n, fields));
 }
 
 }  // namespace
@@ -98,6 +113,12 @@ PointmapView pointmap_view(const Reconstruction& rec, size_t i, bool with_colour
   return v;
 }
 
+void release_pointmap_view(const Reconstruction& rec, size_t i) {
+  rec.pts3d.drop_resident(i);
+  rec.conf.drop_resident(i);
+  if (rec.pixel_store) rec.pixel_store->drop_resident(0, int64_t(i));
+}
+
 std::string batch_shape_class(int width, int height) {
   return "pipeline batch " + std::to_string(width) + "x" + std::to_string(height);
 }
@@ -134,6 +155,8 @@ void estimate_cameras(Reconstruction& rec, const ReconstructionOptions& opt, Pro
   for (int i = 0; i < n; ++i) views.push_back(pointmap_view(rec, size_t(i), /*with_colours=*/false));
   PnpOptions po;
   po.min_conf = opt.min_conf;
+  // Each image's pages go back once its pose is solved (a memory-mapped store).
+  po.on_solved = [&](size_t i) { release_pointmap_view(rec, i); };
   rec.poses = solve_pnp_all(views, rec.focal_px, po);
   progress.advance(size_t(n));
   progress.end();
@@ -195,7 +218,9 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
   opt.check();
   if (regist3r) check_compatible_networks(dust3r.config(), regist3r->config());
   Reconstruction rec;
-  rec.images = load_reconstruction_images(image_paths, opt, progress, &rec.skipped_images);
+  const std::string folder = opt.results_folder;
+  rec.images = load_reconstruction_images(image_paths, opt, progress, &rec.skipped_images,
+                                          folder.empty() ? "" : folder + "/" + kPixelStoreFile, &rec.pixel_store);
   const int n = int(rec.images.size());
   const int H = rec.images[0].height, W = rec.images[0].width;
   rec.batch = choose_batch(opt, dust3r.context(), W, H);
@@ -210,8 +235,23 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
     camera_options.focal_px = given_keyframe_maps->focal_px;  // the file's world has no camera of ours
   }
   try {
-    const EncodedImages encoded = encode_images(dust3r, rec.images, rec.batch, progress);
-    if (opt.affinity_source) {
+    // With a results folder: the features and pointmaps in its store (what an
+    // interrupted run finished is kept), the affinity in its own file.
+    std::shared_ptr<ImageResultStore> results;
+    if (!folder.empty())
+      results = open_result_store(folder, n, H * W, dust3r.grid(1, H, W).tokens() * dust3r.config().enc_embed_dim);
+    EncodedImages encoded = encode_images(dust3r, rec.images, rec.batch, progress,
+                                          results ? ImageRecords(results, "features") : ImageRecords());
+    // Each image is registered as a target once, except in an ensemble (K registrations).
+    encoded.release_registered = regist3r && !opt.ensemble;
+    const std::string affinity_file = folder.empty() ? "" : folder + "/" + kAffinityFile;
+    std::optional<Eigen::MatrixXd> kept_affinity;
+    if (!affinity_file.empty()) kept_affinity = read_affinity_file(affinity_file, n);
+    if (kept_affinity) {
+      progress.begin("affinity");
+      rec.affinity = std::move(*kept_affinity);
+      progress.end();
+    } else if (opt.affinity_source) {
       std::vector<std::string> loaded;
       for (const auto& im : rec.images) loaded.push_back(im.path);
       rec.affinity = opt.affinity_source(loaded, progress);
@@ -221,12 +261,13 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
     } else {
       rec.affinity = image_affinity(encoded, int(dust3r.config().enc_embed_dim), progress);
     }
+    if (!affinity_file.empty() && !kept_affinity) write_affinity_file(affinity_file, rec.affinity);
     NetworkRegistrar registrar(dust3r, regist3r, rec.images, encoded, opt, rec.batch, rec, progress, workers);
     if (opt.ensemble) {
       reconstruct_ensemble(rec, registrar, opt, progress);  // cameras included
       return rec;
     }
-    RegisteredPointmaps maps(static_cast<size_t>(n));
+    RegisteredPointmaps maps = results ? RegisteredPointmaps(results) : RegisteredPointmaps(size_t(n));
     if (!keyframes.empty()) {
       KeyframeForest kf = register_keyframe_forest(rec.affinity, keyframes,
                                                    given_keyframe_maps ? &*given_keyframe_maps : nullptr, opt,

@@ -16,6 +16,7 @@
 // them; with an ensemble, steps 3-7 run from K roots and the poses are fused.
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -30,6 +31,7 @@
 #include "pipeline/geometry/registration_tree.h"
 #include "pipeline/image/preprocess.h"
 #include "pipeline/progress.h"
+#include "pipeline/run/image_records.h"
 
 namespace r3 {
 
@@ -80,6 +82,14 @@ struct ReconstructionOptions {
   uint64_t ensemble_seed = 0;      // K-medoids' random start
   int ensemble_iterations = 100;   // cap on the alternations
 
+  // Where the per-image results live (a run's DIR.partial folder): the images'
+  // colours, encoder features and registered pointmaps go into memory-mapped
+  // files there, so host memory does not grow with the image count, and the
+  // affinity is kept beside them. What an interrupted run left there (the
+  // caller checked it belongs to this run: run_manifest.h) is continued.
+  // Empty: everything on the heap.
+  std::string results_folder;
+
   // Throws InvalidSetting naming the first setting whose value cannot work
   // (the root's range needs the image count and is checked when it is known).
   void check() const;
@@ -120,8 +130,12 @@ struct Reconstruction {
   RegistrationForest keyframe_tree;
   std::string keyframe_source;            // "", "keyframe tree", "bootstrap" or "file"
   std::optional<EnsembleSummary> ensemble;
-  std::vector<std::vector<float>> pts3d;  // per image [H*W*3], world = root camera frame
-  std::vector<std::vector<float>> conf;   // per image [H*W], raw confidence (>= 1)
+  ImageRecords pts3d;                     // per image [H*W*3], world = root camera frame
+  ImageRecords conf;                      // per image [H*W], raw confidence (>= 1)
+  // With options.results_folder: the memory-mapped file the images' colours
+  // live in (field "rgb", by image; images[i].rgb are views into it), kept
+  // open as long as the reconstruction (pts3d and conf hold their own store).
+  std::shared_ptr<ImageResultStore> pixel_store;
   double focal_px = 0;
   bool focal_estimated = true;
   std::vector<PnpResult> poses;
@@ -184,6 +198,10 @@ void check_compatible_networks(const ModelDescription& dust3r, const ModelDescri
 // Image i's predicted pointmap and confidence as a view, with the processed
 // image's colours when `with_colours` (views into `rec`).
 PointmapView pointmap_view(const Reconstruction& rec, size_t i, bool with_colours);
+// Image i's records are no longer needed in memory: with a memory-mapped
+// result store their pages are handed back (the views stay valid and map
+// them in again when read).
+void release_pointmap_view(const Reconstruction& rec, size_t i);
 
 // True when the two checkpoints' target encoders (patch_embed, enc_blocks, enc_norm) are bit-identical.
 bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const ModelDescription& cfg);

@@ -88,8 +88,8 @@ void reconstruct_ensemble(Reconstruction& rec, PointmapRegistrar& registrar, con
 
   // Per image: the pointmap of the run where it is shallowest (the first such
   // run on ties), mapped into the ensemble's world; the ensemble's pose.
-  rec.pts3d.assign(size_t(n), {});
-  rec.conf.assign(size_t(n), {});
+  rec.pts3d = ImageRecords(size_t(n));
+  rec.conf = ImageRecords(size_t(n));
   rec.poses.assign(size_t(n), PnpResult{});
   std::vector<int> parent(size_t(n), -1);
   for (int i = 0; i < n; ++i) {
@@ -98,9 +98,11 @@ void reconstruct_ensemble(Reconstruction& rec, PointmapRegistrar& registrar, con
       if (solved.used[k] && trees[k].depth[size_t(i)] < trees[best].depth[size_t(i)]) best = k;
     summary.pointmap_run.push_back(int(best));
     parent[size_t(i)] = trees[best].parent[size_t(i)];
-    rec.pts3d[size_t(i)] = std::move(runs[best].pts3d[size_t(i)]);
-    if (best != 0) apply_similarity(solved.world_from_run[best], rec.pts3d[size_t(i)]);  // run 0 is the identity
-    rec.conf[size_t(i)] = std::move(runs[best].conf[size_t(i)]);
+    const auto run_pts3d = runs[best].pts3d[size_t(i)], run_conf = runs[best].conf[size_t(i)];
+    std::vector<float> pts3d(run_pts3d.begin(), run_pts3d.end());
+    if (best != 0) apply_similarity(solved.world_from_run[best], pts3d);  // run 0 is the identity
+    rec.pts3d.set(size_t(i), std::move(pts3d));
+    rec.conf.set(size_t(i), run_conf);
     PnpResult& out = rec.poses[size_t(i)];
     out = poses[best][size_t(i)];
     if (K == 1) continue;  // the single run's PnP result as it is (cam_from_world from the solver itself)

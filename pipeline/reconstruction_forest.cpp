@@ -80,10 +80,11 @@ KeyframeForest register_keyframe_forest(const Eigen::MatrixXd& affinity, const s
     kf.source = "file";
     for (size_t j = 0; j < keyframes.size(); ++j) {
       const size_t k = size_t(keyframes[j]);
-      maps.pts3d[k] = given->pts3d[j];
-      maps.conf[k] = given->conf[j];
-      maps.conf_in[k] = opt.conf_feedback == ConfFeedback::Aware ? confidence_feedback(maps.conf[k])
-                                                                 : std::vector<float>(maps.conf[k].size(), 1.0f);
+      if (maps.has(k)) continue;  // a resumed run's
+      std::vector<float> conf_in = opt.conf_feedback == ConfFeedback::Aware
+                                       ? confidence_feedback(given->conf[j])
+                                       : std::vector<float>(given->conf[j].size(), 1.0f);
+      maps.set(k, given->pts3d[j], given->conf[j], std::move(conf_in));
     }
   } else if (keyframes.size() == 1) {
     // No keyframe tree: the usual bootstrap, as the plain run does its root.

@@ -16,6 +16,7 @@
 #include "pipeline/export/export_transforms_json.h"
 #include "pipeline/export/scene_cameras.h"
 #include "pipeline/geometry/point_cloud.h"
+#include "pipeline/run/partial_run.h"
 
 namespace fs = std::filesystem;
 
@@ -181,6 +182,18 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
   fs::remove_all(tmp, ec);
   fs::create_directories(tmp);
   try {
+    write_reconstruction_files(rec, tmp.string(), opt);
+    replace_folder(tmp.string(), final_dir.string());
+  } catch (...) {
+    fs::remove_all(tmp, ec);
+    throw;
+  }
+}
+
+void write_reconstruction_files(const Reconstruction& rec, const std::string& folder, const OutputOptions& opt) {
+  opt.check();
+  const fs::path tmp = folder;
+  {
     const int n = int(rec.images.size());
     const int H = rec.images[0].height, W = rec.images[0].width;
     const auto names = output_names(rec);
@@ -300,18 +313,6 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
       write_viewer_html((tmp / "viewer.html").string(), cloud.size() > opt.viewer_max_points ? shown : cloud,
                         cloud.size(), scene_cameras, frustum, opt.three_js_dir);
     }
-
-    // Swap into place.
-    fs::path old;
-    if (fs::exists(final_dir)) {
-      old = final_dir.string() + ".old-" + std::to_string(::getpid());
-      fs::rename(final_dir, old);
-    }
-    fs::rename(tmp, final_dir);
-    if (!old.empty()) fs::remove_all(old, ec);
-  } catch (...) {
-    fs::remove_all(tmp, ec);
-    throw;
   }
 }
 

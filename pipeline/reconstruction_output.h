@@ -57,6 +57,10 @@ struct OutputOptions {
 
 void write_reconstruction(const Reconstruction& rec, const std::string& dir, const OutputOptions& options);
 
+// The same files written into an existing folder (a run's DIR.partial, which
+// the caller renames when the run is complete: partial_run.h).
+void write_reconstruction_files(const Reconstruction& rec, const std::string& folder, const OutputOptions& options);
+
 // Fails early (before any work) when `dir` exists and overwrite is off, or its
 // parent is missing: InvalidSetting of "overwrite" or "output" (the folder).
 void check_output_dir(const std::string& dir, bool overwrite);

@@ -1,6 +1,7 @@
 #include "pipeline/reconstruction_steps.h"
 
 #include <algorithm>
+#include <cstring>
 #include <map>
 
 #include "model/architecture/pointmap_normalization.h"
@@ -13,23 +14,29 @@ namespace r3 {
 namespace {
 
 HostTensor image_tensor(const PreprocessedImage& im) {
-  return HostTensor::from_floats({1, 3, im.height, im.width}, im.chw);
+  return HostTensor::from_floats({1, 3, im.height, im.width}, network_input(im));
 }
 
 // Images `ids` (all of one size) as one batch [B, 3, H, W].
 HostTensor images_tensor(const std::vector<PreprocessedImage>& images, const std::vector<int>& ids) {
   const auto& first = images[size_t(ids[0])];
   std::vector<float> v;
-  v.reserve(ids.size() * first.chw.size());
-  for (int i : ids) v.insert(v.end(), images[size_t(i)].chw.begin(), images[size_t(i)].chw.end());
+  v.reserve(ids.size() * size_t(3 * first.width * first.height));
+  for (int i : ids) {
+    const std::vector<float> x = network_input(images[size_t(i)]);
+    v.insert(v.end(), x.begin(), x.end());
+  }
   return HostTensor::from_floats({int64_t(ids.size()), 3, first.height, first.width}, std::move(v));
 }
 
 // Values of `per_image` rows of the images `ids`, back to back ([B, ...]).
-HostTensor stacked(const std::vector<std::vector<float>>& per_image, const std::vector<int>& ids,
-                   std::vector<int64_t> item_shape) {
+HostTensor stacked(const ImageRecords& per_image, const std::vector<int>& ids, std::vector<int64_t> item_shape) {
   std::vector<float> v;
-  for (int i : ids) v.insert(v.end(), per_image[size_t(i)].begin(), per_image[size_t(i)].end());
+  for (int i : ids) {
+    const auto x = per_image[size_t(i)];
+    v.insert(v.end(), x.begin(), x.end());
+    per_image.drop_resident(size_t(i));
+  }
   item_shape.insert(item_shape.begin(), int64_t(ids.size()));
   return HostTensor::from_floats(std::move(item_shape), std::move(v));
 }
@@ -48,9 +55,32 @@ std::vector<float> sample_values(const HostTensor& t, int64_t b) {
 
 }  // namespace
 
+std::vector<float> network_input(const PreprocessedImage& im) {
+  return im.chw.empty() ? rgb_to_network_input(im.rgb) : im.chw;
+}
+
+void RegisteredPointmaps::set(size_t i, std::vector<float> pts3d_world, std::vector<float> raw_conf,
+                              std::vector<float> feedback_conf) {
+  // The pointmap last: has(i) is true only once all three are persisted.
+  if (!feedback_conf.empty()) conf_in.set(i, std::move(feedback_conf));
+  conf.set(i, std::move(raw_conf));
+  pts3d.set(i, std::move(pts3d_world));
+}
+
+DeviceTensor EncodedImages::upload(Context& ctx, int i) const {
+  const auto v = features[size_t(i)];
+  if (v.empty()) throw Error("the encoder features of image " + std::to_string(i) + " are not available");
+  DeviceTensor t = DeviceTensor::from_floats(ctx, {grid.tokens(), channels}, std::vector<float>(v.begin(), v.end()),
+                                             "encoder features");
+  features.drop_resident(size_t(i));
+  return t;
+}
+
 std::vector<PreprocessedImage> load_reconstruction_images(const std::vector<std::string>& image_paths,
                                                           const ReconstructionOptions& opt, Progress& progress,
-                                                          std::vector<SkippedImage>* skipped) {
+                                                          std::vector<SkippedImage>* skipped,
+                                                          const std::string& pixel_store,
+                                                          std::shared_ptr<ImageResultStore>* opened_store) {
   progress.begin("load", image_paths.size());
   LoadImagesOptions lo;
   lo.size = opt.size;
@@ -58,6 +88,34 @@ std::vector<PreprocessedImage> load_reconstruction_images(const std::vector<std:
   // Every file is tried, so that one error lists all the bad ones.
   lo.skip_bad_images = true;
   lo.on_image = [&] { progress.advance(); };
+  std::shared_ptr<ImageResultStore> store;
+  int64_t stored = 0;
+  if (!pixel_store.empty()) {
+    // Made when the first image gives the size; indexed by loaded image (at
+    // most one per input). Rewritten by every run, so it need not be durable.
+    lo.keep_pixels = [&](PreprocessedImage& im) {
+      const int64_t bytes = int64_t(im.width) * im.height * 3;
+      if (!store) {
+        store = std::make_shared<ImageResultStore>(
+            ImageResultStore::create(pixel_store, int64_t(image_paths.size()), {{"rgb", bytes, 1}}));
+        store->set_durable(false);
+      }
+      if (store->fields()[0].values_per_image != bytes)
+        throw InvalidSetting("consistent_shape", "image " + im.name + " is " + std::to_string(im.width) + "x" +
+                                                     std::to_string(im.height) +
+                                                     " after preprocessing, unlike the first; use the consistent "
+                                                     "shape (the default)");
+      if (im.rgb.type() != CV_8UC3 || !im.rgb.isContinuous())
+        throw Error("image " + im.name + ": the processed colours are not a packed RGB image");
+      std::span<uint8_t> out = store->writable_bytes(0, stored);
+      std::memcpy(out.data(), im.rgb.data, out.size());
+      store->mark_complete(0, stored);
+      im.rgb = cv::Mat(im.height, im.width, CV_8UC3, out.data());  // a view into the store
+      std::vector<float>().swap(im.chw);                            // made again from rgb where needed
+      store->drop_resident(0, stored);
+      ++stored;
+    };
+  }
   LoadedImages loaded;
   try {
     loaded = load_images(image_paths, lo);
@@ -75,6 +133,7 @@ std::vector<PreprocessedImage> load_reconstruction_images(const std::vector<std:
     progress.note("left out " + count + " that cannot be used (listed as skipped_images in the scene metadata): " + list);
   }
   if (skipped) *skipped = loaded.skipped;
+  if (opened_store) *opened_store = store;
   auto& images = loaded.images;
   if (images.empty()) throw Error("no images");
   const int H = images[0].height, W = images[0].width;
@@ -94,27 +153,29 @@ int choose_batch(const ReconstructionOptions& opt, Context& ctx, int width, int 
 }
 
 EncodedImages encode_images(Dust3rNetwork& dust3r, const std::vector<PreprocessedImage>& images, int batch,
-                            Progress& progress) {
+                            Progress& progress, ImageRecords features) {
   const int n = int(images.size());
   const int64_t Ce = dust3r.config().enc_embed_dim;
   EncodedImages enc;
   enc.width = images[0].width;
   enc.height = images[0].height;
   enc.grid = dust3r.grid(1, enc.height, enc.width);
-  enc.features.resize(size_t(n));
-  enc.host.resize(size_t(n));
+  enc.channels = Ce;
+  enc.features = features.size() == 0 ? ImageRecords(size_t(n)) : std::move(features);
   const int64_t N = enc.grid.tokens();
+  // The images still to encode (a resumed run's are encoded, or registered and
+  // their features released), `batch` at a time.
+  std::vector<int> todo;
+  for (int i = 0; i < n; ++i)
+    if (!enc.features.has(size_t(i)) && !enc.features.was_released(size_t(i))) todo.push_back(i);
   progress.begin("encode", size_t(n));
-  for (int start = 0; start < n; start += batch) {
-    const int count = std::min(batch, n - start);
-    std::vector<int> ids(static_cast<size_t>(count));
-    for (int k = 0; k < count; ++k) ids[size_t(k)] = start + k;
+  progress.advance(size_t(n) - todo.size());
+  for (size_t start = 0; start < todo.size(); start += size_t(batch)) {
+    const std::vector<int> ids(todo.begin() + long(start), todo.begin() + long(std::min(todo.size(), start + size_t(batch))));
     auto out = dust3r.encode(dust3r.upload_image(images_tensor(images, ids), "images"));
-    for (int k = 0; k < count; ++k) {
-      enc.features[size_t(start + k)] = out.view(k * N * Ce, {N, Ce});
-      enc.host[size_t(start + k)] = enc.features[size_t(start + k)].download();
-    }
-    progress.advance(size_t(count));
+    for (size_t k = 0; k < ids.size(); ++k)
+      enc.features.set(size_t(ids[k]), out.view(int64_t(k) * N * Ce, {N, Ce}).download());
+    progress.advance(ids.size());
   }
   progress.end();
   return enc;
@@ -122,7 +183,14 @@ EncodedImages encode_images(Dust3rNetwork& dust3r, const std::vector<Preprocesse
 
 Eigen::MatrixXd image_affinity(const EncodedImages& encoded, int enc_dim, Progress& progress) {
   progress.begin("affinity");
-  Eigen::MatrixXd a = normdist_affinity(encoded.host, int(encoded.grid.h), int(encoded.grid.w), enc_dim);
+  Eigen::MatrixXd a = normdist_affinity(
+      encoded.features.size(),
+      [&](size_t i) {
+        const auto v = encoded.features[i];
+        Eigen::VectorXd d = normdist_descriptor_checked(v, int(encoded.grid.h), int(encoded.grid.w), enc_dim, i);
+        encoded.features.drop_resident(i);
+        return d;
+      });
   progress.end();
   return a;
 }
@@ -152,20 +220,25 @@ void bootstrap_root(Dust3rNetwork& dust3r, const EncodedImages& encoded, int roo
                     const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved, Progress& progress) {
   progress.begin("DUSt3R", 1, "pair");
   flops_saved += 2 * flops.target_encoder;  // the official bootstrap re-encodes both images
-  auto out = dust3r.forward_encoded(encoded.features[size_t(root)], encoded.features[size_t(partner)], encoded.grid);
-  maps.pts3d[size_t(root)] = out.at("pts3d_1").to_float();
-  maps.conf[size_t(root)] = out.at("conf_1").to_float();
-  maps.conf_in[size_t(root)].assign(size_t(encoded.height) * size_t(encoded.width), 1.0f);  // all ones for the root
+  if (maps.has(size_t(root))) {  // a resumed run's
+    progress.advance();
+    progress.end();
+    return;
+  }
+  Context& ctx = dust3r.context();
+  auto out = dust3r.forward_encoded(encoded.upload(ctx, root), encoded.upload(ctx, partner), encoded.grid);
+  maps.set(size_t(root), out.at("pts3d_1").to_float(), out.at("conf_1").to_float(),
+           std::vector<float>(size_t(encoded.height) * size_t(encoded.width), 1.0f));  // all ones for the root
   progress.advance();
   progress.end();
 }
 
 int register_with_regist3r(Regist3RNetwork& net, const std::vector<PreprocessedImage>& images,
-                            const EncodedImages& encoded, const RegistrationForest& forest,
+                            EncodedImages& encoded, const RegistrationForest& forest,
                             const ReconstructionOptions& opt, int batch, const StageFlops& flops,
                             RegisteredPointmaps& maps, double& flops_saved, Progress& progress) {
   progress.begin("Regist3R", size_t(forest.num_nodes()) - forest.roots.size());
-  const int encodings = register_levels(net, images, encoded, /*features_on_this_device=*/true, forest.parent,
+  const int encodings = register_levels(net, images, encoded, forest.parent,
                                         forest.levels, opt, batch, flops, maps, flops_saved, progress);
   progress.end();
   return encodings;
@@ -177,8 +250,8 @@ size_t registrations_in(const std::vector<std::vector<int>>& levels) {
   return n;
 }
 
-int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& images, const EncodedImages& encoded,
-                    bool features_on_this_device, const std::vector<int>& parent,
+int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& images, EncodedImages& encoded,
+                    const std::vector<int>& parent,
                     const std::vector<std::vector<int>>& levels, const ReconstructionOptions& opt, int batch,
                     const StageFlops& flops, RegisteredPointmaps& maps, double& flops_saved, Progress& progress) {
   const int n = int(images.size());
@@ -189,14 +262,9 @@ int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& 
   std::vector<DeviceTensor> reg_features(static_cast<size_t>(n));
   int target_encodings = 0;
   auto target_features = [&](int i) -> const DeviceTensor& {
-    if (opt.shared_target_encoder && features_on_this_device) return encoded.features[size_t(i)];
     if (opt.shared_target_encoder) {
-      // The DUSt3R features of another device (or rank), uploaded to this one.
-      if (!reg_features[size_t(i)].valid())
-        reg_features[size_t(i)] =
-            DeviceTensor::from_floats(net.context(), {encoded.grid.tokens(), int64_t(encoded.host[size_t(i)].size()) /
-                                                                                   encoded.grid.tokens()},
-                                      encoded.host[size_t(i)], "shared target features");
+      // The DUSt3R features, uploaded to this device.
+      if (!reg_features[size_t(i)].valid()) reg_features[size_t(i)] = encoded.upload(net.context(), i);
       return reg_features[size_t(i)];
     }
     if (!reg_features[size_t(i)].valid()) {
@@ -207,7 +275,16 @@ int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& 
   };
   if (opt.shared_target_encoder) flops_saved += double(to_register) * flops.target_encoder;
   for (size_t d = 1; d < levels.size(); ++d) {
-    const auto& level = levels[d];
+    // A resumed run's registered nodes are left out (each image's result does
+    // not depend on what else is in its batch).
+    std::vector<int> level;
+    for (int v : levels[d]) {
+      if (maps.has(size_t(v))) {
+        progress.advance();
+        continue;
+      }
+      level.push_back(v);
+    }
     for (int v : level) ++children_left[parent[size_t(v)]];
     for (size_t start = 0; start < level.size(); start += size_t(batch)) {
       const size_t end = std::min(level.size(), start + size_t(batch));
@@ -235,12 +312,13 @@ int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& 
       auto out = net.register_targets(refs, targets);
       for (size_t k = start; k < end; ++k) {
         const int v = level[k], p = parent[size_t(v)];
-        maps.pts3d[size_t(v)] = sample_values(out.at("pts3d"), int64_t(k - start));
-        maps.conf[size_t(v)] = sample_values(out.at("conf"), int64_t(k - start));
-        maps.conf_in[size_t(v)] = opt.conf_feedback == ConfFeedback::Aware ? confidence_feedback(maps.conf[size_t(v)])
-                                                                            : std::vector<float>(size_t(H * W), 1.0f);
+        std::vector<float> conf = sample_values(out.at("conf"), int64_t(k - start));
+        std::vector<float> conf_in = opt.conf_feedback == ConfFeedback::Aware ? confidence_feedback(conf)
+                                                                               : std::vector<float>(size_t(H * W), 1.0f);
+        maps.set(size_t(v), sample_values(out.at("pts3d"), int64_t(k - start)), std::move(conf), std::move(conf_in));
         if (--children_left[p] == 0) sides.erase(p);  // no child of p left: release its side
         reg_features[size_t(v)] = DeviceTensor();
+        if (encoded.release_registered) encoded.features.release(size_t(v));
       }
       progress.advance(end - start);
     }
@@ -260,14 +338,22 @@ void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& enc
   auto gather = [&](const std::vector<int>& ids) {
     std::vector<float> v;
     v.reserve(ids.size() * size_t(N * Ce));
-    for (int i : ids) v.insert(v.end(), encoded.host[size_t(i)].begin(), encoded.host[size_t(i)].end());
+    for (int i : ids) {
+      const auto x = encoded.features[size_t(i)];
+      v.insert(v.end(), x.begin(), x.end());
+      encoded.features.drop_resident(size_t(i));
+    }
     return DeviceTensor::from_floats(dust3r.context(), {int64_t(ids.size()) * N, Ce}, v, "encoder features");
   };
   for (size_t d = 1; d < forest.levels.size(); ++d) {
     const auto& level = forest.levels[d];
     for (size_t start = 0; start < level.size(); start += size_t(batch)) {
       const size_t end = std::min(level.size(), start + size_t(batch));
-      std::vector<int> parents, children(level.begin() + long(start), level.begin() + long(end));
+      std::vector<int> parents, children;
+      for (size_t k = start; k < end; ++k)
+        if (!maps.has(size_t(level[k]))) children.push_back(level[k]);  // a resumed run's are done
+      progress.advance(end - start - children.size());
+      if (children.empty()) continue;
       for (int v : children) parents.push_back(forest.parent[size_t(v)]);
       const auto g = dust3r.grid(int64_t(children.size()), encoded.height, encoded.width);
       auto out = dust3r.forward_encoded(gather(parents), gather(children), g);
@@ -276,8 +362,8 @@ void register_with_dust3r_dagger(Dust3rNetwork& dust3r, const EncodedImages& enc
         auto child = sample_values(out.at("pts3d_2"), int64_t(k));
         align_pair_to_world(sample_values(out.at("pts3d_1"), int64_t(k)), sample_values(out.at("conf_1"), int64_t(k)),
                             maps.pts3d[size_t(p)], child);
-        maps.pts3d[size_t(v)] = std::move(child);
-        maps.conf[size_t(v)] = sample_values(out.at("conf_2"), int64_t(k));
+        maps.pts3d.drop_resident(size_t(p));
+        maps.set(size_t(v), std::move(child), sample_values(out.at("conf_2"), int64_t(k)), {});
       }
       progress.advance(children.size());
     }

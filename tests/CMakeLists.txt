@@ -86,6 +86,7 @@ r3_test(test_viewer_browser CLI LIBS regist3r_pipeline)
 
 # pipeline/run: the state of a run on disk (manifest, result store).
 r3_test(test_run_state LIBS regist3r_run)
+r3_test(test_resume_cli CLI LIBS regist3r_run)
 # pipeline/distribution: the subtree split over devices and ranks.
 r3_test(test_subtree_split LIBS regist3r_distribution)
 r3_test(test_distribution LIBS regist3r_distribution)

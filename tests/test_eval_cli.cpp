@@ -38,7 +38,7 @@ class EvalCli : public test::ScratchDirTest {
     scene_ = test::make_oracle_scene(n, 96, 64, focal);
     Progress progress(true);
     ReconstructionOptions opt;
-    if (failing >= 0) scene_.rec.conf[size_t(failing)].assign(scene_.rec.conf[size_t(failing)].size(), 1.5f);
+    if (failing >= 0) scene_.rec.conf.set(size_t(failing), std::vector<float>(scene_.rec.conf[size_t(failing)].size(), 1.5f));
     estimate_cameras(scene_.rec, opt, progress);
     OutputOptions oo;
     oo.exports = {OutputFormat::Ply, OutputFormat::Colmap, OutputFormat::Json};

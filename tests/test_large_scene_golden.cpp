@@ -69,8 +69,8 @@ void expect_identical(const Reconstruction& a, const Reconstruction& b) {
   ASSERT_EQ(a.pts3d.size(), b.pts3d.size());
   EXPECT_EQ(a.focal_px, b.focal_px);
   for (size_t i = 0; i < a.pts3d.size(); ++i) {
-    EXPECT_TRUE(a.pts3d[i] == b.pts3d[i]) << "pts3d of image " << i;
-    EXPECT_TRUE(a.conf[i] == b.conf[i]) << "conf of image " << i;
+    EXPECT_TRUE(same_values(a.pts3d[i], b.pts3d[i])) << "pts3d of image " << i;
+    EXPECT_TRUE(same_values(a.conf[i], b.conf[i])) << "conf of image " << i;
     EXPECT_EQ(a.forest.parent[i], b.forest.parent[i]) << i;
     EXPECT_EQ(a.forest.depth[i], b.forest.depth[i]) << i;
     EXPECT_EQ(a.poses[i].ok, b.poses[i].ok) << i;
@@ -117,7 +117,8 @@ TEST_F(LargeSceneGolden, KeyframePointmapsFromAnEarlierForest) {
   EXPECT_EQ(first.keyframe_source, "keyframe tree");
   EXPECT_EQ(first.forest.roots, (std::vector<int>{1, 3, 5}));
   EXPECT_EQ(first.keyframe_tree.num_nodes(), 3);
-  for (const auto& p : first.pts3d) {
+  for (size_t i = 0; i < first.pts3d.size(); ++i) {
+    const auto p = first.pts3d[i];
     ASSERT_EQ(p.size(), size_t(224 * 224 * 3));  // every image registered
     for (float v : p) ASSERT_TRUE(std::isfinite(v));
   }
@@ -141,8 +142,8 @@ TEST_F(LargeSceneGolden, KeyframePointmapsFromAnEarlierForest) {
   EXPECT_EQ(second.world_image, -1);
   EXPECT_EQ(second.forest.parent, first.forest.parent);
   for (int k : first.forest.roots) {
-    EXPECT_TRUE(second.pts3d[size_t(k)] == first.pts3d[size_t(k)]) << "keyframe " << k;
-    EXPECT_TRUE(second.conf[size_t(k)] == first.conf[size_t(k)]) << "keyframe " << k;
+    EXPECT_TRUE(same_values(second.pts3d[size_t(k)], first.pts3d[size_t(k)])) << "keyframe " << k;
+    EXPECT_TRUE(same_values(second.conf[size_t(k)], first.conf[size_t(k)])) << "keyframe " << k;
   }
   // Images below the other keyframes are registered from the same maps with
   // the same aware feedback: the same pointmaps. Below the keyframe tree's
@@ -153,7 +154,7 @@ TEST_F(LargeSceneGolden, KeyframePointmapsFromAnEarlierForest) {
   for (size_t i = 0; i < second.pts3d.size(); ++i) {
     if (first.forest.depth[i] == 0) continue;
     if (first.forest.tree_root[i] != world_root) {
-      EXPECT_TRUE(second.pts3d[i] == first.pts3d[i]) << "image " << i;
+      EXPECT_TRUE(same_values(second.pts3d[i], first.pts3d[i])) << "image " << i;
       ++same;
     }
   }

@@ -70,9 +70,9 @@ class OracleRegistrar : public PointmapRegistrar {
   explicit OracleRegistrar(const std::vector<SyntheticView>& views) : views_(views) {}
   void bootstrap(int root, int, RegisteredPointmaps& maps) override {
     ++bootstraps;
-    maps.pts3d[size_t(root)] = views_[size_t(root)].xyz_cam;  // the root's camera frame is the world
-    maps.conf[size_t(root)].assign(size_t(kW * kH), 20.f);
-    maps.conf_in[size_t(root)].assign(size_t(kW * kH), 1.f);
+    // The root's camera frame is the world.
+    maps.set(size_t(root), views_[size_t(root)].xyz_cam, std::vector<float>(size_t(kW * kH), 20.f),
+             std::vector<float>(size_t(kW * kH), 1.f));
   }
   void register_down(const RegistrationForest& forest, RegisteredPointmaps& maps) override {
     for (size_t d = 1; d < forest.levels.size(); ++d)
@@ -81,10 +81,10 @@ class OracleRegistrar : public PointmapRegistrar {
         if (maps.pts3d[size_t(p)].empty()) throw Error("parent " + std::to_string(p) + " used before it was registered");
         if (!maps.pts3d[size_t(v)].empty()) throw Error("image " + std::to_string(v) + " registered twice");
         const Similarity3d frame = umeyama_weighted(views_[size_t(p)].xyz_world, maps.pts3d[size_t(p)], {});
-        maps.pts3d[size_t(v)] = views_[size_t(v)].xyz_world;
-        apply_similarity(frame, maps.pts3d[size_t(v)]);
-        maps.conf[size_t(v)].assign(size_t(kW * kH), 20.f);
-        maps.conf_in[size_t(v)].assign(size_t(kW * kH), 0.95f);
+        std::vector<float> pts3d = views_[size_t(v)].xyz_world;
+        apply_similarity(frame, pts3d);
+        maps.set(size_t(v), std::move(pts3d), std::vector<float>(size_t(kW * kH), 20.f),
+                 std::vector<float>(size_t(kW * kH), 0.95f));
         ++registered;
       }
   }
@@ -303,7 +303,7 @@ TEST(LargeSceneOracle, EnsembleOfOneIsThePlainRun) {
   estimate_cameras(p.rec, opt, progress);
   EXPECT_EQ(s.rec.focal_px, p.rec.focal_px);
   for (int i = 0; i < 8; ++i) {
-    EXPECT_EQ(s.rec.pts3d[size_t(i)], p.rec.pts3d[size_t(i)]);
+    EXPECT_TRUE(same_values(s.rec.pts3d[size_t(i)], p.rec.pts3d[size_t(i)])) << i;
     EXPECT_EQ(s.rec.poses[size_t(i)].world_from_cam.matrix(), p.rec.poses[size_t(i)].world_from_cam.matrix());
   }
 }

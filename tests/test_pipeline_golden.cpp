@@ -295,8 +295,8 @@ TEST_F(SharedEncoderReuse, IsBitIdenticalToEncodingAgain) {
   ASSERT_EQ(reused.pts3d.size(), encoded.pts3d.size());
   for (size_t i = 0; i < reused.pts3d.size(); ++i) {
     EXPECT_EQ(reused.tree.parent[i], encoded.tree.parent[i]);
-    EXPECT_TRUE(reused.pts3d[i] == encoded.pts3d[i]) << "pts3d of image " << i;
-    EXPECT_TRUE(reused.conf[i] == encoded.conf[i]) << "conf of image " << i;
+    EXPECT_TRUE(same_values(reused.pts3d[i], encoded.pts3d[i])) << "pts3d of image " << i;
+    EXPECT_TRUE(same_values(reused.conf[i], encoded.conf[i])) << "conf of image " << i;
   }
 }
 

@@ -75,7 +75,7 @@ TEST(PipelineOracle, ExportsReadBack) {
   ReconstructionOptions opt;
   estimate_cameras(s.rec, opt, progress);
   // Make one image fail PnP: its confidence below the threshold everywhere.
-  s.rec.conf[3].assign(s.rec.conf[3].size(), 1.5f);
+  s.rec.conf.set(3, std::vector<float>(s.rec.conf[3].size(), 1.5f));
   estimate_cameras(s.rec, opt, progress);
   ASSERT_FALSE(s.rec.poses[3].ok);
   auto dir = fs::temp_directory_path() / ("r3_oracle_" + std::to_string(::getpid()));
@@ -125,7 +125,7 @@ TEST(PipelineOracle, ColmapReadsTheExport) {
   auto s = make_oracle_scene(5, 96, 64, 80.0);
   Progress progress(true);
   ReconstructionOptions opt;
-  s.rec.conf[3].assign(s.rec.conf[3].size(), 1.5f);  // image 3 fails PnP
+  s.rec.conf.set(3, std::vector<float>(s.rec.conf[3].size(), 1.5f));  // image 3 fails PnP
   estimate_cameras(s.rec, opt, progress);
   ASSERT_FALSE(s.rec.poses[3].ok);
   auto dir = fs::temp_directory_path() / ("r3_oracle_colmap_" + std::to_string(::getpid()));

@@ -300,9 +300,9 @@ std::vector<std::string> leftovers(const fs::path& dir) {
 
 // Atomic output (README: written as DIR.partial and renamed at the end).
 // Writing is made to fail by a file-size limit: with SIGXFSZ ignored, the
-// write of scene.safetensors (1.6 MB for two images) fails with EFBIG and the
-// command reports it; with the signal at its default, the process is killed
-// mid-write, as in a crash. The pipeline cache is off in the limited runs, so
+// reservation of the per-image stores (300 KB and more for two images) fails with
+// EFBIG and the command reports it; with the signal at its default, the
+// process is killed mid-write, as in a crash. The pipeline cache is off in the limited runs, so
 // only the output folder is written.
 class AtomicOutput : public ReconstructCli {
  protected:
@@ -338,7 +338,10 @@ TEST_F(AtomicOutput, AFailedOverwriteKeepsTheOldFolder) {
   const size_t error_at = failed.output.find("regist3r reconstruct: error: ");
   ASSERT_NE(error_at, std::string::npos) << failed.output;
   EXPECT_EQ(failed.output.find('\n', error_at), failed.output.size() - 1) << failed.output;
-  EXPECT_NE(failed.output.find("scene.safetensors: write failed", error_at), std::string::npos) << failed.output;
+  // The first file over the limit: a store of per-image results in DIR.partial (the images' colours),
+  // reserved whole when it is made (as a full disk would fail it), named in the error.
+  EXPECT_NE(failed.output.find("scene.partial/images.r3store: cannot reserve", error_at), std::string::npos)
+      << failed.output;
   // The old folder is untouched and nothing is left beside it.
   EXPECT_EQ(file_text(out / "scene.safetensors"), scene_before);
   EXPECT_TRUE(fs::exists(out / "user_notes.txt"));

@@ -11,6 +11,8 @@
 #include "pipeline/image_retrieval.h"
 #include "pipeline/reconstruction.h"
 #include "pipeline/reconstruction_output.h"
+#include "pipeline/run/partial_run.h"
+#include "pipeline/run/run_manifest.h"
 #include "runtime/context.h"
 #include "tools/command.h"
 #include "tools/flag_set.h"
@@ -27,7 +29,7 @@ struct ReconstructSettings {
   std::optional<std::string> regist3r;  // unset: the DUSt3R-dagger baseline
   std::string weights = "auto";
   std::string min_conf_text = "6";  // recorded in the scene metadata as given
-  bool overwrite = false, quiet = false;
+  bool overwrite = false, quiet = false, resume = false;
   bool exports_given = false;  // --export given; else all, the viewer left out without three.js
   ReconstructionOptions reconstruction;
   OutputOptions export_options;
@@ -123,7 +125,11 @@ const FlagSet<ReconstructSettings>& reconstruct_flags() {
                "preprocess each image on its own (fails unless all come out the same size)",
                [](ReconstructSettings& s, const std::string&) { s.reconstruction.consistent_shape = false; },
                "consistent_shape", false, false, false, "drop --no-consistent-shape"},
-          Flag{"overwrite", "", "", "replace an existing output folder",
+          Flag{"resume", "", "",
+               "continue the interrupted run in DIR.partial (same images, checkpoints and settings: the run "
+               "manifest there says what differs otherwise); the output is the one an uninterrupted run writes",
+               [](ReconstructSettings& s, const std::string&) { s.resume = true; }, "resume"},
+          Flag{"overwrite", "", "", "replace an existing output folder (and discard an interrupted run in DIR.partial)",
                [](ReconstructSettings& s, const std::string&) { s.overwrite = s.export_options.overwrite = true; },
                "overwrite", false, false, false, "pass --overwrite to replace it"},
           Flag{"skip-bad-images", "", "",
@@ -212,6 +218,99 @@ std::string out_of_memory_hint(const ReconstructionOutOfMemory& e, WeightStorage
   return tries.empty() ? std::string() : " (try " + either(tries) + ")";
 }
 
+// What the run's results depend on (run_manifest.h): the input files, the
+// checkpoints, and every setting that changes the output. Not in it: the
+// --quiet and the output folder. The batch, devices and ranks are in it too:
+// they do not change the numbers, but the scene metadata records them.
+RunManifest reconstruct_manifest(const ReconstructSettings& s, const std::vector<std::string>& paths,
+                                 const std::string& device_name, WeightStorage storage) {
+  const ReconstructionOptions& o = s.reconstruction;
+  RunManifest m;
+  for (const auto& p : paths) m.images.push_back(describe_image_file(p));
+  m.checkpoints.push_back(describe_file(s.dust3r, "dust3r"));
+  if (s.regist3r) m.checkpoints.push_back(describe_file(*s.regist3r, "regist3r"));
+  if (!s.retrieval.retrieval.empty()) {
+    m.checkpoints.push_back(describe_file(s.retrieval.retrieval, "retrieval"));
+    const std::string codebook = s.retrieval.codebook.empty() ? codebook_path_for(s.retrieval.retrieval)
+                                                              : s.retrieval.codebook;
+    m.checkpoints.push_back(describe_file(codebook, "codebook"));
+    if (!s.retrieval.backbone.empty()) m.checkpoints.push_back(describe_file(s.retrieval.backbone, "retrieval_backbone"));
+  }
+  if (!o.keyframe_list.empty()) m.checkpoints.push_back(describe_file(o.keyframe_list, "keyframe_list"));
+  if (!o.keyframe_pointmaps.empty()) m.checkpoints.push_back(describe_file(o.keyframe_pointmaps, "keyframe_pointmaps"));
+  auto& set = m.settings;
+  set["size"] = std::to_string(o.size);
+  set["consistent_shape"] = o.consistent_shape ? "true" : "false";
+  set["skip_bad_images"] = o.skip_bad_images ? "true" : "false";
+  set["tree"] = tree_type_name(o.tree);
+  set["compress"] = std::to_string(o.compress);
+  set["root"] = std::to_string(o.root);
+  set["keyframes"] = o.keyframes ? std::to_string(*o.keyframes) : "";
+  set["ensemble"] = o.ensemble ? std::to_string(*o.ensemble) : "";
+  set["ensemble_seed"] = std::to_string(o.ensemble_seed);
+  set["conf_feedback"] = conf_feedback_name(o.conf_feedback);
+  set["focal"] = o.focal_px ? std::to_string(*o.focal_px) : "estimated";
+  set["min_conf"] = s.min_conf_text;
+  set["max_points"] = std::to_string(s.export_options.max_points);
+  std::string exports;
+  for (OutputFormat f : s.export_options.exports) exports += std::string(exports.empty() ? "" : ",") + output_format_name(f);
+  set["exports"] = exports;
+  set["affinity"] = s.affinity;
+  set["weights"] = weight_storage_name(storage);
+  set["device"] = device_name;  // another device may round differently
+  set["devices"] = s.device;
+  set["mpi_ranks"] = std::to_string(MpiSession::get().size());
+  set["batch"] = o.batch ? std::to_string(*o.batch) : "tuned";
+  return m;
+}
+
+// The output files of `rec` into the run's folder, with the settings recorded in the scene metadata.
+void write_outputs(ReconstructSettings& s, const Reconstruction& rec, bool with_regist3r, WeightStorage storage,
+                   const Context& ctx, const std::vector<std::unique_ptr<Context>>& extra_contexts,
+                   const RegistrationWorkers& workers, const std::string& folder, Progress& progress) {
+  const ReconstructionOptions& opt = s.reconstruction;
+  MpiSession& mpi = MpiSession::get();
+  progress.begin("export");
+  OutputOptions& oo = s.export_options;
+  oo.settings = {{"dust3r", s.dust3r},
+                 {"regist3r", s.regist3r.value_or("")},
+                 {"mode", with_regist3r ? "regist3r" : "dust3r-dagger"},
+                 {"size", std::to_string(opt.size)},
+                 {"tree", tree_type_name(opt.tree)},
+                 {"compress", std::to_string(opt.compress)},
+                 {"root", std::to_string(world_frame_image(rec))},
+                 {"batch", std::to_string(rec.batch)},
+                 {"conf_feedback", conf_feedback_name(opt.conf_feedback)},
+                 {"min_conf", s.min_conf_text},
+                 {"skip_bad_images", opt.skip_bad_images ? "true" : "false"},
+                 {"weights", weight_storage_name(storage)},
+                 {"affinity", s.affinity},
+                 {"retrieval", s.retrieval.retrieval},
+                 {"device", ctx.info().name}};
+  if (workers.count() > 1) {
+    std::string names = ctx.info().name;
+    for (auto& c : extra_contexts) names += ", " + c->info().name;
+    oo.settings["registration_devices"] = names;
+    oo.settings["mpi_ranks"] = std::to_string(mpi.size());
+    std::string per;
+    for (int c : workers.registered) {
+      if (!per.empty()) per += ',';
+      per += std::to_string(c);
+    }
+    oo.settings["registered_per_worker"] = per;  // devices of this process, then ranks 1..
+  }
+  if (opt.keyframes) oo.settings["keyframes"] = std::to_string(*opt.keyframes);
+  if (!opt.keyframe_list.empty()) oo.settings["keyframe_list"] = opt.keyframe_list;
+  if (!opt.keyframe_pointmaps.empty()) oo.settings["keyframe_pointmaps"] = opt.keyframe_pointmaps;
+  if (opt.ensemble) {
+    oo.settings["ensemble"] = std::to_string(*opt.ensemble);
+    oo.settings["ensemble_seed"] = std::to_string(opt.ensemble_seed);
+  }
+  write_reconstruction_files(rec, folder, oo);
+  progress.end();
+
+}
+
 int reconstruct_command(const std::vector<std::string>& argv) {
   const auto& flags = reconstruct_flags();
   ReconstructSettings s;
@@ -229,6 +328,8 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   const std::string viewer_skipped = s.exports_given ? "" : s.export_options.skip_viewer_without_three_js();
   s.export_options.check();
   check_output_dir(s.output, s.overwrite);
+  if (s.resume && s.overwrite)
+    throw InvalidSetting("resume", "--resume continues DIR.partial and --overwrite discards it: give one of them");
   if (s.affinity.empty()) s.affinity = s.retrieval.retrieval.empty() ? "normdist" : "asmk";
   if (s.affinity == "asmk" && s.retrieval.retrieval.empty())
     throw InvalidSetting("affinity", "the asmk affinity needs a retrieval checkpoint (--retrieval RETRIEVAL.pth)");
@@ -303,53 +404,33 @@ int reconstruct_command(const std::vector<std::string>& argv) {
   // Per network stage wall times (each stage submitted on its own) for the summary.
   dust3r.set_stage_timing(true);
   if (regist3r) regist3r->set_stage_timing(true);
+
+  // DIR.partial holds the run's per-image results as they are made (bounded
+  // host memory; what --resume continues from) and then the exports.
+  progress.begin("manifest");
+  const RunManifest manifest = reconstruct_manifest(s, paths, ctx.info().name, storage);
+  PartialRun run = s.resume ? PartialRun::resume(output, manifest) : PartialRun::start(output, manifest, s.overwrite);
+  progress.end();
+  if (run.resumed()) progress.note("resuming the interrupted run in " + run.folder());
+  opt.results_folder = run.folder();
   Reconstruction rec;
   try {
-    rec = reconstruct(paths, dust3r, regist3r.get(), opt, progress, regist3r ? &workers : nullptr);
-  } catch (const ReconstructionOutOfMemory& e) {
-    throw Error(e.what() + out_of_memory_hint(e, storage, ctx));
-  }
-  release_registration_ranks();  // the other ranks' part is done
-
-  progress.begin("export");
-  OutputOptions& oo = s.export_options;
-  oo.settings = {{"dust3r", s.dust3r},
-                 {"regist3r", s.regist3r.value_or("")},
-                 {"mode", regist3r ? "regist3r" : "dust3r-dagger"},
-                 {"size", std::to_string(opt.size)},
-                 {"tree", tree_type_name(opt.tree)},
-                 {"compress", std::to_string(opt.compress)},
-                 {"root", std::to_string(world_frame_image(rec))},
-                 {"batch", std::to_string(rec.batch)},
-                 {"conf_feedback", conf_feedback_name(opt.conf_feedback)},
-                 {"min_conf", s.min_conf_text},
-                 {"skip_bad_images", opt.skip_bad_images ? "true" : "false"},
-                 {"weights", weight_storage_name(storage)},
-                 {"affinity", s.affinity},
-                 {"retrieval", s.retrieval.retrieval},
-                 {"device", ctx.info().name}};
-  if (workers.count() > 1) {
-    std::string names = ctx.info().name;
-    for (auto& c : extra_contexts) names += ", " + c->info().name;
-    oo.settings["registration_devices"] = names;
-    oo.settings["mpi_ranks"] = std::to_string(mpi.size());
-    std::string per;
-    for (int c : workers.registered) {
-      if (!per.empty()) per += ',';
-      per += std::to_string(c);
+    try {
+      rec = reconstruct(paths, dust3r, regist3r.get(), opt, progress, regist3r ? &workers : nullptr);
+    } catch (const ReconstructionOutOfMemory& e) {
+      throw Error(e.what() + out_of_memory_hint(e, storage, ctx));
     }
-    oo.settings["registered_per_worker"] = per;  // devices of this process, then ranks 1..
+    release_registration_ranks();  // the other ranks' part is done
+    write_outputs(s, rec, regist3r != nullptr, storage, ctx, extra_contexts, workers, run.folder(), progress);
+    run.finish();
+  } catch (const std::exception& e) {
+    if (!run.keep_after_failure()) throw;
+    const std::string kept = "; what it finished is kept in " + run.folder() + ": run the same command with --resume to continue";
+    if (const auto* bad = dynamic_cast<const InvalidSetting*>(&e)) throw InvalidSetting(bad->setting(), e.what() + kept);
+    throw Error(e.what() + kept);
   }
-  if (opt.keyframes) oo.settings["keyframes"] = std::to_string(*opt.keyframes);
-  if (!opt.keyframe_list.empty()) oo.settings["keyframe_list"] = opt.keyframe_list;
-  if (!opt.keyframe_pointmaps.empty()) oo.settings["keyframe_pointmaps"] = opt.keyframe_pointmaps;
-  if (opt.ensemble) {
-    oo.settings["ensemble"] = std::to_string(*opt.ensemble);
-    oo.settings["ensemble_seed"] = std::to_string(opt.ensemble_seed);
-  }
-  write_reconstruction(rec, output, oo);
-  progress.end();
 
+  OutputOptions& oo = s.export_options;
   int failed = 0;
   for (auto& p : rec.poses) failed += !p.ok;
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();

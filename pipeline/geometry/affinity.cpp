@@ -30,18 +30,29 @@ Eigen::VectorXd normdist_descriptor(const float* tokens, int h, int w, int chann
   return desc / std::max(desc.norm(), 1e-12);
 }
 
-Eigen::MatrixXd normdist_affinity(const std::vector<std::vector<float>>& features, int h, int w, int channels) {
-  if (features.empty()) throw Error("normdist_affinity: no images");
+Eigen::VectorXd normdist_descriptor_checked(std::span<const float> tokens, int h, int w, int channels, size_t image) {
   const size_t expected = static_cast<size_t>(h) * w * channels;
-  Eigen::MatrixXd desc(4 * static_cast<Eigen::Index>(channels), static_cast<Eigen::Index>(features.size()));
-  for (size_t i = 0; i < features.size(); ++i) {
-    if (features[i].size() != expected)
-      throw Error("normdist_affinity: image " + std::to_string(i) + " has " + std::to_string(features[i].size()) +
-                  " feature values, expected " + std::to_string(h) + "*" + std::to_string(w) + "*" +
-                  std::to_string(channels));
-    desc.col(static_cast<Eigen::Index>(i)) = normdist_descriptor(features[i].data(), h, w, channels);
+  if (tokens.size() != expected)
+    throw Error("normdist_affinity: image " + std::to_string(image) + " has " + std::to_string(tokens.size()) +
+                " feature values, expected " + std::to_string(h) + "*" + std::to_string(w) + "*" +
+                std::to_string(channels));
+  return normdist_descriptor(tokens.data(), h, w, channels);
+}
+
+Eigen::MatrixXd normdist_affinity(size_t images, const std::function<Eigen::VectorXd(size_t)>& descriptor_of) {
+  if (images == 0) throw Error("normdist_affinity: no images");
+  Eigen::MatrixXd desc;
+  for (size_t i = 0; i < images; ++i) {
+    Eigen::VectorXd d = descriptor_of(i);
+    if (i == 0) desc.resize(d.size(), static_cast<Eigen::Index>(images));
+    desc.col(static_cast<Eigen::Index>(i)) = d;
   }
   return desc.transpose() * desc;
+}
+
+Eigen::MatrixXd normdist_affinity(const std::vector<std::vector<float>>& features, int h, int w, int channels) {
+  return normdist_affinity(features.size(),
+                           [&](size_t i) { return normdist_descriptor_checked(features[i], h, w, channels, i); });
 }
 
 }  // namespace r3

@@ -3,6 +3,8 @@
 // get_affinity_matrix): each image's encoder tokens are
 // mean-pooled over 4 quadrants of the token grid, concatenated and L2-normalised;
 // the affinity is the matrix of dot products.
+#include <functional>
+#include <span>
 #include <vector>
 
 #include <Eigen/Core>
@@ -21,5 +23,13 @@ Eigen::VectorXd normdist_descriptor(const float* tokens, int h, int w, int chann
 // h*w*channels floats. Symmetric, diagonal ~1 (not forced). Throws r3::Error on
 // a size mismatch or an empty list.
 Eigen::MatrixXd normdist_affinity(const std::vector<std::vector<float>>& features, int h, int w, int channels);
+
+// The same from each image's descriptor, asked for one image at a time (so the
+// features need not all be in memory at once).
+Eigen::MatrixXd normdist_affinity(size_t images, const std::function<Eigen::VectorXd(size_t)>& descriptor_of);
+
+// normdist_descriptor of image `image`'s tokens, which must hold h*w*channels
+// values (r3::Error naming the image otherwise).
+Eigen::VectorXd normdist_descriptor_checked(std::span<const float> tokens, int h, int w, int channels, size_t image);
 
 }  // namespace r3

@@ -118,6 +118,7 @@ std::vector<PnpResult> solve_pnp_all(std::span<const PointmapView> views, double
       } catch (const std::exception& e) {
         results[i] = fail(PnpResult{}, e.what());
       }
+      if (options.on_solved) options.on_solved(i);
     }
   };
   run_on_threads(threads, work);

@@ -10,6 +10,7 @@
 // ok=false and a reason instead of silently giving the identity pose; and
 // non-finite 3D points are dropped before solving.
 #include <span>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,9 @@ struct PnpOptions {
   double confidence = 0.99;              // RANSAC confidence (OpenCV default)
   int min_points = 4;                    // fewer correspondences -> ok=false (OpenCV needs >= 4)
   int num_threads = 0;                   // images solved in parallel; 0 = hardware concurrency
+  // solve_pnp_all: called (from the worker thread) with each image's index once
+  // it is solved, e.g. to hand a memory-mapped pointmap's pages back.
+  std::function<void(size_t)> on_solved;
 };
 
 struct PnpResult {

@@ -165,6 +165,7 @@ LoadedImages load_images(const std::vector<std::string>& paths, const LoadImages
         out.warnings.push_back(buf);
       }
     }
+    if (options.keep_pixels) options.keep_pixels(img);
     out.images.push_back(std::move(img));
     if (options.on_image) options.on_image();
   }

@@ -65,6 +65,10 @@ struct LoadImagesOptions {
   // LoadedImages::skipped instead of failing the load.
   bool skip_bad_images = false;
   std::function<void()> on_image;  // called after each file (progress)
+  // Called with each usable image before it is kept: it may move the pixels
+  // elsewhere (a memory-mapped store) and leave views behind, so that a
+  // thousand images are not all in memory at once.
+  std::function<void(PreprocessedImage&)> keep_pixels;
 };
 
 struct SkippedImage {

@@ -15,7 +15,7 @@ namespace r3 {
 namespace {
 
 constexpr char kMagic[8] = {'R', '3', 'R', 'E', 'S', 'U', 'L', 'T'};
-constexpr uint32_t kVersion = 1;
+constexpr uint32_t kVersion = 2;
 constexpr size_t kNameBytes = 48;
 
 struct FileHeader {
@@ -30,10 +30,11 @@ struct FileHeader {
 struct FieldHeader {
   char name[kNameBytes];
   uint64_t values_per_image;
+  uint64_t value_bytes;
   uint64_t record_bytes;
   uint64_t offset;
 };
-static_assert(sizeof(FileHeader) == 48 && sizeof(FieldHeader) == 72, "the file layout is fixed");
+static_assert(sizeof(FileHeader) == 48 && sizeof(FieldHeader) == 80, "the file layout is fixed");
 
 uint64_t round_up(uint64_t v, uint64_t a) { return (v + a - 1) / a * a; }
 
@@ -49,7 +50,7 @@ Layout layout_for(int64_t images, const std::vector<StoreField>& fields, uint64_
   l.states_offset = sizeof(FileHeader) + fields.size() * sizeof(FieldHeader);
   uint64_t at = round_up(l.states_offset + uint64_t(images) * fields.size(), alignment);
   for (const auto& f : fields) {
-    l.record_bytes.push_back(round_up(uint64_t(f.values_per_image) * sizeof(float), alignment));
+    l.record_bytes.push_back(round_up(uint64_t(f.values_per_image) * uint64_t(f.value_bytes), alignment));
     l.offsets.push_back(at);
     at += l.record_bytes.back() * uint64_t(images);
   }
@@ -65,12 +66,16 @@ void check_fields(const std::string& path, int64_t images, const std::vector<Sto
       throw Error(path + ": store field name '" + f.name + "' must have 1 to " + std::to_string(kNameBytes - 1) + " bytes");
     if (f.values_per_image < 1)
       throw Error(path + ": store field " + f.name + " needs at least one value per image");
+    if (f.value_bytes != 1 && f.value_bytes != 4)
+      throw Error(path + ": store field " + f.name + " has values of " + std::to_string(f.value_bytes) +
+                  " bytes; the store holds float32 (4) or byte (1) values");
   }
 }
 
 std::string fields_text(const std::vector<StoreField>& fields) {
   std::string s;
-  for (const auto& f : fields) s += (s.empty() ? "" : ", ") + f.name + " [" + std::to_string(f.values_per_image) + "]";
+  for (const auto& f : fields)
+    s += (s.empty() ? "" : ", ") + f.name + " [" + std::to_string(f.values_per_image) + (f.value_bytes == 1 ? " bytes]" : "]");
   return s;
 }
 
@@ -148,6 +153,7 @@ ImageResultStore ImageResultStore::create(const std::string& path, int64_t image
     FieldHeader fh{};
     std::memcpy(fh.name, fields[f].name.data(), fields[f].name.size());
     fh.values_per_image = uint64_t(fields[f].values_per_image);
+    fh.value_bytes = uint64_t(fields[f].value_bytes);
     fh.record_bytes = l.record_bytes[f];
     fh.offset = l.offsets[f];
     std::memcpy(s.base_ + sizeof h + f * sizeof fh, &fh, sizeof fh);
@@ -188,7 +194,7 @@ ImageResultStore ImageResultStore::open(const std::string& path, int64_t images,
     fail("corrupt result store header (fields)");
   for (const auto& f : fh) {
     if (std::memchr(f.name, 0, kNameBytes) == nullptr) fail("corrupt result store header (field name)");
-    stored.push_back({std::string(f.name), int64_t(f.values_per_image)});
+    stored.push_back({std::string(f.name), int64_t(f.values_per_image), int64_t(f.value_bytes)});
   }
   if (h.images != uint64_t(images) || stored != fields)
     fail("the result store was made for " + std::to_string(h.images) + " images with fields " + fields_text(stored) +
@@ -208,6 +214,21 @@ ImageResultStore ImageResultStore::open(const std::string& path, int64_t images,
       if (*s.state_byte(int(f), i) > uint8_t(RecordState::Released))
         throw Error(path + ": corrupt state of field " + fields[f].name + ", image " + std::to_string(i));
   return s;
+}
+
+bool ImageResultStore::holds_complete_records(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  FileHeader h{};
+  bool any = false;
+  if (::pread(fd, &h, sizeof h, 0) == ssize_t(sizeof h) && std::memcmp(h.magic, kMagic, sizeof kMagic) == 0 &&
+      h.version == kVersion && h.field_count <= 64 && h.images < (uint64_t(1) << 32)) {
+    std::vector<uint8_t> states(size_t(h.images * h.field_count));
+    if (!states.empty() && ::pread(fd, states.data(), states.size(), off_t(h.states_offset)) == ssize_t(states.size()))
+      for (uint8_t b : states) any = any || b == uint8_t(RecordState::Complete);
+  }
+  ::close(fd);
+  return any;
 }
 
 int ImageResultStore::field(const std::string& name) const {
@@ -236,7 +257,13 @@ RecordState ImageResultStore::state(int field, int64_t image) const {
   return RecordState(*state_byte(field, image));
 }
 
-std::span<float> ImageResultStore::writable(int field, int64_t image) {
+void ImageResultStore::check_value_bytes(int field, int64_t bytes) const {
+  if (fields_[size_t(field)].value_bytes != bytes)
+    throw Error(path_ + ": field " + fields_[size_t(field)].name + " holds values of " +
+                std::to_string(fields_[size_t(field)].value_bytes) + " bytes, read as " + std::to_string(bytes));
+}
+
+uint8_t* ImageResultStore::prepare_write(int field, int64_t image) {
   check(field, image);
   const uint64_t off = record_offset(field, image);
   // Cheap where the blocks exist; a released record gets them back here, with
@@ -245,15 +272,40 @@ std::span<float> ImageResultStore::writable(int field, int64_t image) {
     throw Error(path_ + ": no room for the " + fields_[size_t(field)].name + " of image " + std::to_string(image) +
                 " (" + os_error(rc) + ")");
   *state_byte(field, image) = uint8_t(RecordState::Empty);
-  return {reinterpret_cast<float*>(record(field, image)), size_t(fields_[size_t(field)].values_per_image)};
+  return record(field, image);
 }
 
-std::span<const float> ImageResultStore::complete(int field, int64_t image) const {
+const uint8_t* ImageResultStore::complete_record(int field, int64_t image) const {
   check(field, image);
   if (RecordState(*state_byte(field, image)) != RecordState::Complete)
     throw Error(path_ + ": the " + fields_[size_t(field)].name + " of image " + std::to_string(image) +
                 " is not complete");
-  return {reinterpret_cast<const float*>(record(field, image)), size_t(fields_[size_t(field)].values_per_image)};
+  return record(field, image);
+}
+
+std::span<float> ImageResultStore::writable(int field, int64_t image) {
+  check(field, image);
+  check_value_bytes(field, 4);
+  return {reinterpret_cast<float*>(prepare_write(field, image)), size_t(fields_[size_t(field)].values_per_image)};
+}
+
+std::span<const float> ImageResultStore::complete(int field, int64_t image) const {
+  check(field, image);
+  check_value_bytes(field, 4);
+  return {reinterpret_cast<const float*>(complete_record(field, image)),
+          size_t(fields_[size_t(field)].values_per_image)};
+}
+
+std::span<uint8_t> ImageResultStore::writable_bytes(int field, int64_t image) {
+  check(field, image);
+  check_value_bytes(field, 1);
+  return {prepare_write(field, image), size_t(fields_[size_t(field)].values_per_image)};
+}
+
+std::span<const uint8_t> ImageResultStore::complete_bytes(int field, int64_t image) const {
+  check(field, image);
+  check_value_bytes(field, 1);
+  return {complete_record(field, image), size_t(fields_[size_t(field)].values_per_image)};
 }
 
 void ImageResultStore::mark_complete(int field, int64_t image) {
@@ -287,6 +339,10 @@ void ImageResultStore::drop_resident(int field, int64_t image) {
   // MAP_SHARED: the dirty pages stay in the page cache and reach the file; only
   // this process's mapping of them goes. A hint: a failure changes nothing.
   ::madvise(record(field, image), record_bytes_[size_t(field)], MADV_DONTNEED);
+}
+
+void ImageResultStore::drop_all_resident() {
+  if (base_) ::madvise(base_, bytes_, MADV_DONTNEED);
 }
 
 }  // namespace r3

@@ -20,7 +20,8 @@ namespace r3 {
 
 struct StoreField {
   std::string name;             // at most 47 bytes
-  int64_t values_per_image = 0; // float32 values of one image's record
+  int64_t values_per_image = 0; // values of one image's record
+  int64_t value_bytes = 4;      // 4: float32 (writable/complete), 1: bytes (writable_bytes/complete_bytes)
   bool operator==(const StoreField&) const = default;
 };
 
@@ -35,6 +36,10 @@ class ImageResultStore {
   // naming the file when it is not a store, is truncated, or was made for
   // another number of images or other fields.
   static ImageResultStore open(const std::string& path, int64_t images, const std::vector<StoreField>& fields);
+
+  // Whether the file at `path` is a store holding at least one Complete
+  // record (false for anything else: missing, not a store, truncated).
+  static bool holds_complete_records(const std::string& path);
 
   ImageResultStore(ImageResultStore&&) noexcept;
   ImageResultStore& operator=(ImageResultStore&&) noexcept;
@@ -54,6 +59,9 @@ class ImageResultStore {
   std::span<float> writable(int field, int64_t image);
   // A Complete record; throws r3::Error naming the field and image otherwise.
   std::span<const float> complete(int field, int64_t image) const;
+  // The same for a field of bytes (value_bytes 1; the float ones need value_bytes 4).
+  std::span<uint8_t> writable_bytes(int field, int64_t image);
+  std::span<const uint8_t> complete_bytes(int field, int64_t image) const;
   // After the values are written: flushes them to the file, then marks the
   // record Complete (with `durable`, also waits until both are on disk).
   void mark_complete(int field, int64_t image);
@@ -63,6 +71,8 @@ class ImageResultStore {
   // Hands the record's pages back to the kernel (host memory), keeping the
   // values in the file; the next read maps them in again.
   void drop_resident(int field, int64_t image);
+  // The same for every record of the file at once.
+  void drop_all_resident();
 
   // Whether mark_complete waits for the disk (msync MS_SYNC) or only orders
   // the writes for a killed process (the page cache outlives it). Default: true.
@@ -77,6 +87,9 @@ class ImageResultStore {
   uint64_t record_offset(int field, int64_t image) const;  // in the file
   uint8_t* record(int field, int64_t image) const;
   void check(int field, int64_t image) const;
+  void check_value_bytes(int field, int64_t bytes) const;
+  uint8_t* prepare_write(int field, int64_t image);
+  const uint8_t* complete_record(int field, int64_t image) const;
 
   std::string path_;
   int fd_ = -1;

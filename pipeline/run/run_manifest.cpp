@@ -1,5 +1,6 @@
 #include "pipeline/run/run_manifest.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
@@ -18,6 +19,23 @@ using nlohmann::ordered_json;
 
 ManifestFile describe_file(const std::string& path, const std::string& name) {
   std::error_code ec;
+  if (fs::is_directory(path, ec)) {
+    // A folder (a Hugging Face checkpoint): every file in it, by relative path.
+    std::vector<std::string> files;
+    for (fs::recursive_directory_iterator it(path, ec), end; !ec && it != end; it.increment(ec))
+      if (it->is_regular_file()) files.push_back(fs::relative(it->path(), path).generic_string());
+    if (ec) throw Error(path + ": " + ec.message());
+    std::sort(files.begin(), files.end());
+    std::string listing;
+    uint64_t total = 0;
+    for (const auto& f : files) {
+      const ManifestFile one = describe_file((fs::path(path) / f).string(), f);
+      total += one.size;
+      listing += f + " " + std::to_string(one.size) + " " + one.sha256 + "\n";
+    }
+    return ManifestFile{name, path, total,
+                        sha256_hex(std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(listing.data()), listing.size()))};
+  }
   const auto size = fs::file_size(path, ec);
   if (ec) throw Error(path + ": " + ec.message());
   return ManifestFile{name, path, uint64_t(size), sha256_file_hex(path)};

@@ -5,7 +5,8 @@
 # golden data), one fresh process per collection size.
 #   scripts/bench_scale.sh [COUNTS] [more `regist3r bench scale` flags]
 # COUNTS defaults to 250,1000,2000. Prints a table of images, seconds per
-# stage and peak host RSS.
+# stage and peak host RSS. MIN_CONF (default 0: every pixel of every image
+# enters PnP and the cloud) is reconstruct's --min-conf.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 COUNTS=${1:-250,1000,2000}
@@ -30,4 +31,4 @@ SOURCES=(--source examples/room)
 # --focal/--min-conf: random networks' focal estimates and confidences mean
 # nothing (as in the bundled example); PnP still runs on every image.
 exec "$BIN" bench scale "${SOURCES[@]}" --counts "$COUNTS" --dust3r "$DUST3R" --regist3r "$REGIST3R" --work "$WORK" \
-  --arg=--focal --arg=233 --arg=--min-conf --arg=0 "$@"
+  --arg=--focal --arg=233 --arg=--min-conf --arg="${MIN_CONF:-0}" "$@"

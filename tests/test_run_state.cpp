@@ -1,6 +1,7 @@
-// pipeline/run: the SHA-256 digests, the run manifest and its differences, and
-// the memory-mapped per-image result store (reopened, killed mid-write,
-// released, dropped from memory, refused when it does not fit the run).
+// pipeline/run: the SHA-256 digests, the run manifest and its differences, the
+// memory-mapped per-image result store (reopened, killed mid-write, released,
+// dropped from memory, refused when it does not fit the run, byte fields),
+// ImageRecords on the heap and in a store, the kept affinity, and DIR.partial.
 #include <gtest/gtest.h>
 
 #include <signal.h>
@@ -14,8 +15,11 @@
 #include <string>
 
 #include "core/error.h"
+#include "pipeline/run/affinity_file.h"
 #include "pipeline/run/file_digest.h"
+#include "pipeline/run/image_records.h"
 #include "pipeline/run/image_result_store.h"
+#include "pipeline/run/partial_run.h"
 #include "pipeline/run/run_manifest.h"
 #include "tests/support/cli_run.h"
 #include "tests/support/errors.h"
@@ -247,3 +251,155 @@ TEST_F(RunState, DroppedRecordsLeaveHostMemoryAndKeepTheirValues) {
   EXPECT_LT(dropped - before, 4 * 1024);
   for (int64_t i = 0; i < kImages; ++i) EXPECT_EQ(store.complete(0, i)[12345], float(i) + float(12345 % 7)) << i;
 }
+
+namespace {
+
+TEST_F(RunState, ByteFieldsHoldBytesAndRefuseFloatAccess) {
+  const std::string path = (tmp_ / "pixels.bin").string();
+  // 17x3 RGB pixels: 153 bytes, not a multiple of 4.
+  auto store = ImageResultStore::create(path, 3, {{"rgb", 17 * 3 * 3, 1}, {"conf", 61}});
+  auto out = store.writable_bytes(0, 2);
+  ASSERT_EQ(out.size(), size_t(153));
+  for (size_t k = 0; k < out.size(); ++k) out[k] = uint8_t(k * 7);
+  store.mark_complete(0, 2);
+  const auto back = store.complete_bytes(0, 2);
+  for (size_t k = 0; k < back.size(); ++k) ASSERT_EQ(back[k], uint8_t(k * 7));
+  EXPECT_NE(r3::test::error_of([&] { store.writable(0, 1); }).find("holds values of 1 bytes, read as 4"), std::string::npos);
+  EXPECT_NE(r3::test::error_of([&] { store.complete_bytes(1, 0); }).find("holds values of 4 bytes, read as 1"),
+            std::string::npos);
+  EXPECT_NE(r3::test::error_of([&] { ImageResultStore::create(path + "2", 3, {{"half", 4, 2}}); })
+                .find("float32 (4) or byte (1) values"),
+            std::string::npos);
+  // The same layout is reopened; another value size is another field.
+  EXPECT_NO_THROW(ImageResultStore::open(path, 3, {{"rgb", 153, 1}, {"conf", 61}}));
+  EXPECT_NE(r3::test::error_of([&] { ImageResultStore::open(path, 3, {{"rgb", 153, 4}, {"conf", 61}}); })
+                .find("made for 3 images with fields rgb [153 bytes]"),
+            std::string::npos);
+}
+
+TEST_F(RunState, HoldsCompleteRecordsOnlyForAStoreWithOne) {
+  const std::string path = (tmp_ / "r.bin").string();
+  EXPECT_FALSE(ImageResultStore::holds_complete_records(path));  // none
+  EXPECT_FALSE(ImageResultStore::holds_complete_records(write("junk.bin", std::string(4096, 'x'))));
+  {
+    auto s = ImageResultStore::create(path, 5, {{"pts3d", 12}});
+    EXPECT_FALSE(ImageResultStore::holds_complete_records(path));  // all empty
+    s.writable(0, 4)[0] = 1.f;
+    EXPECT_FALSE(ImageResultStore::holds_complete_records(path));  // written, not complete
+    s.mark_complete(0, 4);
+  }
+  EXPECT_TRUE(ImageResultStore::holds_complete_records(path));
+  fs::resize_file(path, 40);  // cut inside the header
+  EXPECT_FALSE(ImageResultStore::holds_complete_records(path));
+}
+
+// ImageRecords behaves the same on the heap and in a store, and a store's
+// records outlive the object (what --resume reads).
+TEST_F(RunState, ImageRecordsOnTheHeapAndInAStoreAgree) {
+  const std::string path = (tmp_ / "records.bin").string();
+  auto store = std::make_shared<ImageResultStore>(ImageResultStore::create(path, 4, {{"pts3d", 61}, {"conf", 3}}));
+  store->set_durable(false);
+  ImageRecords heap(4), mapped(store, "pts3d");
+  std::vector<float> v(61);
+  for (size_t k = 0; k < v.size(); ++k) v[k] = float(k) * 0.25f - 3.f;
+  for (ImageRecords* r : {&heap, &mapped}) {
+    EXPECT_EQ(r->size(), 4u);
+    EXPECT_FALSE(r->has(1));
+    EXPECT_TRUE((*r)[1].empty());
+    r->set(1, v);
+    r->set(3, std::span<const float>(v));
+    EXPECT_TRUE(r->has(1) && r->has(3) && !r->has(0));
+    EXPECT_TRUE(same_values((*r)[1], v));
+    r->drop_resident(1);
+    EXPECT_TRUE(same_values((*r)[1], v));  // mapped in again
+    r->release(3);
+    EXPECT_FALSE(r->has(3));
+    EXPECT_TRUE((*r)[3].empty());
+  }
+  EXPECT_FALSE(heap.was_released(3));
+  EXPECT_TRUE(mapped.was_released(3));
+  EXPECT_NE(r3::test::error_of([&] { mapped.set(0, std::vector<float>(60)); }).find("has 60 values, the store holds 61"),
+            std::string::npos);
+  EXPECT_NE(r3::test::error_of([&] { mapped.push_back(v); }).find("fixed number of images"), std::string::npos);
+  EXPECT_NE(r3::test::error_of([&] { ImageRecords(store, "features"); }).find("no field features"), std::string::npos);
+  // Another view of the same file sees what was set.
+  auto again = std::make_shared<ImageResultStore>(ImageResultStore::open(path, 4, {{"pts3d", 61}, {"conf", 3}}));
+  const ImageRecords reopened(again, "pts3d");
+  EXPECT_TRUE(same_values(reopened[1], v));
+  EXPECT_TRUE(reopened.was_released(3));
+  EXPECT_FALSE(same_values(reopened[1], std::vector<float>(61, 0.f)));
+  EXPECT_FALSE(same_values(reopened[1], std::span<const float>(v).first(60)));
+}
+
+TEST_F(RunState, AffinityFileRoundTripsAndRefusesWhatIsNotOne) {
+  const std::string path = (tmp_ / "a.r3aff").string();
+  EXPECT_FALSE(read_affinity_file(path, 3).has_value());  // none yet
+  Eigen::MatrixXd a(3, 3);
+  a << 1, 0.25, -1e-300, 0.25, 1, 0.5, 0.125, 0.5, 1;
+  write_affinity_file(path, a);
+  EXPECT_FALSE(fs::exists(path + ".tmp"));
+  const auto back = read_affinity_file(path, 3);
+  ASSERT_TRUE(back.has_value());
+  EXPECT_EQ(*back, a);  // bit for bit
+  EXPECT_EQ(r3::test::error_of([&] { read_affinity_file(path, 4); }), path + ": an affinity of 3 images, this run has 4");
+  fs::resize_file(path, 40);
+  EXPECT_EQ(r3::test::error_of([&] { read_affinity_file(path, 3); }), path + ": truncated");
+  EXPECT_EQ(r3::test::error_of([&] { read_affinity_file(write("b.r3aff", "not an affinity file"), 3); }),
+            (tmp_ / "b.r3aff").string() + ": not an affinity file");
+  EXPECT_NE(r3::test::error_of([&] { write_affinity_file((tmp_ / "none" / "a.r3aff").string(), a); })
+                .find("cannot be created"),
+            std::string::npos);
+}
+
+TEST_F(RunState, PartialRunStartsResumesFinishesAndKeepsWhatCanBeResumed) {
+  const std::string out = (tmp_ / "scene").string();
+  const std::string partial = out + ".partial";
+  RunManifest m;
+  m.images.push_back(describe_image_file(write("a.jpg", "aaaa")));
+  m.settings["size"] = "224";
+  {
+    PartialRun run = PartialRun::start(out, m, false);
+    EXPECT_EQ(run.folder(), fs::absolute(partial).string());
+    EXPECT_FALSE(run.resumed());
+    EXPECT_TRUE(fs::exists(fs::path(partial) / kRunManifestFile));
+    EXPECT_FALSE(PartialRun::holds_results(partial));  // a manifest alone
+    EXPECT_FALSE(run.keep_after_failure());             // removed: nothing to resume
+    EXPECT_FALSE(fs::exists(partial));
+  }
+  PartialRun run = PartialRun::start(out, m, false);
+  {
+    auto s = ImageResultStore::create((fs::path(partial) / kResultStoreFile).string(), 1, {{"pts3d", 3}});
+    s.writable(0, 0)[0] = 1.f;
+    s.mark_complete(0, 0);
+  }
+  EXPECT_TRUE(PartialRun::holds_results(partial));
+  EXPECT_TRUE(run.keep_after_failure());
+  EXPECT_TRUE(fs::exists(partial));
+  // A new run does not discard it, unless told to.
+  EXPECT_NE(r3::test::error_of([&] { PartialRun::start(out, m, false); }).find("holds an interrupted run"),
+            std::string::npos);
+  RunManifest other = m;
+  other.settings["size"] = "512";
+  EXPECT_NE(r3::test::error_of([&] { PartialRun::resume(out, other); }).find("setting size: 224 in the partial run, 512 now"),
+            std::string::npos);
+  PartialRun resumed = PartialRun::resume(out, m);
+  EXPECT_TRUE(resumed.resumed());
+  { std::ofstream(fs::path(partial) / "scene.safetensors") << "the output"; }
+  resumed.finish();
+  EXPECT_FALSE(fs::exists(partial));
+  EXPECT_TRUE(fs::exists(fs::path(out) / "scene.safetensors"));
+  for (const char* f : {kRunManifestFile, kResultStoreFile, kPixelStoreFile, kAffinityFile})
+    EXPECT_FALSE(fs::exists(fs::path(out) / f)) << f;
+  EXPECT_NE(r3::test::error_of([&] { PartialRun::resume(out, m); }).find("nothing to resume"), std::string::npos);
+  // Discarding an interrupted run on request.
+  PartialRun again = PartialRun::start(out + "2", m, false);
+  {
+    auto s = ImageResultStore::create((fs::path(again.folder()) / kResultStoreFile).string(), 1, {{"pts3d", 3}});
+    s.writable(0, 0)[0] = 1.f;
+    s.mark_complete(0, 0);
+  }
+  PartialRun fresh = PartialRun::start(out + "2", m, true);
+  EXPECT_FALSE(PartialRun::holds_results(fresh.folder()));
+}
+
+}  // namespace

@@ -236,8 +236,15 @@ RunManifest reconstruct_manifest(const ReconstructSettings& s, const std::vector
     m.checkpoints.push_back(describe_file(codebook, "codebook"));
     if (!s.retrieval.backbone.empty()) m.checkpoints.push_back(describe_file(s.retrieval.backbone, "retrieval_backbone"));
   }
-  if (!o.keyframe_list.empty()) m.checkpoints.push_back(describe_file(o.keyframe_list, "keyframe_list"));
-  if (!o.keyframe_pointmaps.empty()) m.checkpoints.push_back(describe_file(o.keyframe_pointmaps, "keyframe_pointmaps"));
+  // Files read later in the run: a missing one is an error of its setting (the flag is named).
+  for (const auto& [path, setting] : {std::pair{o.keyframe_list, "keyframe_list"}, {o.keyframe_pointmaps, "keyframe_pointmaps"}}) {
+    if (path.empty()) continue;
+    try {
+      m.checkpoints.push_back(describe_file(path, setting));
+    } catch (const Error& e) {
+      throw InvalidSetting(setting, e.what());
+    }
+  }
   auto& set = m.settings;
   set["size"] = std::to_string(o.size);
   set["consistent_shape"] = o.consistent_shape ? "true" : "false";

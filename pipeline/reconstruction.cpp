@@ -241,7 +241,7 @@ Reconstruction reconstruct(const std::vector<std::string>& image_paths, Dust3rNe
     if (!folder.empty())
       results = open_result_store(folder, n, H * W, dust3r.grid(1, H, W).tokens() * dust3r.config().enc_embed_dim);
     EncodedImages encoded = encode_images(dust3r, rec.images, rec.batch, progress,
-                                          results ? ImageRecords(results, "features") : ImageRecords());
+                                          results ? ImageRecords(results, "features") : ImageRecords(), rec.pixel_store);
     // Each image is registered as a target once, except in an ensemble (K registrations).
     encoded.release_registered = regist3r && !opt.ensemble;
     const std::string affinity_file = folder.empty() ? "" : folder + "/" + kAffinityFile;

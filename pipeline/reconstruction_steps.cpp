@@ -13,18 +13,25 @@
 namespace r3 {
 namespace {
 
-HostTensor image_tensor(const PreprocessedImage& im) {
-  return HostTensor::from_floats({1, 3, im.height, im.width}, network_input(im));
+// Image i of `images` as a batch of one [1, 3, H, W]; with `pixels` (the
+// store its colours are a view into), their pages are handed back after.
+HostTensor image_tensor(const std::vector<PreprocessedImage>& images, int i, const ImageResultStore* pixels) {
+  const PreprocessedImage& im = images[size_t(i)];
+  HostTensor t = HostTensor::from_floats({1, 3, im.height, im.width}, network_input(im));
+  if (pixels) const_cast<ImageResultStore*>(pixels)->drop_resident(0, i);
+  return t;
 }
 
-// Images `ids` (all of one size) as one batch [B, 3, H, W].
-HostTensor images_tensor(const std::vector<PreprocessedImage>& images, const std::vector<int>& ids) {
+// Images `ids` (all of one size) as one batch [B, 3, H, W], as image_tensor.
+HostTensor images_tensor(const std::vector<PreprocessedImage>& images, const std::vector<int>& ids,
+                         const ImageResultStore* pixels) {
   const auto& first = images[size_t(ids[0])];
   std::vector<float> v;
   v.reserve(ids.size() * size_t(3 * first.width * first.height));
   for (int i : ids) {
     const std::vector<float> x = network_input(images[size_t(i)]);
     v.insert(v.end(), x.begin(), x.end());
+    if (pixels) const_cast<ImageResultStore*>(pixels)->drop_resident(0, i);
   }
   return HostTensor::from_floats({int64_t(ids.size()), 3, first.height, first.width}, std::move(v));
 }
@@ -153,7 +160,8 @@ int choose_batch(const ReconstructionOptions& opt, Context& ctx, int width, int 
 }
 
 EncodedImages encode_images(Dust3rNetwork& dust3r, const std::vector<PreprocessedImage>& images, int batch,
-                            Progress& progress, ImageRecords features) {
+                            Progress& progress, ImageRecords features,
+                            std::shared_ptr<ImageResultStore> pixel_store) {
   const int n = int(images.size());
   const int64_t Ce = dust3r.config().enc_embed_dim;
   EncodedImages enc;
@@ -162,6 +170,7 @@ EncodedImages encode_images(Dust3rNetwork& dust3r, const std::vector<Preprocesse
   enc.grid = dust3r.grid(1, enc.height, enc.width);
   enc.channels = Ce;
   enc.features = features.size() == 0 ? ImageRecords(size_t(n)) : std::move(features);
+  enc.pixel_store = std::move(pixel_store);
   const int64_t N = enc.grid.tokens();
   // The images still to encode (a resumed run's are encoded, or registered and
   // their features released), `batch` at a time.
@@ -172,7 +181,7 @@ EncodedImages encode_images(Dust3rNetwork& dust3r, const std::vector<Preprocesse
   progress.advance(size_t(n) - todo.size());
   for (size_t start = 0; start < todo.size(); start += size_t(batch)) {
     const std::vector<int> ids(todo.begin() + long(start), todo.begin() + long(std::min(todo.size(), start + size_t(batch))));
-    auto out = dust3r.encode(dust3r.upload_image(images_tensor(images, ids), "images"));
+    auto out = dust3r.encode(dust3r.upload_image(images_tensor(images, ids, enc.pixel_store.get()), "images"));
     for (size_t k = 0; k < ids.size(); ++k)
       enc.features.set(size_t(ids[k]), out.view(int64_t(k) * N * Ce, {N, Ce}).download());
     progress.advance(ids.size());
@@ -268,7 +277,8 @@ int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& 
       return reg_features[size_t(i)];
     }
     if (!reg_features[size_t(i)].valid()) {
-      reg_features[size_t(i)] = net.encode(net.upload_image(image_tensor(images[size_t(i)]), "image"));
+      reg_features[size_t(i)] =
+          net.encode(net.upload_image(image_tensor(images, i, encoded.pixel_store.get()), "image"));
       ++target_encodings;
     }
     return reg_features[size_t(i)];
@@ -298,7 +308,7 @@ int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& 
           new_parents.push_back(p);
       }
       if (!new_parents.empty()) {
-        auto side = net.reference_side(images_tensor(images, new_parents), stacked(maps.pts3d, new_parents, {H, W, 3}),
+        auto side = net.reference_side(images_tensor(images, new_parents, encoded.pixel_store.get()), stacked(maps.pts3d, new_parents, {H, W, 3}),
                                        stacked(maps.conf_in, new_parents, {H, W}));
         for (size_t k = 0; k < new_parents.size(); ++k) sides.emplace(new_parents[k], side.sample(int64_t(k)));
       }

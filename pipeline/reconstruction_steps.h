@@ -54,6 +54,9 @@ struct EncodedImages {
   // An image's features are released once it is registered as a target (no
   // later step reads them: a single registration of every image).
   bool release_registered = false;
+  // The store the images' colours are views into (load_reconstruction_images),
+  // or null: the pages of an image are handed back once its network input is made.
+  std::shared_ptr<ImageResultStore> pixel_store;
   // Image i's features on `ctx` as one [N, enc_dim] tensor.
   DeviceTensor upload(Context& ctx, int i) const;
 };
@@ -62,8 +65,10 @@ struct EncodedImages {
 // ops and per-image attention give the same numbers as one at a time) into
 // `features`: a heap ImageRecords of the image count, or a store's field whose
 // complete records (an interrupted run's) are kept and not encoded again.
+// `pixel_store`: the store the images' colours are views into, if any.
 EncodedImages encode_images(Dust3rNetwork& dust3r, const std::vector<PreprocessedImage>& images, int batch,
-                            Progress& progress, ImageRecords features = {});
+                            Progress& progress, ImageRecords features = {},
+                            std::shared_ptr<ImageResultStore> pixel_store = nullptr);
 
 // The normdist affinity of the encoded images.
 Eigen::MatrixXd image_affinity(const EncodedImages& encoded, int enc_dim, Progress& progress);

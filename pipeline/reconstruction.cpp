@@ -98,6 +98,10 @@ PointmapView pointmap_view(const Reconstruction& rec, size_t i, bool with_colour
   return v;
 }
 
+void release_pointmap_view(const Reconstruction& /*rec*/, size_t /*i*/) {
+  // The results live on the heap for now: nothing to hand back.
+}
+
 std::string batch_shape_class(int width, int height) {
   return "pipeline batch " + std::to_string(width) + "x" + std::to_string(height);
 }

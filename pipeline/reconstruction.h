@@ -184,6 +184,11 @@ void check_compatible_networks(const ModelDescription& dust3r, const ModelDescri
 // Image i's predicted pointmap and confidence as a view, with the processed
 // image's colours when `with_colours` (views into `rec`).
 PointmapView pointmap_view(const Reconstruction& rec, size_t i, bool with_colours);
+// Image i's records are no longer needed in memory: with a memory-mapped result
+// store their pages are handed back. Callers that walk the images one at a time
+// (the exports) call it right after finishing with image i's view; a later
+// pointmap_view(rec, i, ...) still works (the pages are read in again).
+void release_pointmap_view(const Reconstruction& rec, size_t i);
 
 // True when the two checkpoints' target encoders (patch_embed, enc_blocks, enc_norm) are bit-identical.
 bool same_target_encoder(const WeightLookup& a, const WeightLookup& b, const ModelDescription& cfg);

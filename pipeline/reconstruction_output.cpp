@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
@@ -15,16 +16,13 @@
 #include "pipeline/export/export_ply.h"
 #include "pipeline/export/export_transforms_json.h"
 #include "pipeline/export/scene_cameras.h"
+#include "pipeline/exported_points.h"
 #include "pipeline/geometry/point_cloud.h"
 
 namespace fs = std::filesystem;
 
 namespace r3 {
-namespace {
 
-// The processed->original map in the corner-origin convention of camera.h
-// from preprocess's integer-centre PixelMapping (same scale; the offsets
-// differ by half a pixel in each frame).
 PixelToOriginal to_original_map(const PixelMapping& m) {
   PixelToOriginal p;
   p.orig_width = m.orig_w;
@@ -37,8 +35,7 @@ PixelToOriginal to_original_map(const PixelMapping& m) {
   return p;
 }
 
-// Processed image names: the input stem + ".png", made unique and COLMAP-safe.
-std::vector<std::string> output_names(const Reconstruction& rec) {
+std::vector<std::string> output_image_names(const Reconstruction& rec) {
   std::vector<std::string> names;
   std::set<std::string> used;
   for (auto& im : rec.images) {
@@ -50,6 +47,8 @@ std::vector<std::string> output_names(const Reconstruction& rec) {
   }
   return names;
 }
+
+namespace {
 
 const std::pair<OutputFormat, const char*> kOutputFormatNames[] = {
     {OutputFormat::Ply, "ply"},   {OutputFormat::Colmap, "colmap"},         {OutputFormat::Json, "json"},
@@ -172,6 +171,96 @@ void check_output_dir(const std::string& dir, bool overwrite) {
     throw InvalidSetting("output", "parent folder of " + dir + " does not exist");
 }
 
+std::map<std::string, std::string> scene_metadata(const Reconstruction& rec, const OutputOptions& opt) {
+  nlohmann::json failed = nlohmann::json::array(), image_names = nlohmann::json::array();
+  for (size_t i = 0; i < rec.images.size(); ++i) {
+    if (!rec.poses[i].ok) failed.push_back({{"name", rec.images[i].name}, {"reason", rec.poses[i].reason}});
+    image_names.push_back(rec.images[i].name);
+  }
+  std::map<std::string, std::string> meta = opt.settings;
+  meta["images"] = image_names.dump();
+  meta["pnp_failed"] = failed.dump();
+  nlohmann::json skipped = nlohmann::json::array();
+  for (const auto& sk : rec.skipped_images) skipped.push_back({{"name", sk.name}, {"reason", sk.reason}});
+  meta["skipped_images"] = skipped.dump();
+  meta["focal_estimated"] = rec.focal_estimated ? "true" : "false";
+  // Whether registration reused the DUSt3R encoder features (real checkpoints
+  // share the target encoder), and how many images Regist3R encoded itself.
+  meta["target_encoder_shared"] = rec.shared_target_encoder ? "true" : "false";
+  meta["regist3r_target_encodings"] = std::to_string(rec.regist3r_target_encodings);
+  add_large_scene_metadata(rec, meta);
+  return meta;
+}
+
+std::vector<std::pair<std::string, HostTensor>> scene_record_tensors(const Reconstruction& rec) {
+  const int n = int(rec.images.size());
+  const RegistrationForest forest = registration_forest(rec);
+  std::vector<int32_t> parent(forest.parent.begin(), forest.parent.end());
+  std::vector<int32_t> depth(forest.depth.begin(), forest.depth.end());
+  // The keyframes (roots of the forest; a plain run's root) and the keyframe
+  // each image hangs from (-1 for keyframes).
+  std::vector<uint8_t> keyframe(size_t(n), 0), ok;
+  std::vector<int32_t> tree_root(size_t(n), -1);
+  std::vector<float> poses;
+  for (int i = 0; i < n; ++i) {
+    keyframe[size_t(i)] = forest.depth[size_t(i)] == 0 ? 1 : 0;
+    if (!keyframe[size_t(i)]) tree_root[size_t(i)] = forest.tree_root[size_t(i)];
+    const auto& pr = rec.poses[size_t(i)];
+    const Eigen::Matrix4d m = pr.world_from_cam.matrix();
+    for (int r = 0; r < 4; ++r)
+      for (int c = 0; c < 4; ++c) poses.push_back(pr.ok ? float(m(r, c)) : NAN);
+    ok.push_back(pr.ok ? 1 : 0);
+  }
+  std::vector<std::pair<std::string, HostTensor>> tensors = {
+      {"parent", HostTensor::from_vector(DType::I32, {n}, parent)},
+      {"depth", HostTensor::from_vector(DType::I32, {n}, depth)},
+      {"keyframe", HostTensor::from_vector(DType::U8, {n}, keyframe)},
+      {"tree_root", HostTensor::from_vector(DType::I32, {n}, tree_root)},
+      {"world_from_cam", HostTensor::from_floats({n, 4, 4}, poses)},
+      {"focal", HostTensor::from_floats({1}, {float(rec.focal_px)})},
+      {"pnp_ok", HostTensor::from_vector(DType::U8, {n}, ok)}};
+  if (rec.ensemble) add_ensemble_tensors(*rec.ensemble, n, tensors);
+  return tensors;
+}
+
+namespace {
+
+// scene.safetensors: pts3d and conf streamed from the images one at a time,
+// then the per-image records.
+void write_scene_safetensors(const Reconstruction& rec, const std::string& path, const OutputOptions& opt) {
+  const int64_t n = int64_t(rec.images.size());
+  const int H = rec.images[0].height, W = rec.images[0].width;
+  const size_t pixels = size_t(H) * size_t(W);
+  // One image's pts3d (channels 3) or conf (1), checked against the first image's size.
+  auto stream = [&](int channels) {
+    return [&rec, pixels, channels](const SafetensorsSink& sink) {
+      for (size_t i = 0; i < rec.images.size(); ++i) {
+        const PointmapView v = pointmap_view(rec, i, /*with_colours=*/false);
+        const std::span<const float> values = channels == 3 ? v.xyz_world : v.conf;
+        if (values.size() != pixels * size_t(channels))
+          throw Error("scene.safetensors: image " + rec.images[i].name + " has " + std::to_string(values.size()) +
+                      (channels == 3 ? " pointmap" : " confidence") + " values, the scene's " +
+                      std::to_string(rec.images[0].width) + "x" + std::to_string(rec.images[0].height) +
+                      " images " + std::to_string(pixels * size_t(channels)));
+        sink(values.data(), values.size() * sizeof(float));
+        release_pointmap_view(rec, i);
+      }
+    };
+  };
+  std::vector<StreamedTensor> tensors = {{"pts3d", DType::F32, {n, H, W, 3}, stream(3)},
+                                         {"conf", DType::F32, {n, H, W}, stream(1)}};
+  const auto records = scene_record_tensors(rec);
+  for (const auto& [name, t] : records) {
+    const HostTensor* tensor = &t;
+    tensors.push_back({name, t.dtype, t.shape, [tensor](const SafetensorsSink& sink) {
+                         if (tensor->nbytes) sink(tensor->data, tensor->nbytes);
+                       }});
+  }
+  write_safetensors_streamed(path, tensors, scene_metadata(rec, opt));
+}
+
+}  // namespace
+
 void write_reconstruction(const Reconstruction& rec, const std::string& dir, const OutputOptions& opt) {
   opt.check();
   check_output_dir(dir, opt.overwrite);
@@ -183,68 +272,17 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
   try {
     const int n = int(rec.images.size());
     const int H = rec.images[0].height, W = rec.images[0].width;
-    const auto names = output_names(rec);
+    const auto names = output_image_names(rec);
+    write_scene_safetensors(rec, (tmp / "scene.safetensors").string(), opt);
 
-    // scene.safetensors
-    std::vector<float> pts, conf, poses;
-    const RegistrationForest forest = registration_forest(rec);
-    std::vector<int32_t> parent(forest.parent.begin(), forest.parent.end());
-    std::vector<int32_t> depth(forest.depth.begin(), forest.depth.end());
-    // The keyframes (roots of the forest; a plain run's root) and the keyframe
-    // each image hangs from (-1 for keyframes).
-    std::vector<uint8_t> keyframe(size_t(n), 0);
-    std::vector<int32_t> tree_root(size_t(n), -1);
-    for (int i = 0; i < n; ++i) {
-      keyframe[size_t(i)] = forest.depth[size_t(i)] == 0 ? 1 : 0;
-      if (!keyframe[size_t(i)]) tree_root[size_t(i)] = forest.tree_root[size_t(i)];
-    }
-    std::vector<uint8_t> ok;
-    nlohmann::json failed = nlohmann::json::array(), image_names = nlohmann::json::array();
-    for (int i = 0; i < n; ++i) {
-      pts.insert(pts.end(), rec.pts3d[size_t(i)].begin(), rec.pts3d[size_t(i)].end());
-      conf.insert(conf.end(), rec.conf[size_t(i)].begin(), rec.conf[size_t(i)].end());
-      const auto& pr = rec.poses[size_t(i)];
-      Eigen::Matrix4d m = pr.world_from_cam.matrix();
-      for (int r = 0; r < 4; ++r)
-        for (int c = 0; c < 4; ++c) poses.push_back(pr.ok ? float(m(r, c)) : NAN);
-      ok.push_back(pr.ok ? 1 : 0);
-      if (!pr.ok) failed.push_back({{"name", rec.images[size_t(i)].name}, {"reason", pr.reason}});
-      image_names.push_back(rec.images[size_t(i)].name);
-    }
-    std::map<std::string, std::string> meta = opt.settings;
-    meta["images"] = image_names.dump();
-    meta["pnp_failed"] = failed.dump();
-    nlohmann::json skipped = nlohmann::json::array();
-    for (const auto& sk : rec.skipped_images) skipped.push_back({{"name", sk.name}, {"reason", sk.reason}});
-    meta["skipped_images"] = skipped.dump();
-    meta["focal_estimated"] = rec.focal_estimated ? "true" : "false";
-    // Whether registration reused the DUSt3R encoder features (real checkpoints
-    // share the target encoder), and how many images Regist3R encoded itself.
-    meta["target_encoder_shared"] = rec.shared_target_encoder ? "true" : "false";
-    meta["regist3r_target_encodings"] = std::to_string(rec.regist3r_target_encodings);
-    add_large_scene_metadata(rec, meta);
-    std::vector<std::pair<std::string, HostTensor>> tensors = {
-        {"pts3d", HostTensor::from_floats({n, H, W, 3}, pts)},
-        {"conf", HostTensor::from_floats({n, H, W}, conf)},
-        {"parent", HostTensor::from_vector(DType::I32, {n}, parent)},
-        {"depth", HostTensor::from_vector(DType::I32, {n}, depth)},
-        {"keyframe", HostTensor::from_vector(DType::U8, {n}, keyframe)},
-        {"tree_root", HostTensor::from_vector(DType::I32, {n}, tree_root)},
-        {"world_from_cam", HostTensor::from_floats({n, 4, 4}, poses)},
-        {"focal", HostTensor::from_floats({1}, {float(rec.focal_px)})},
-        {"pnp_ok", HostTensor::from_vector(DType::U8, {n}, ok)}};
-    if (rec.ensemble) add_ensemble_tensors(*rec.ensemble, n, tensors);
-    write_safetensors((tmp / "scene.safetensors").string(), tensors, meta);
-
-    // Views with colours, the point cloud.
+    // The cameras (small per-image records).
     auto wants = [&](OutputFormat f) { return opt.exports.count(f) > 0; };
     const bool write_images = wants(OutputFormat::Colmap) || wants(OutputFormat::Transforms) || wants(OutputFormat::Viewer);
-    std::vector<PointmapView> views, registered_views;
+    const RegistrationForest forest = registration_forest(rec);
     std::vector<RegisteredImage> registered;
+    std::vector<size_t> registered_index;  // into rec.images
     std::vector<SceneCamera> scene_cameras;
     for (int i = 0; i < n; ++i) {
-      const PointmapView v = pointmap_view(rec, size_t(i), /*with_colours=*/true);
-      views.push_back(v);
       const auto& pose = rec.poses[size_t(i)];
       SceneCamera sc;
       sc.name = rec.images[size_t(i)].name;
@@ -266,40 +304,77 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
       ri.cam_from_world = pose.cam_from_world;
       ri.to_original = to_original_map(rec.images[size_t(i)].to_original);
       registered.push_back(ri);
-      registered_views.push_back(v);
+      registered_index.push_back(size_t(i));
     }
+
+    // The point cloud of every image: counted first, then streamed into
+    // points.ply, scene.glb and the viewer in one walk over the images.
     PointCloudOptions po;
     po.min_conf = opt.min_conf;
     po.max_points = opt.max_points;
-    PointCloud cloud;
-    if (wants(OutputFormat::Ply) || wants(OutputFormat::Glb) || wants(OutputFormat::Viewer))
-      cloud = gather_point_cloud(views, po);
-    if (wants(OutputFormat::Ply)) write_ply((tmp / "points.ply").string(), cloud, /*with_confidence=*/true);
-    if (wants(OutputFormat::Json)) write_cameras_json((tmp / "cameras.json").string(), registered);
-    if (wants(OutputFormat::Colmap) && !registered.empty()) {
-      auto model = build_colmap_model(registered, gather_point_cloud(registered_views, po));
-      fs::create_directories(tmp / "sparse" / "0");
-      write_colmap_text(model, (tmp / "sparse" / "0").string());
-      write_colmap_binary(model, (tmp / "sparse" / "0").string());
+    ExportedPoints cloud;
+    if (wants(OutputFormat::Ply) || wants(OutputFormat::Glb) || wants(OutputFormat::Viewer)) {
+      std::vector<size_t> every_image(static_cast<size_t>(n));
+      for (size_t i = 0; i < every_image.size(); ++i) every_image[i] = i;
+      cloud = count_exported_points(rec, std::move(every_image), po);
     }
-    if (write_images) write_image_folder((tmp / "images").string(), registered, registered_views);
-    const double frustum = frustum_depth(scene_cameras, cloud);
-    if (wants(OutputFormat::Glb)) write_glb((tmp / "scene.glb").string(), cloud, scene_cameras, frustum);
+    const double frustum = frustum_depth(scene_cameras, cloud.bounds);
+    std::optional<PlyWriter> ply;
+    std::optional<GlbWriter> glb;
+    std::optional<ViewerWriter> viewer;
+    // A uniform subset when the cloud is larger than a browser draws smoothly.
+    const bool viewer_subset = cloud.total > opt.viewer_max_points;
+    std::vector<size_t> shown;
+    if (wants(OutputFormat::Viewer) && viewer_subset) shown = random_subset_sorted(cloud.total, opt.viewer_max_points, 0);
+    if (wants(OutputFormat::Ply)) ply.emplace((tmp / "points.ply").string(), cloud.total, /*with_confidence=*/true);
+    if (wants(OutputFormat::Glb)) glb.emplace((tmp / "scene.glb").string(), cloud.total, cloud.bounds, scene_cameras, frustum);
+    if (wants(OutputFormat::Viewer))
+      viewer.emplace((tmp / "viewer.html").string(), viewer_subset ? shown.size() : cloud.total, cloud.total,
+                     scene_cameras, frustum, opt.three_js_dir);
+    if (ply || glb || viewer) {
+      size_t shown_cursor = 0;
+      for_each_exported_image(rec, cloud, /*with_colours=*/true,
+                              [&](size_t, size_t first, const PointCloud& points, const PointmapView&) {
+                                if (ply) ply->add(points);
+                                if (glb) glb->add(points);
+                                if (viewer) viewer->add(viewer_subset ? pick_points(points, first, shown, &shown_cursor) : points);
+                              });
+      if (ply) ply->close();
+      if (glb) glb->close();
+      if (viewer) viewer->close();
+    }
+
+    if (wants(OutputFormat::Json)) write_cameras_json((tmp / "cameras.json").string(), registered);
+    // COLMAP's points are those of the registered images alone (max_points
+    // applies to them), streamed with the processed images in one more walk.
+    const bool colmap = wants(OutputFormat::Colmap) && !registered.empty();
+    if (colmap || write_images) {
+      const ExportedPoints points =
+          colmap ? count_exported_points(rec, registered_index, po) : ExportedPoints{};
+      std::optional<ColmapWriter> model;
+      if (colmap) model.emplace((tmp / "sparse" / "0").string(), registered, points.kept);
+      if (write_images) fs::create_directories(tmp / "images");
+      auto write_image = [&](size_t k, const PointmapView& view) {
+        write_image_folder((tmp / "images").string(), std::span(&registered[k], 1), std::span(&view, 1));
+      };
+      if (colmap) {
+        for_each_exported_image(rec, points, /*with_colours=*/true,
+                                [&](size_t k, size_t, const PointCloud& image_points, const PointmapView& view) {
+                                  model->add_image(image_points);
+                                  if (write_images) write_image(k, view);
+                                });
+        model->close();
+      } else {
+        for (size_t k = 0; k < registered.size(); ++k) {
+          const PointmapView view = pointmap_view(rec, registered_index[k], /*with_colours=*/true);
+          write_image(k, view);
+          release_pointmap_view(rec, registered_index[k]);
+        }
+      }
+    }
     if (wants(OutputFormat::Transforms))
       write_transforms_json((tmp / "transforms.json").string(), registered, "images",
                             wants(OutputFormat::Ply) ? "points.ply" : "");
-    if (wants(OutputFormat::Viewer)) {
-      // A uniform subset when the cloud is larger than a browser draws smoothly.
-      PointCloud shown;
-      if (cloud.size() > opt.viewer_max_points) {
-        for (size_t k : random_subset_sorted(cloud.size(), opt.viewer_max_points, /*seed=*/0)) {
-          shown.xyz.push_back(cloud.xyz[k]);
-          shown.rgb.push_back(cloud.rgb[k]);
-        }
-      }
-      write_viewer_html((tmp / "viewer.html").string(), cloud.size() > opt.viewer_max_points ? shown : cloud,
-                        cloud.size(), scene_cameras, frustum, opt.three_js_dir);
-    }
 
     // Swap into place.
     fs::path old;

@@ -22,8 +22,12 @@
 #include <map>
 #include <set>
 #include <string>
+#include <utility>
+#include <vector>
 
+#include "core/host_tensor.h"
 #include "pipeline/export/export_viewer.h"
+#include "pipeline/geometry/camera.h"
 #include "pipeline/reconstruction.h"
 
 namespace r3 {
@@ -55,7 +59,26 @@ struct OutputOptions {
   std::string skip_viewer_without_three_js();
 };
 
+// Holds at most one image's points at a time (plus per-image records and, with
+// max_points or a viewer subset, the sorted indices of the chosen points): every
+// file is streamed image by image (pipeline/exported_points.h). Throws
+// r3::Error naming the file that cannot be written (full disk, read-only
+// folder); nothing is left at `dir` then.
 void write_reconstruction(const Reconstruction& rec, const std::string& dir, const OutputOptions& options);
+
+// Pieces of scene.safetensors and the image names, for write_reconstruction
+// and the tests that check it:
+// the processed images' names (input stem + ".png", unique and COLMAP-safe);
+std::vector<std::string> output_image_names(const Reconstruction& rec);
+// the metadata (settings, image names, PnP failures, skipped images, large-scene fields);
+std::map<std::string, std::string> scene_metadata(const Reconstruction& rec, const OutputOptions& options);
+// the per-image records after pts3d and conf: parent, depth, keyframe,
+// tree_root, world_from_cam, focal, pnp_ok (and the ensemble's);
+std::vector<std::pair<std::string, HostTensor>> scene_record_tensors(const Reconstruction& rec);
+// the processed->original map in the corner-origin convention of camera.h
+// from preprocess's integer-centre PixelMapping (same scale; the offsets
+// differ by half a pixel in each frame).
+PixelToOriginal to_original_map(const PixelMapping& m);
 
 // Fails early (before any work) when `dir` exists and overwrite is off, or its
 // parent is missing: InvalidSetting of "overwrite" or "output" (the folder).

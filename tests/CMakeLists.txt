@@ -66,6 +66,8 @@ r3_test(test_focal LIBS regist3r_geometry regist3r_checkpoint)
 r3_test(test_alignment LIBS regist3r_geometry regist3r_architecture regist3r_checkpoint)
 r3_test(test_pnp LIBS regist3r_geometry regist3r_evaluation regist3r_checkpoint)
 r3_test(test_export LIBS regist3r_export regist3r_evaluation)
+# The streamed output folder against the in-memory reference (tests/support/reference_export.h).
+r3_test(test_streamed_export LIBS regist3r_pipeline nlohmann_json::nlohmann_json)
 r3_test(test_metrics LIBS regist3r_evaluation)
 r3_test(test_point_registration LIBS regist3r_geometry)
 r3_test(test_eval_readers LIBS regist3r_evaluation)

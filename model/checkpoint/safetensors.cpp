@@ -7,6 +7,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "core/format.h"
 #include "model/checkpoint/file_map.h"
 
 namespace r3 {
@@ -96,8 +97,12 @@ const HostTensor& SafetensorsFile::at(const std::string& name) const {
   return it->second;
 }
 
-void write_safetensors(const std::string& path, const std::vector<std::pair<std::string, HostTensor>>& tensors,
-                       const std::map<std::string, std::string>& metadata) {
+namespace {
+
+// The 8-byte length and the JSON header (padded with spaces to 8 bytes) of
+// tensors of these dtypes and shapes, stored back to back in the given order.
+std::string safetensors_header(const std::vector<StreamedTensor>& tensors,
+                               const std::map<std::string, std::string>& metadata) {
   nlohmann::ordered_json j;
   if (!metadata.empty()) {
     nlohmann::ordered_json m = nlohmann::ordered_json::object();
@@ -105,35 +110,74 @@ void write_safetensors(const std::string& path, const std::vector<std::pair<std:
     j["__metadata__"] = m;
   }
   uint64_t offset = 0;
+  for (const StreamedTensor& t : tensors) {
+    const uint64_t nbytes = uint64_t(shape_numel(t.shape)) * dtype_size(t.dtype);
+    nlohmann::ordered_json e;
+    e["dtype"] = dtype_name(t.dtype);
+    e["shape"] = t.shape;
+    e["data_offsets"] = {offset, offset + nbytes};
+    j[t.name] = e;
+    offset += nbytes;
+  }
+  std::string header = j.dump();
+  while ((8 + header.size()) % 8) header.push_back(' ');
+  std::string out(8, '\0');
+  const uint64_t n = header.size();
+  for (int i = 0; i < 8; ++i) out[size_t(i)] = char((n >> (8 * i)) & 0xff);
+  return out + header;
+}
+
+}  // namespace
+
+void write_safetensors(const std::string& path, const std::vector<std::pair<std::string, HostTensor>>& tensors,
+                       const std::map<std::string, std::string>& metadata) {
+  std::vector<StreamedTensor> streamed;
   for (auto& [name, t] : tensors) {
     if (size_t(t.numel()) * dtype_size(t.dtype) != t.nbytes)
       throw Error(path + ": tensor '" + name + "' has " + std::to_string(t.nbytes) + " bytes for shape " +
                   t.shape_str());
-    nlohmann::ordered_json e;
-    e["dtype"] = dtype_name(t.dtype);
-    e["shape"] = t.shape;
-    e["data_offsets"] = {offset, offset + t.nbytes};
-    j[name] = e;
-    offset += t.nbytes;
+    const HostTensor* tensor = &t;
+    streamed.push_back({name, t.dtype, t.shape, [tensor](const SafetensorsSink& sink) {
+                          if (tensor->nbytes) sink(tensor->data, tensor->nbytes);
+                        }});
   }
-  std::string header = j.dump();
-  while ((8 + header.size()) % 8) header.push_back(' ');
+  write_safetensors_streamed(path, streamed, metadata);
+}
+
+void write_safetensors_streamed(const std::string& path, const std::vector<StreamedTensor>& tensors,
+                                const std::map<std::string, std::string>& metadata) {
+  const std::string header = safetensors_header(tensors, metadata);
   const std::string tmp = path + ".partial";
-  {
+  try {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) throw Error(path + ": cannot write (" + std::strerror(errno) + ")");
-    uint64_t n = header.size();
-    char len[8];
-    for (int i = 0; i < 8; ++i) len[i] = char((n >> (8 * i)) & 0xff);
-    out.write(len, 8);
+    auto check = [&] {
+      if (!out) throw Error(path + ": write failed (disk full?)");
+    };
     out.write(header.data(), std::streamsize(header.size()));
-    for (auto& [name, t] : tensors) out.write(reinterpret_cast<const char*>(t.data), std::streamsize(t.nbytes));
-    out.flush();
-    if (!out) {
-      out.close();
-      std::remove(tmp.c_str());
-      throw Error(path + ": write failed (disk full?)");
+    check();
+    for (const StreamedTensor& t : tensors) {
+      const uint64_t expected = uint64_t(shape_numel(t.shape)) * dtype_size(t.dtype);
+      uint64_t written = 0;
+      t.write([&](const void* bytes, size_t size) {
+        written += size;
+        if (written > expected)
+          throw Error(path + ": tensor '" + t.name + "' was handed more than the " + std::to_string(expected) +
+                      " bytes of its shape");
+        out.write(static_cast<const char*>(bytes), std::streamsize(size));
+        check();
+      });
+      if (written != expected)
+        throw Error(path + ": tensor '" + t.name + "' was handed " + std::to_string(written) + " bytes, its shape holds " +
+                    std::to_string(expected));
     }
+    out.flush();
+    check();
+    out.close();
+    if (out.fail()) throw Error(path + ": write failed (disk full?)");
+  } catch (...) {
+    std::remove(tmp.c_str());
+    throw;
   }
   std::error_code ec;
   std::filesystem::rename(tmp, path, ec);

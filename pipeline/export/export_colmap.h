@@ -12,6 +12,7 @@
 // - error = reprojection error of the point in its image, pixels.
 // Writers write to the given directory (created if missing); making the
 // output folder atomic is the caller's job.
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -31,6 +32,28 @@ ColmapModel build_colmap_model(std::span<const RegisteredImage> images, const Po
 void write_colmap_text(const ColmapModel& model, const std::string& dir);
 // cameras.bin, images.bin, points3D.bin
 void write_colmap_binary(const ColmapModel& model, const std::string& dir);
+
+// The model build_colmap_model builds, written as write_colmap_text and
+// write_colmap_binary write it (the same bytes), without holding its points:
+// one registered image after the other with that image's points (its
+// pixel_index and colours; image_index is not read). `points_per_image[i]` is
+// how many image i will bring (the files' headers need the totals first).
+// Throws r3::Error naming the file that cannot be written, an image whose point
+// count differs from the announced one, or an unsafe name.
+class ColmapWriter {
+ public:
+  ColmapWriter(const std::string& dir, std::span<const RegisteredImage> images, std::span<const size_t> points_per_image);
+  ~ColmapWriter();
+  void add_image(const PointCloud& points);  // the next image's points, in order
+  void close();
+
+ private:
+  struct Files;
+  std::span<const RegisteredImage> images_;
+  std::vector<size_t> points_per_image_;
+  size_t next_image_ = 0, next_point_ = 0;
+  std::unique_ptr<Files> files_;
+};
 
 // A name COLMAP's text format can hold: whitespace and path separators become '_'
 // (COLMAP splits images.txt lines on spaces); empty becomes "image".

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <sstream>
 
 #include "core/error.h"
 #include "pipeline/geometry/opengl_camera.h"
@@ -22,13 +23,30 @@ class BufferBuilder {
  public:
   explicit BufferBuilder(tinygltf::Model& model) : model_(model) { model_.buffers.emplace_back(); }
 
+  // A view of `size` bytes at the start of the buffer that the buffer's data
+  // leaves out (the points, which the writer streams in); before any add_view.
+  int reserve_view(size_t size, int target, int stride = 0) {
+    if (!model_.buffers[0].data.empty()) throw Error("scene.glb: reserved views must come first");
+    reserved_ = (reserved_ + 3) / 4 * 4;
+    tinygltf::BufferView view;
+    view.buffer = 0;
+    view.byteOffset = reserved_;
+    view.byteLength = size;
+    view.byteStride = size_t(stride);
+    view.target = target;
+    reserved_ += size;
+    model_.bufferViews.push_back(view);
+    return int(model_.bufferViews.size()) - 1;
+  }
+  size_t reserved() const { return (reserved_ + 3) / 4 * 4; }
+
   // A buffer view of `bytes` (4-byte aligned, as glTF requires of accessors).
   int add_view(const void* bytes, size_t size, int target, int stride = 0) {
     auto& data = model_.buffers[0].data;
     data.resize((data.size() + 3) / 4 * 4, 0);
     tinygltf::BufferView view;
     view.buffer = 0;
-    view.byteOffset = data.size();
+    view.byteOffset = reserved() + data.size();
     view.byteLength = size;
     view.byteStride = size_t(stride);
     view.target = target;
@@ -65,6 +83,7 @@ class BufferBuilder {
 
  private:
   tinygltf::Model& model_;
+  size_t reserved_ = 0;
 };
 
 int add_unlit_material(tinygltf::Model& model, const std::string& name, std::array<uint8_t, 3> rgb) {
@@ -99,8 +118,14 @@ std::array<uint8_t, 3> depth_colour(int depth, int max_depth) {
   return {channel(0), channel(8), channel(4)};
 }
 
-void write_glb(const std::string& path, const PointCloud& cloud, std::span<const SceneCamera> cameras,
-               double frustum_depth) {
+namespace {
+
+// The scene's glTF model, but for the points' bytes: the buffer starts with
+// `point_count` float xyz positions, then as many colours padded to 4 bytes,
+// which the model's buffer data leaves out (`*points_bytes` of them); the
+// cameras' bytes follow in the data.
+tinygltf::Model scene_model(size_t point_count, const PointBounds& bounds, std::span<const SceneCamera> cameras,
+                            double frustum_depth, size_t* points_bytes) {
   tinygltf::Model model;
   model.asset.version = "2.0";
   model.asset.generator = "regist3r-vk";
@@ -116,21 +141,20 @@ void write_glb(const std::string& path, const PointCloud& cloud, std::span<const
       {"frame", tinygltf::Value(std::string("reconstruction world = root camera frame, OpenCV axes; this node's "
                                             "matrix turns it y-up"))}});
 
-  if (cloud.size() > 0) {
-    std::vector<float> xyz;
-    xyz.reserve(cloud.size() * 3);
-    std::vector<uint8_t> rgb_padded(cloud.size() * 4, 255);
-    for (size_t i = 0; i < cloud.size(); ++i) {
-      xyz.insert(xyz.end(), {cloud.xyz[i].x(), cloud.xyz[i].y(), cloud.xyz[i].z()});
-      std::memcpy(&rgb_padded[i * 4], cloud.rgb[i].data(), 3);
-    }
+  if (point_count > 0) {
+    if (bounds.count != point_count)
+      throw Error("scene.glb: the bounds cover " + std::to_string(bounds.count) + " points of " +
+                  std::to_string(point_count));
+    const std::vector<double> lo = {bounds.lo.x(), bounds.lo.y(), bounds.lo.z()};
+    const std::vector<double> hi = {bounds.hi.x(), bounds.hi.y(), bounds.hi.z()};
     tinygltf::Primitive prim;
     prim.mode = TINYGLTF_MODE_POINTS;
-    prim.attributes["POSITION"] = buffers.add_positions(xyz);
-    const int colour_view =
-        buffers.add_view(rgb_padded.data(), rgb_padded.size(), TINYGLTF_TARGET_ARRAY_BUFFER, /*stride=*/4);
+    const int position_view = buffers.reserve_view(point_count * 12, TINYGLTF_TARGET_ARRAY_BUFFER);
+    prim.attributes["POSITION"] = buffers.add_accessor(position_view, TINYGLTF_COMPONENT_TYPE_FLOAT,
+                                                       TINYGLTF_TYPE_VEC3, point_count, false, lo, hi);
+    const int colour_view = buffers.reserve_view(point_count * 4, TINYGLTF_TARGET_ARRAY_BUFFER, /*stride=*/4);
     prim.attributes["COLOR_0"] = buffers.add_accessor(colour_view, TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE,
-                                                      TINYGLTF_TYPE_VEC3, cloud.size(), /*normalized=*/true);
+                                                      TINYGLTF_TYPE_VEC3, point_count, /*normalized=*/true);
     prim.material = add_unlit_material(model, "points", {255, 255, 255});
     tinygltf::Mesh mesh;
     mesh.name = "points";
@@ -142,6 +166,7 @@ void write_glb(const std::string& path, const PointCloud& cloud, std::span<const
     model.nodes.push_back(node);
     world.children.push_back(int(model.nodes.size()) - 1);
   }
+  *points_bytes = buffers.reserved();
 
   int max_depth = 0;
   for (const auto& c : cameras) max_depth = std::max(max_depth, c.depth);
@@ -204,13 +229,100 @@ void write_glb(const std::string& path, const PointCloud& cloud, std::span<const
   model.scenes.push_back(scene);
   model.defaultScene = 0;
 
+  return model;
+}
+
+void put_u32(std::string& out, uint32_t v) {
+  for (int i = 0; i < 4; ++i) out += char((v >> (8 * i)) & 0xff);
+}
+
+}  // namespace
+
+void write_glb(const std::string& path, const PointCloud& cloud, std::span<const SceneCamera> cameras,
+               double frustum_depth) {
+  GlbWriter w(path, cloud.size(), bounds_of(cloud), cameras, frustum_depth);
+  w.add(cloud);
+  w.close();
+}
+
+GlbWriter::GlbWriter(const std::string& path, size_t count, const PointBounds& bounds,
+                     std::span<const SceneCamera> cameras, double frustum_depth)
+    : path_(path), count_(count) {
+  size_t points_bytes = 0;
+  const tinygltf::Model model = scene_model(count, bounds, cameras, frustum_depth, &points_bytes);
+  cameras_bytes_ = model.buffers[0].data;
+  // tinygltf writes the JSON (its field order and number formatting), here
+  // with the cameras' bytes only; the buffer's length then gains the points'.
+  std::ostringstream glb;
   tinygltf::TinyGLTF writer;
-  std::error_code ec;
-  std::filesystem::remove(path, ec);
-  if (!writer.WriteGltfSceneToFile(&model, path, /*embedImages=*/false, /*embedBuffers=*/true,
-                                   /*prettyPrint=*/false, /*writeBinary=*/true) ||
-      !std::filesystem::exists(path))
-    throw Error("cannot write " + path);
+  if (!writer.WriteGltfSceneToStream(&model, glb, /*prettyPrint=*/false, /*writeBinary=*/true))
+    throw Error("cannot write " + path + ": tinygltf did not serialise the scene");
+  const std::string bytes = glb.str();
+  uint32_t json_length = 0;
+  for (int i = 0; i < 4; ++i) json_length |= uint32_t(uint8_t(bytes.at(size_t(12 + i)))) << (8 * i);
+  std::string json = bytes.substr(20, json_length);
+  while (!json.empty() && json.back() == ' ') json.pop_back();  // tinygltf's chunk padding
+  // Quotes inside JSON strings are escaped, so this text occurs once, as the buffer itself.
+  const std::string buffer_of = "\"buffers\":[{\"byteLength\":";
+  const std::string old_length = buffer_of + std::to_string(cameras_bytes_.size()) + "}]";
+  const size_t at = json.find(old_length);
+  if (at == std::string::npos || json.find(buffer_of, at + 1) != std::string::npos)
+    throw Error("cannot write " + path + ": unexpected glTF JSON from tinygltf (buffer length)");
+  const uint64_t bin_bytes = points_bytes + cameras_bytes_.size();
+  json.replace(at, old_length.size(), buffer_of + std::to_string(bin_bytes) + "}]");
+  while (json.size() % 4) json += ' ';
+  bin_padding_ = size_t((4 - bin_bytes % 4) % 4);
+  const uint64_t total = 12 + 8 + json.size() + (bin_bytes ? 8 + bin_bytes + bin_padding_ : 0);
+  if (total > UINT32_MAX) throw Error("cannot write " + path + ": " + std::to_string(count) + " points exceed glTF's 4 GiB");
+  std::string header = "glTF";
+  put_u32(header, 2);
+  put_u32(header, uint32_t(total));
+  put_u32(header, uint32_t(json.size()));
+  put_u32(header, 0x4E4F534A);  // "JSON"
+  header += json;
+  if (bin_bytes) {
+    put_u32(header, uint32_t(bin_bytes + bin_padding_));
+    put_u32(header, 0x004E4942);  // "BIN\0"
+  }
+  positions_at_ = header.size();
+  colours_at_ = positions_at_ + 12 * uint64_t(count);
+  cameras_at_ = positions_at_ + points_bytes;
+  out_.open(path, std::ios::binary | std::ios::trunc);
+  if (!out_) throw Error("cannot write " + path);
+  out_.write(header.data(), std::streamsize(header.size()));
+  if (!out_) throw Error("write failed: " + path_);
+}
+
+void GlbWriter::add(const PointCloud& points) {
+  const size_t n = points.size();
+  if (points.rgb.size() != n) throw Error("scene.glb: point cloud arrays differ in size (" + path_ + ")");
+  if (written_ + n > count_)
+    throw Error("scene.glb: more than the " + std::to_string(count_) + " points announced (" + path_ + ")");
+  if (n == 0) return;
+  std::vector<char> xyz(n * 12);
+  std::vector<uint8_t> rgb_padded(n * 4, 255);
+  for (size_t i = 0; i < n; ++i) {
+    std::memcpy(&xyz[i * 12], points.xyz[i].data(), 12);
+    std::memcpy(&rgb_padded[i * 4], points.rgb[i].data(), 3);
+  }
+  out_.seekp(std::streamoff(positions_at_ + 12 * uint64_t(written_)));
+  out_.write(xyz.data(), std::streamsize(xyz.size()));
+  out_.seekp(std::streamoff(colours_at_ + 4 * uint64_t(written_)));
+  out_.write(reinterpret_cast<const char*>(rgb_padded.data()), std::streamsize(rgb_padded.size()));
+  if (!out_) throw Error("write failed: " + path_);
+  written_ += n;
+}
+
+void GlbWriter::close() {
+  if (written_ != count_)
+    throw Error("scene.glb: " + std::to_string(written_) + " of the " + std::to_string(count_) +
+                " points announced were written (" + path_ + ")");
+  out_.seekp(std::streamoff(cameras_at_));
+  out_.write(reinterpret_cast<const char*>(cameras_bytes_.data()), std::streamsize(cameras_bytes_.size()));
+  const char zeros[4] = {0, 0, 0, 0};
+  out_.write(zeros, std::streamsize(bin_padding_));
+  out_.close();
+  if (!out_) throw Error("write failed: " + path_);
 }
 
 }  // namespace r3

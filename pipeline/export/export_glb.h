@@ -19,8 +19,10 @@
 //   along -z), coloured by tree depth (depth_colour); extras: image, depth, parent.
 #include <array>
 #include <cstdint>
+#include <fstream>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "pipeline/export/scene_cameras.h"
 #include "pipeline/geometry/point_cloud.h"
@@ -30,6 +32,27 @@ namespace r3 {
 // Throws r3::Error naming the path when the file cannot be written.
 void write_glb(const std::string& path, const PointCloud& cloud, std::span<const SceneCamera> cameras,
                double frustum_depth);
+
+// The same file for a cloud that is not in memory: `count` points whose
+// bounding box is `bounds` (glTF's POSITION min/max comes before the points),
+// handed to add() in order, in chunks (one image's at a time); close() writes
+// the cameras and checks that `count` points came. Throws r3::Error naming the
+// path on any write failure.
+class GlbWriter {
+ public:
+  GlbWriter(const std::string& path, size_t count, const PointBounds& bounds, std::span<const SceneCamera> cameras,
+            double frustum_depth);
+  void add(const PointCloud& points);
+  void close();
+
+ private:
+  std::string path_;
+  size_t count_, written_ = 0;
+  std::vector<unsigned char> cameras_bytes_;  // the binary buffer after the points
+  size_t bin_padding_ = 0;
+  uint64_t positions_at_ = 0, colours_at_ = 0, cameras_at_ = 0;  // file offsets
+  std::ofstream out_;
+};
 
 // The colour a camera at tree depth `depth` (of `max_depth`) is drawn with, in
 // scene.glb and viewer.html: from warm (root) to cool (deepest).

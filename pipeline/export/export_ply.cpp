@@ -13,38 +13,56 @@ namespace r3 {
 static_assert(std::endian::native == std::endian::little, "PLY writer assumes a little-endian host");
 
 void write_ply(const std::string& path, const PointCloud& cloud, bool with_confidence) {
-  const size_t n = cloud.size();
-  if (cloud.rgb.size() != n || (with_confidence && cloud.conf.size() != n))
-    throw Error("write_ply: point cloud arrays have different sizes (" + path + ")");
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  if (!f) throw Error("cannot open " + path + " for writing");
+  PlyWriter w(path, cloud.size(), with_confidence);
+  w.add(cloud);
+  w.close();
+}
+
+PlyWriter::PlyWriter(const std::string& path, size_t count, bool with_confidence)
+    : path_(path), count_(count), with_confidence_(with_confidence), out_(path, std::ios::binary | std::ios::trunc) {
+  if (!out_) throw Error("cannot open " + path + " for writing");
   std::ostringstream header;
   header << "ply\nformat binary_little_endian 1.0\ncomment regist3r-vk point cloud\n"
-         << "element vertex " << n << "\n"
+         << "element vertex " << count << "\n"
          << "property float x\nproperty float y\nproperty float z\n"
          << "property uchar red\nproperty uchar green\nproperty uchar blue\n";
   if (with_confidence) header << "property float confidence\n";
   header << "end_header\n";
   const std::string h = header.str();
-  f.write(h.data(), std::streamsize(h.size()));
+  out_.write(h.data(), std::streamsize(h.size()));
+  if (!out_) throw Error("write failed: " + path_);
+}
 
-  const size_t stride = 15 + (with_confidence ? 4 : 0);
-  std::vector<char> buf;
+void PlyWriter::add(const PointCloud& cloud) {
+  const size_t n = cloud.size();
+  if (cloud.rgb.size() != n || (with_confidence_ && cloud.conf.size() != n))
+    throw Error("write_ply: point cloud arrays have different sizes (" + path_ + ")");
+  if (written_ + n > count_)
+    throw Error("write_ply: more than the " + std::to_string(count_) + " points of the header (" + path_ + ")");
+  const size_t stride = 15 + (with_confidence_ ? 4 : 0);
   const size_t chunk = 1 << 16;
   for (size_t start = 0; start < n; start += chunk) {
     const size_t end = std::min(n, start + chunk);
-    buf.resize((end - start) * stride);
-    char* o = buf.data();
+    buf_.resize((end - start) * stride);
+    char* o = buf_.data();
     for (size_t i = start; i < end; ++i) {
       std::memcpy(o, cloud.xyz[i].data(), 12);
       std::memcpy(o + 12, cloud.rgb[i].data(), 3);
-      if (with_confidence) std::memcpy(o + 15, &cloud.conf[i], 4);
+      if (with_confidence_) std::memcpy(o + 15, &cloud.conf[i], 4);
       o += stride;
     }
-    f.write(buf.data(), std::streamsize(buf.size()));
+    out_.write(buf_.data(), std::streamsize(buf_.size()));
+    if (!out_) throw Error("write failed: " + path_);
   }
-  f.flush();
-  if (!f) throw Error("write failed: " + path);
+  written_ += n;
+}
+
+void PlyWriter::close() {
+  if (written_ != count_)
+    throw Error("write_ply: " + std::to_string(written_) + " points written, the header says " +
+                std::to_string(count_) + " (" + path_ + ")");
+  out_.close();
+  if (!out_) throw Error("write failed: " + path_);
 }
 
 namespace {

@@ -82,19 +82,16 @@ std::string missing_three_js_file(const std::string& three_js_dir) {
 
 void write_viewer_html(const std::string& path, const PointCloud& cloud, size_t total_points,
                        std::span<const SceneCamera> cameras, double frustum_depth, const std::string& three_js_dir) {
+  ViewerWriter w(path, cloud.size(), total_points, cameras, frustum_depth, three_js_dir);
+  w.add(cloud);
+  w.close();
+}
+
+ViewerWriter::ViewerWriter(const std::string& path, size_t count, size_t total_points,
+                           std::span<const SceneCamera> cameras, double frustum_depth, const std::string& three_js_dir)
+    : path_(path), count_(count) {
   if (const std::string missing = missing_three_js_file(three_js_dir); !missing.empty())
     throw Error("the viewer needs " + missing + " (Debian package libjs-three)");
-
-  // Points as little-endian float32 xyz and uint8 rgb, base64: a third of the
-  // size of JSON numbers and decoded by the page without parsing.
-  std::vector<float> xyz;
-  std::vector<uint8_t> rgb;
-  xyz.reserve(cloud.size() * 3);
-  rgb.reserve(cloud.size() * 3);
-  for (size_t i = 0; i < cloud.size(); ++i) {
-    xyz.insert(xyz.end(), {cloud.xyz[i].x(), cloud.xyz[i].y(), cloud.xyz[i].z()});
-    rgb.insert(rgb.end(), cloud.rgb[i].begin(), cloud.rgb[i].end());
-  }
   int max_depth = 0, root = -1;
   for (size_t i = 0; i < cameras.size(); ++i) {
     max_depth = std::max(max_depth, cameras[i].depth);
@@ -115,24 +112,72 @@ void write_viewer_html(const std::string& path, const PointCloud& cloud, size_t 
     }
     cams.push_back(j);
   }
-  const nlohmann::json scene = {
-      {"points", {{"count", cloud.size()},
-                  {"total", total_points},
-                  {"xyz", base64(xyz.data(), xyz.size() * sizeof(float))},
-                  {"rgb", base64(rgb.data(), rgb.size())}}},
-      {"cameras", cams},
-      {"root", root},
-      {"max_depth", max_depth},
-      {"frustum_depth", frustum_depth}};
+  // Points as little-endian float32 xyz and uint8 rgb, base64: a third of the
+  // size of JSON numbers and decoded by the page without parsing. Their strings
+  // are left empty here and streamed in where they go.
+  const nlohmann::json scene = {{"points", {{"count", count}, {"total", total_points}, {"xyz", ""}, {"rgb", ""}}},
+                                {"cameras", cams},
+                                {"root", root},
+                                {"max_depth", max_depth},
+                                {"frustum_depth", frustum_depth}};
 
   std::string page(kViewerTemplate);
   fill(page, "/*R3:THREE_JS*/", script_safe(read_text((std::filesystem::path(three_js_dir) / kThreeJsFiles[0]).string())));
   fill(page, "/*R3:ORBIT_CONTROLS_JS*/",
        script_safe(read_text((std::filesystem::path(three_js_dir) / kThreeJsFiles[1]).string())));
-  fill(page, "/*R3:SCENE_JSON*/", script_safe(scene.dump()));
-  std::ofstream out(path, std::ios::binary);
-  out << page;
-  if (!out) throw Error("cannot write " + path);
+  constexpr std::string_view kScene = "/*R3:SCENE_JSON*/";
+  const size_t at = page.find(kScene);
+  if (at == std::string::npos) throw Error("viewer template lacks " + std::string(kScene));
+  const std::string json = script_safe(scene.dump());
+  // Quotes inside JSON strings are escaped: these keys occur once, in "points".
+  const size_t rgb_at = json.find("\"rgb\":\"") + 7, xyz_at = json.find("\"xyz\":\"") + 7;
+  if (rgb_at < 7 || xyz_at < 7 || xyz_at < rgb_at) throw Error("cannot write " + path + ": unexpected scene JSON");
+  const std::string before_rgb = page.substr(0, at) + json.substr(0, rgb_at);
+  const std::string between = json.substr(rgb_at, xyz_at - rgb_at);
+  after_xyz_ = json.substr(xyz_at) + page.substr(at + kScene.size());
+  rgb_at_ = before_rgb.size();
+  xyz_at_ = rgb_at_ + 4 * uint64_t(count) + between.size();  // base64: 4 characters per 3 bytes
+  out_.open(path, std::ios::binary | std::ios::trunc);
+  if (!out_) throw Error("cannot write " + path);
+  out_.write(before_rgb.data(), std::streamsize(before_rgb.size()));
+  out_.seekp(std::streamoff(rgb_at_ + 4 * uint64_t(count)));
+  out_.write(between.data(), std::streamsize(between.size()));
+  if (!out_) throw Error("cannot write " + path);
+}
+
+void ViewerWriter::add(const PointCloud& points) {
+  const size_t n = points.size();
+  if (points.rgb.size() != n) throw Error("viewer: point cloud arrays differ in size (" + path_ + ")");
+  if (written_ + n > count_)
+    throw Error("viewer: more than the " + std::to_string(count_) + " points announced (" + path_ + ")");
+  if (n == 0) return;
+  // Whole points per chunk: 12 and 3 bytes, multiples of 3, so the chunks'
+  // base64 joins into that of the whole array.
+  std::vector<float> xyz;
+  std::vector<uint8_t> rgb;
+  xyz.reserve(n * 3);
+  rgb.reserve(n * 3);
+  for (size_t i = 0; i < n; ++i) {
+    xyz.insert(xyz.end(), {points.xyz[i].x(), points.xyz[i].y(), points.xyz[i].z()});
+    rgb.insert(rgb.end(), points.rgb[i].begin(), points.rgb[i].end());
+  }
+  const std::string xyz64 = base64(xyz.data(), xyz.size() * sizeof(float)), rgb64 = base64(rgb.data(), rgb.size());
+  out_.seekp(std::streamoff(rgb_at_ + 4 * uint64_t(written_)));
+  out_.write(rgb64.data(), std::streamsize(rgb64.size()));
+  out_.seekp(std::streamoff(xyz_at_ + 16 * uint64_t(written_)));
+  out_.write(xyz64.data(), std::streamsize(xyz64.size()));
+  if (!out_) throw Error("cannot write " + path_);
+  written_ += n;
+}
+
+void ViewerWriter::close() {
+  if (written_ != count_)
+    throw Error("viewer: " + std::to_string(written_) + " of the " + std::to_string(count_) +
+                " points announced were written (" + path_ + ")");
+  out_.seekp(std::streamoff(xyz_at_ + 16 * uint64_t(count_)));
+  out_.write(after_xyz_.data(), std::streamsize(after_xyz_.size()));
+  out_.close();
+  if (!out_) throw Error("cannot write " + path_);
 }
 
 }  // namespace r3

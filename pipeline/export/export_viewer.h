@@ -17,6 +17,8 @@
 //
 // The cloud is drawn as given: the caller subsamples it to a size a browser
 // handles (kViewerMaxPoints); the page shows how many of how many it draws.
+#include <cstdint>
+#include <fstream>
 #include <span>
 #include <string>
 
@@ -38,5 +40,23 @@ std::string missing_three_js_file(const std::string& three_js_dir);
 // Throws r3::Error naming a missing three.js file or a path that cannot be written.
 void write_viewer_html(const std::string& path, const PointCloud& cloud, size_t total_points,
                        std::span<const SceneCamera> cameras, double frustum_depth, const std::string& three_js_dir);
+
+// The same page for points that are not in memory: `count` points (the drawn
+// ones) handed to add() in order, in chunks; close() checks that they all came.
+// Throws r3::Error naming a missing three.js file or the path on a write failure.
+class ViewerWriter {
+ public:
+  ViewerWriter(const std::string& path, size_t count, size_t total_points, std::span<const SceneCamera> cameras,
+               double frustum_depth, const std::string& three_js_dir);
+  void add(const PointCloud& points);
+  void close();
+
+ private:
+  std::string path_;
+  size_t count_, written_ = 0;
+  uint64_t rgb_at_ = 0, xyz_at_ = 0;  // file offsets of the two base64 strings
+  std::string after_xyz_;             // the page after the points
+  std::ofstream out_;
+};
 
 }  // namespace r3

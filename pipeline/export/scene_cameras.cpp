@@ -6,6 +6,10 @@
 namespace r3 {
 
 double frustum_depth(std::span<const SceneCamera> cameras, const PointCloud& cloud) {
+  return frustum_depth(cameras, bounds_of(cloud));
+}
+
+double frustum_depth(std::span<const SceneCamera> cameras, const PointBounds& bounds) {
   std::vector<Eigen::Vector3d> centres;
   for (const auto& c : cameras)
     if (c.registered) centres.push_back(camera_center(c.cam_from_world));
@@ -20,13 +24,8 @@ double frustum_depth(std::span<const SceneCamera> cameras, const PointCloud& clo
     std::nth_element(distances.begin(), mid, distances.end());
     return 0.1 * *mid;
   }
-  if (cloud.size() > 0) {
-    Eigen::Vector3f lo = cloud.xyz[0], hi = cloud.xyz[0];
-    for (const auto& p : cloud.xyz) {
-      lo = lo.cwiseMin(p);
-      hi = hi.cwiseMax(p);
-    }
-    const double diagonal = double((hi - lo).norm());
+  if (bounds.count > 0) {
+    const double diagonal = double((bounds.hi - bounds.lo).norm());
     if (std::isfinite(diagonal) && diagonal > 0) return 0.05 * diagonal;
   }
   return 0.1;

@@ -30,6 +30,8 @@ struct SceneCamera {
 // neighbouring frusta do not overlap; with fewer than two distinct centres, 5% of
 // the point cloud's bounding-box diagonal; 0.1 when neither gives a size.
 double frustum_depth(std::span<const SceneCamera> cameras, const PointCloud& cloud);
+// The same from the cloud's bounding box (what the streamed exports keep of it).
+double frustum_depth(std::span<const SceneCamera> cameras, const PointBounds& cloud_bounds);
 
 // The image's four corners (pixel corners: (-0.5, -0.5) to (W-0.5, H-0.5) in the
 // integer-centre convention) at camera depth z = `depth`, OpenCV camera axes,

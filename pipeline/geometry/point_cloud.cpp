@@ -54,6 +54,12 @@ std::vector<size_t> random_subset_sorted(size_t n, size_t k, uint64_t seed) {
   return out;
 }
 
+PointBounds bounds_of(const PointCloud& cloud) {
+  PointBounds b;
+  for (const auto& p : cloud.xyz) b.add(p);
+  return b;
+}
+
 PointCloud gather_point_cloud(std::span<const PointmapView> views, const PointCloudOptions& options) {
   PointCloud cloud;
   for (size_t v = 0; v < views.size(); ++v) {

@@ -27,6 +27,18 @@ struct PointCloud {
   size_t size() const { return xyz.size(); }
 };
 
+// The axis-aligned bounding box of some points (count 0: none seen yet).
+struct PointBounds {
+  Eigen::Vector3f lo = Eigen::Vector3f::Zero(), hi = Eigen::Vector3f::Zero();
+  size_t count = 0;
+  void add(const Eigen::Vector3f& p) {
+    lo = count ? lo.cwiseMin(p) : p;
+    hi = count ? hi.cwiseMax(p) : p;
+    ++count;
+  }
+};
+PointBounds bounds_of(const PointCloud& cloud);
+
 struct PointCloudOptions {
   // Keep points with raw conf > min_conf. Default ln(3): the official GLB export
   // compares the RAW confidence to log(min_conf_thr=3), not the confidence itself.

@@ -268,7 +268,8 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
   const fs::path tmp = final_dir.string() + ".partial";
   std::error_code ec;
   fs::remove_all(tmp, ec);
-  fs::create_directories(tmp);
+  fs::create_directories(tmp, ec);
+  if (ec || !fs::is_directory(tmp)) throw Error("cannot create the output folder " + tmp.string() + ": " + ec.message());
   try {
     const int n = int(rec.images.size());
     const int H = rec.images[0].height, W = rec.images[0].width;
@@ -384,6 +385,10 @@ void write_reconstruction(const Reconstruction& rec, const std::string& dir, con
     }
     fs::rename(tmp, final_dir);
     if (!old.empty()) fs::remove_all(old, ec);
+  } catch (const fs::filesystem_error& e) {
+    // A folder that cannot be made or renamed (read-only, full): an r3::Error naming it.
+    fs::remove_all(tmp, ec);
+    throw Error("cannot write the output folder " + final_dir.string() + ": " + e.what());
   } catch (...) {
     fs::remove_all(tmp, ec);
     throw;

@@ -71,10 +71,11 @@ Reconstruction synthetic_reconstruction(int n, int W, int H, const std::set<int>
   return rec;
 }
 
-// Every file under `dir`: relative path -> bytes.
+// Every file under `dir`: relative path -> bytes (folders, empty ones too: "path/" -> "").
 std::map<std::string, std::string> read_tree(const fs::path& dir) {
   std::map<std::string, std::string> files;
   for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.is_directory()) files[fs::relative(e.path(), dir).string() + "/"] = "";
     if (!e.is_regular_file()) continue;
     std::ifstream in(e.path(), std::ios::binary);
     std::ostringstream s;

@@ -273,7 +273,9 @@ GlbWriter::GlbWriter(const std::string& path, size_t count, const PointBounds& b
   while (json.size() % 4) json += ' ';
   bin_padding_ = size_t((4 - bin_bytes % 4) % 4);
   const uint64_t total = 12 + 8 + json.size() + (bin_bytes ? 8 + bin_bytes + bin_padding_ : 0);
-  if (total > UINT32_MAX) throw Error("cannot write " + path + ": " + std::to_string(count) + " points exceed glTF's 4 GiB");
+  if (total > UINT32_MAX)
+    throw Error("cannot write " + path + ": " + std::to_string(count) +
+                " points exceed the 4 GiB of a binary glTF file (--max-points subsamples the cloud)");
   std::string header = "glTF";
   put_u32(header, 2);
   put_u32(header, uint32_t(total));

@@ -13,4 +13,6 @@ int run_scale_bench(const std::vector<std::string>& argv);
 int run_eval_bench(const std::vector<std::string>& argv);
 // `regist3r bench retrieval ...`: ASMK at the official scale on random features.
 int run_retrieval_bench(const std::vector<std::string>& argv);
+// `regist3r bench export ...`: write_reconstruction on a large synthetic reconstruction, seconds and peak RSS.
+int run_export_bench(const std::vector<std::string>& argv);
 }  // namespace r3::bench

@@ -1,9 +1,10 @@
 #pragma once
 // The reconstruction's output as it was written before the exports streamed
 // (everything gathered in memory, then written): the byte-for-byte reference
-// of test_streamed_export. The old writers of scene.glb, viewer.html and
-// points.ply are kept here verbatim (the library's now stream); the rest calls
-// what the library still has (gather_point_cloud, build_colmap_model and the
+// of test_streamed_export, and what `regist3r bench export --writer in-memory`
+// measures the streamed writer against (not a production path). The old
+// writers of scene.glb, viewer.html and points.ply are kept here verbatim (the
+// library's now stream); the rest calls what the library still has (gather_point_cloud, build_colmap_model and the
 // COLMAP model writers, write_safetensors, the cameras/transforms writers).
 // Header only; compiles tinygltf's declarations, whose implementation
 // regist3r_export holds.

@@ -291,6 +291,8 @@ int register_levels(Regist3RNetwork& net, const std::vector<PreprocessedImage>& 
     for (int v : levels[d]) {
       if (maps.has(size_t(v))) {
         progress.advance();
+        // Regist3R's own target encoder encoded it then (the count is the whole run's).
+        if (!opt.shared_target_encoder) ++target_encodings;
         continue;
       }
       level.push_back(v);

@@ -78,10 +78,13 @@ class ResumeCli : public r3::test::ScratchDirTest {
   bool have_data() const { return !images_.empty() && !dust3r_.empty() && !regist3r_.empty(); }
 
   // The reconstruct arguments for the 8 tiny images into `out` (batch 1: many
-  // small steps, so the kill points below are met one at a time).
-  std::string args(const fs::path& out, const std::string& extra = "") const {
+  // small steps, so the kill points below are met one at a time), with the
+  // Regist3R checkpoint whose target encoder is DUSt3R's (features reused and
+  // released), or with `regist3r` instead.
+  std::string args(const fs::path& out, const std::string& extra = "", const std::string& regist3r = "") const {
     return "--quiet --size 224 --weights f32 --batch 1 --min-conf 1.2 --dust3r " + q(dust3r_) + " --regist3r " +
-           q(regist3r_) + " --output " + q(out.string()) + extra + " --images " + q((tmp_ / "images").string());
+           q(regist3r.empty() ? regist3r_ : regist3r) + " --output " + q(out.string()) + extra + " --images " +
+           q((tmp_ / "images").string());
   }
 
   // Starts `regist3r reconstruct ARGS` and kills it with SIGKILL as soon as
@@ -172,6 +175,27 @@ TEST_F(ResumeCli, KilledAtSeveralPointsAndResumedGivesTheUninterruptedOutput) {
       EXPECT_TRUE(file_bytes(out / f) == file_bytes(reference / f)) << f << " differs after a kill "
                                                                      << schedule.back().name;
   }
+}
+
+// Regist3R's own target encoder (not DUSt3R's): the resumed run encodes only
+// what it registers, and the scene still records every image's encoding.
+TEST_F(ResumeCli, OwnTargetEncoderResumesToTheSameBytes) {
+  R3_REQUIRE_RESUME_DATA();
+  const std::string own = r3::test::golden_path("regist3r_tiny/model.pth");
+  ASSERT_FALSE(own.empty());
+  const fs::path reference = tmp_ / "reference", out = tmp_ / "scene";
+  const fs::path partial = out.string() + ".partial";
+  ASSERT_EQ(r3::test::run_reconstruct(args(reference, "", own)).status, 0);
+  std::string log;
+  ASSERT_TRUE(kill_when(args(out, "", own),
+                        [&] { return complete_records(partial / r3::kResultStoreFile, "pts3d", kImages, fields()) >= 4; },
+                        &log))
+      << log;
+  const RunResult resumed = r3::test::run_reconstruct(args(out, " --resume", own));
+  ASSERT_EQ(resumed.status, 0) << resumed.output;
+  ASSERT_EQ(files_under(out), files_under(reference));
+  for (const auto& f : files_under(reference))
+    EXPECT_TRUE(file_bytes(out / f) == file_bytes(reference / f)) << f << " differs";
 }
 
 TEST_F(ResumeCli, ChangedInputsAreRefusedByName) {

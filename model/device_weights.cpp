@@ -43,6 +43,22 @@ void prefault_for_reading(const void* p, size_t bytes) {
 #endif
 }
 
+// After a weight's bytes are staged for the device: its host pages are handed
+// back. MADV_PAGEOUT reclaims clean file pages (a mapped checkpoint, re-read
+// from the file should the weight be uploaded again) and leaves anonymous ones
+// alone where there is no swap: it never discards data, unlike MADV_DONTNEED.
+// Without it a 2-3 GB checkpoint stays resident for the whole run.
+void release_after_reading(const void* p, size_t bytes) {
+#if defined(__linux__) && defined(MADV_PAGEOUT)
+  const uintptr_t page = 4096;
+  const uintptr_t begin = reinterpret_cast<uintptr_t>(p) & ~(page - 1);
+  const uintptr_t end = (reinterpret_cast<uintptr_t>(p) + bytes + page - 1) & ~(page - 1);
+  if (bytes >= (size_t(1) << 20)) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_PAGEOUT);
+#else
+  (void)p, (void)bytes;
+#endif
+}
+
 // Values of `h` as float32 (a view when they already are).
 std::span<const float> as_floats(const HostTensor& h, std::vector<float>& tmp) {
   if (h.dtype == DType::F32) return h.view<float>();
@@ -203,6 +219,7 @@ void DeviceWeights::upload(const std::string& name, Group& g) {
             std::byte* at = dst + offsets[k - i];
             prefault_for_reading(e.source->data, e.source->nbytes);
             stage(e, at);
+            release_after_reading(e.source->data, e.source->nbytes);
             const size_t used = stored_bytes(e), padded = device_bytes(e);
             std::memset(at + used, 0, padded - used);
           } catch (...) {

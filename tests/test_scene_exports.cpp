@@ -3,6 +3,8 @@
 // transforms.json (read back against the cameras) and viewer.html (its inlined
 // parts; the browser test is test_viewer_browser).
 #include <gtest/gtest.h>
+
+#include <random>
 #include <unistd.h>
 
 #include <algorithm>
@@ -81,6 +83,33 @@ TEST(OpenGlCamera, FlipsTheCameraAxesAndKeepsTheCentre) {
   const Eigen::Vector3d p_gl = (gl.inverse() * p_world.homogeneous()).head<3>();
   EXPECT_LT((p_gl - Eigen::Vector3d(0.1, -0.2, -2.0)).norm(), 1e-12);
   EXPECT_EQ(opencv_from_opengl_axes() * opencv_from_opengl_axes(), Eigen::Matrix3d::Identity());
+}
+
+// The median by bisection is the element nth_element picks from the whole
+// list, on odd sizes, with duplicates (distance 0, left out) and NaN centres.
+TEST(SceneCameras, MedianCentreDistanceIsTheListsMedian) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-3.0, 3.0);
+  for (int n : {0, 1, 2, 3, 17, 61, 127}) {
+    std::vector<Eigen::Vector3d> c;
+    for (int i = 0; i < n; ++i) c.emplace_back(u(rng), u(rng), 1e-3 * u(rng));
+    if (n > 3) c[2] = c[1];                                         // a duplicate
+    if (n > 5) c[4] = Eigen::Vector3d(std::nan(""), 0.0, 0.0);     // no pose
+    std::vector<double> d;
+    for (size_t i = 0; i < c.size(); ++i)
+      for (size_t j = i + 1; j < c.size(); ++j) {
+        const double x = (c[i] - c[j]).norm();
+        if (std::isfinite(x) && x > 0) d.push_back(x);
+      }
+    const auto median = median_centre_distance(c);
+    if (d.empty()) {
+      EXPECT_FALSE(median.has_value()) << n;
+      continue;
+    }
+    std::nth_element(d.begin(), d.begin() + std::ptrdiff_t(d.size() / 2), d.end());
+    ASSERT_TRUE(median.has_value()) << n;
+    EXPECT_EQ(*median, d[d.size() / 2]) << n;  // the same double
+  }
 }
 
 TEST(SceneCameras, FrustumDepthAndCorners) {

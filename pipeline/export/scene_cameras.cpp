@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <limits>
+#include <optional>
 
 namespace r3 {
 
@@ -9,21 +12,52 @@ double frustum_depth(std::span<const SceneCamera> cameras, const PointCloud& clo
   return frustum_depth(cameras, bounds_of(cloud));
 }
 
+namespace {
+
+// Calls f(d) for every finite, positive distance between two centres.
+template <class F>
+void for_each_centre_distance(const std::vector<Eigen::Vector3d>& centres, F&& f) {
+  for (size_t i = 0; i < centres.size(); ++i)
+    for (size_t j = i + 1; j < centres.size(); ++j) {
+      const double d = (centres[i] - centres[j]).norm();
+      if (std::isfinite(d) && d > 0) f(d);
+    }
+}
+
+uint64_t bits_of(double d) {
+  uint64_t b;
+  std::memcpy(&b, &d, sizeof b);
+  return b;
+}
+
+}  // namespace
+
+std::optional<double> median_centre_distance(const std::vector<Eigen::Vector3d>& centres) {
+  size_t m = 0;
+  for_each_centre_distance(centres, [&](double) { ++m; });
+  if (m == 0) return std::nullopt;
+  // The k-th smallest (k = m/2, the upper median) by bisection over the bit
+  // patterns of the distances, whose order is the numbers' for positive
+  // doubles: O(n) memory where the list of all n(n-1)/2 distances was
+  // quadratic, and exactly the element nth_element picks from that list.
+  const size_t k = m / 2;
+  uint64_t lo = 0, hi = bits_of(std::numeric_limits<double>::infinity());  // count(<= lo) <= k < count(<= hi)
+  while (hi - lo > 1) {
+    const uint64_t mid = lo + (hi - lo) / 2;
+    size_t at_most = 0;
+    for_each_centre_distance(centres, [&](double d) { at_most += bits_of(d) <= mid; });
+    (at_most > k ? hi : lo) = mid;
+  }
+  double d;
+  std::memcpy(&d, &hi, sizeof d);
+  return d;
+}
+
 double frustum_depth(std::span<const SceneCamera> cameras, const PointBounds& bounds) {
   std::vector<Eigen::Vector3d> centres;
   for (const auto& c : cameras)
     if (c.registered) centres.push_back(camera_center(c.cam_from_world));
-  std::vector<double> distances;
-  for (size_t i = 0; i < centres.size(); ++i)
-    for (size_t j = i + 1; j < centres.size(); ++j) {
-      const double d = (centres[i] - centres[j]).norm();
-      if (std::isfinite(d) && d > 0) distances.push_back(d);
-    }
-  if (!distances.empty()) {
-    auto mid = distances.begin() + std::ptrdiff_t(distances.size() / 2);
-    std::nth_element(distances.begin(), mid, distances.end());
-    return 0.1 * *mid;
-  }
+  if (const auto median = median_centre_distance(centres)) return 0.1 * *median;
   if (bounds.count > 0) {
     const double diagonal = double((bounds.hi - bounds.lo).norm());
     if (std::isfinite(diagonal) && diagonal > 0) return 0.05 * diagonal;

@@ -3,6 +3,7 @@
 // draw them: every input image with its place in the registration tree, and
 // for the registered ones (PnP succeeded) a pose and a frustum.
 #include <array>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -29,6 +30,10 @@ struct SceneCamera {
 // between registered camera centres, as the official demo sizes them, so that
 // neighbouring frusta do not overlap; with fewer than two distinct centres, 5% of
 // the point cloud's bounding-box diagonal; 0.1 when neither gives a size.
+// The upper median (element n/2 of the sorted list) of the finite, positive
+// distances between the centres; nullopt when there is none. O(n) memory.
+std::optional<double> median_centre_distance(const std::vector<Eigen::Vector3d>& centres);
+
 double frustum_depth(std::span<const SceneCamera> cameras, const PointCloud& cloud);
 // The same from the cloud's bounding box (what the streamed exports keep of it).
 double frustum_depth(std::span<const SceneCamera> cameras, const PointBounds& cloud_bounds);

@@ -29,15 +29,23 @@ bool is_weight_key(const std::string& key) {
   return key.size() > 7 && key.compare(key.size() - 7, 7, ".weight") == 0;
 }
 
-// Maps the pages of a source tensor in one call before it is read: checkpoint
-// tensors live in a file mapping, and a page fault per 4 KiB page costs more
-// on our VMs than the packing itself. Advice only; failures are ignored.
-void prefault_for_reading(const void* p, size_t bytes) {
-#if defined(__linux__) && defined(MADV_POPULATE_READ)
+#if defined(__linux__)
+// Advice `advice` on the pages holding a source tensor of at least 1 MiB
+// (smaller ones are not worth a call). Advice only; failures are ignored.
+void advise_source_pages(const void* p, size_t bytes, int advice) {
   const uintptr_t page = 4096;
   const uintptr_t begin = reinterpret_cast<uintptr_t>(p) & ~(page - 1);
   const uintptr_t end = (reinterpret_cast<uintptr_t>(p) + bytes + page - 1) & ~(page - 1);
-  if (bytes >= (size_t(1) << 20)) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_POPULATE_READ);
+  if (bytes >= (size_t(1) << 20)) (void)madvise(reinterpret_cast<void*>(begin), end - begin, advice);
+}
+#endif
+
+// Maps the pages of a source tensor in one call before it is read: checkpoint
+// tensors live in a file mapping, and a page fault per 4 KiB page costs more
+// on our VMs than the packing itself.
+void prefault_for_reading(const void* p, size_t bytes) {
+#if defined(__linux__) && defined(MADV_POPULATE_READ)
+  advise_source_pages(p, bytes, MADV_POPULATE_READ);
 #else
   (void)p, (void)bytes;
 #endif
@@ -50,10 +58,7 @@ void prefault_for_reading(const void* p, size_t bytes) {
 // Without it a 2-3 GB checkpoint stays resident for the whole run.
 void release_after_reading(const void* p, size_t bytes) {
 #if defined(__linux__) && defined(MADV_PAGEOUT)
-  const uintptr_t page = 4096;
-  const uintptr_t begin = reinterpret_cast<uintptr_t>(p) & ~(page - 1);
-  const uintptr_t end = (reinterpret_cast<uintptr_t>(p) + bytes + page - 1) & ~(page - 1);
-  if (bytes >= (size_t(1) << 20)) (void)madvise(reinterpret_cast<void*>(begin), end - begin, MADV_PAGEOUT);
+  advise_source_pages(p, bytes, MADV_PAGEOUT);
 #else
   (void)p, (void)bytes;
 #endif

@@ -198,6 +198,26 @@ TEST_F(ResumeCli, OwnTargetEncoderResumesToTheSameBytes) {
     EXPECT_TRUE(file_bytes(out / f) == file_bytes(reference / f)) << f << " differs";
 }
 
+// The batch size is not bound by the manifest (it does not change the numbers):
+// a run killed at batch 1 (say it ran out of device memory) and resumed with
+// --batch 3 writes what an uninterrupted run with --batch 3 writes.
+TEST_F(ResumeCli, ResumedWithAnotherBatchGivesThatBatchsOutput) {
+  R3_REQUIRE_RESUME_DATA();
+  const fs::path reference = tmp_ / "reference", out = tmp_ / "scene";
+  const fs::path partial = out.string() + ".partial";
+  ASSERT_EQ(r3::test::run_reconstruct(args(reference, " --batch 3")).status, 0);
+  std::string log;
+  ASSERT_TRUE(kill_when(args(out),
+                        [&] { return complete_records(partial / r3::kResultStoreFile, "pts3d", kImages, fields()) >= 3; },
+                        &log))
+      << log;
+  const RunResult resumed = r3::test::run_reconstruct(args(out, " --resume --batch 3"));
+  ASSERT_EQ(resumed.status, 0) << resumed.output;
+  ASSERT_EQ(files_under(out), files_under(reference));
+  for (const auto& f : files_under(reference))
+    EXPECT_TRUE(file_bytes(out / f) == file_bytes(reference / f)) << f << " differs";
+}
+
 TEST_F(ResumeCli, ChangedInputsAreRefusedByName) {
   R3_REQUIRE_RESUME_DATA();
   const fs::path out = tmp_ / "scene";

@@ -220,8 +220,10 @@ std::string out_of_memory_hint(const ReconstructionOutOfMemory& e, WeightStorage
 
 // What the run's results depend on (run_manifest.h): the input files, the
 // checkpoints, and every setting that changes the output. Not in it: the
-// --quiet and the output folder. The batch, devices and ranks are in it too:
-// they do not change the numbers, but the scene metadata records them.
+// --quiet, the output folder, and the batch size, the devices and the ranks:
+// they do not change the numbers (the tests check it), so a run that ran out
+// of memory can be resumed with a smaller batch; the scene metadata records
+// the resumed run's batch and workers, as an uninterrupted run with them would.
 RunManifest reconstruct_manifest(const ReconstructSettings& s, const std::vector<std::string>& paths,
                                  const std::string& device_name, WeightStorage storage) {
   const ReconstructionOptions& o = s.reconstruction;
@@ -265,9 +267,6 @@ RunManifest reconstruct_manifest(const ReconstructSettings& s, const std::vector
   set["affinity"] = s.affinity;
   set["weights"] = weight_storage_name(storage);
   set["device"] = device_name;  // another device may round differently
-  set["devices"] = s.device;
-  set["mpi_ranks"] = std::to_string(MpiSession::get().size());
-  set["batch"] = o.batch ? std::to_string(*o.batch) : "tuned";
   return m;
 }
 
